@@ -1,0 +1,1 @@
+"""What picks a behaviour: hand-coded strategies (FSAs), Q-learning and reward functions."""

@@ -1,0 +1,1 @@
+"""Studies, planning, seeding, the Ray executor, sinks, resume and the command line."""

@@ -1,0 +1,1 @@
+"""Task modules (one per task of the thesis: foraging, soccer, movement)."""
