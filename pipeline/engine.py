@@ -11,4 +11,306 @@ together (ARCHITECTURE.md, "The simulation core"). Contract used by the executor
 only thing carried between trials, so a batch committed at a segment boundary resumes with the
 same bits. Every random draw comes from `numpy.random.SeedSequence` keyed by the study seed,
 the run key and the trial index, so results do not depend on which batch a run is in.
+
+One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query) -> gripper
+rules, motor schemas, physics, captures -> rewards for the next cycle -> events.
 """
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from learners import foraging as foraging_team
+from learners.qlearning import QLearners, QParams
+from pipeline import seeding
+from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
+from sim.tasks import foraging
+
+TASKS = ("foraging",)
+
+_KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
+
+ENGINE_PARAMS = {"evaluation_trials": 0}
+"""Run-level parameters: the last `evaluation_trials` trials of a learning run act greedily
+with learning frozen (the lab calibration of SPEC.md section 9: train 300 trials, evaluate 5)."""
+
+
+def _defaults(cls) -> dict[str, Any]:
+    return {f.name: f.default for f in fields(cls)}
+
+
+def task_defaults(task: str) -> dict[str, Any]:
+    """Every parameter a study may override for this task, with its default value."""
+    _check_task(task)
+    return {**_defaults(foraging.ForagingParams), **_defaults(QParams), **ENGINE_PARAMS}
+
+
+def conditions(task: str) -> dict[str, bool]:
+    """Condition names of a task -> whether the condition is a learning team (reward name)."""
+    _check_task(task)
+    return {**{t: False for t in foraging_team.HAND_CODED},
+            **{r: True for r in foraging_team.REWARD_FUNCTIONS}}
+
+
+def _check_task(task: str) -> None:
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; known tasks: {', '.join(TASKS)}")
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Runs stepped in lockstep: same task, experiment, condition, team size, trials, params."""
+
+    runs: tuple[RunSpec, ...]
+    study_seed: int
+
+    def __post_init__(self) -> None:
+        first = self.runs[0]
+        for run in self.runs[1:]:
+            same = (run.task, run.experiment, run.condition, run.learning, run.team_size,
+                    run.trials, run.params)
+            if same != (first.task, first.experiment, first.condition, first.learning,
+                        first.team_size, first.trials, first.params):
+                raise ValueError(f"run {run.run_id} cannot share a batch with {first.run_id}")
+
+
+@dataclass
+class BatchState:
+    """What a batch carries from one trial to the next (picklable).
+
+    next_trial: the first trial not yet run; q: (B, N, S, A) Q-tables and epsilon: (B, N)
+    exploration rates of learning teams (None for hand-coded teams); visits: (B, N, S) int64
+    steps per state over the run's last 10 % of trials.
+    """
+
+    run_ids: tuple[str, ...]
+    next_trial: int
+    q: np.ndarray | None
+    epsilon: np.ndarray | None
+    visits: np.ndarray
+
+
+def visit_window(trials: int) -> int:
+    """Trials counted in the visit profile: the last 10 %, at least one (SPEC.md section 6)."""
+    return max(1, math.ceil(0.1 * trials))
+
+
+def _split_params(run: RunSpec) -> tuple[foraging.ForagingParams, QParams, dict[str, Any]]:
+    given = dict(run.params)
+    task_names = set(_defaults(foraging.ForagingParams))
+    q_names = set(_defaults(QParams))
+    unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
+    if unknown:
+        raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
+    task_p = foraging.ForagingParams(**{k: v for k, v in given.items() if k in task_names})
+    q_p = QParams(**{k: v for k, v in given.items() if k in q_names})
+    engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
+    return task_p, q_p, engine_p
+
+
+def scene_of(p: foraging.ForagingParams, layout: foraging.Layout) -> Scene:
+    """The static scene of a foraging world for replays."""
+    home, bins = p.home, p.bins
+    zones = [
+        {"name": "home_zone", "x": home[0], "y": home[1], "radius": p.home_zone_radius,
+         "color": (0.6, 0.6, 0.6, 0.15)},
+        {"name": "red_bin", "x": bins[0, 0], "y": bins[0, 1], "radius": p.bin_radius,
+         "color": (0.9, 0.1, 0.1, 0.4)},
+        {"name": "blue_bin", "x": bins[1, 0], "y": bins[1, 1], "radius": p.bin_radius,
+         "color": (0.1, 0.2, 0.9, 0.4)},
+    ]
+    zones = [{**z, "x": float(z["x"]), "y": float(z["y"])} for z in zones]
+    return Scene((p.arena_width, p.arena_height), layout.obstacles.copy(), zones,
+                 p.robot_radius, p.attractor_radius, list(foraging.COLOURS))
+
+
+class _EventLog:
+    """Collects a trial's events for the whole batch as flat arrays, then splits per world."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, ...]] = []
+
+    def add(self, step: int, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray,
+            v: np.ndarray) -> None:
+        if len(b):
+            self.parts.append((np.full(len(b), step, np.int32), np.full(len(b), _KIND[kind], np.int8),
+                               b, n, a, v))
+
+    def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
+        if self.parts:
+            step, kind, b, n, a, v = (np.concatenate(c) for c in zip(*self.parts, strict=True))
+        else:
+            step, kind, b, n, a, v = (np.zeros(0, dt) for dt in
+                                      (np.int32, np.int8, np.int64, np.int64, np.int64, np.int64))
+        out = []
+        for w in range(n_worlds):
+            sel = b == w
+            out.append({"step": step[sel], "robot": n[sel].astype(np.int16), "kind": kind[sel],
+                        "a": a[sel].astype(np.int32), "b": v[sel].astype(np.int32)})
+        return out
+
+
+def _fresh_state(batch: Batch, n_states: int, n_actions: int, q_p: QParams) -> BatchState:
+    runs = batch.runs
+    B, N = len(runs), runs[0].team_size
+    q = eps = None
+    if runs[0].learning:
+        rngs = [seeding.run_rng(batch.study_seed, r) for r in runs]
+        q = QLearners.initial_tables(rngs, N, n_states, n_actions, q_p.q_init)
+        eps = np.full((B, N), q_p.epsilon)
+    return BatchState(tuple(r.run_id for r in runs), 0, q, eps,
+                      np.zeros((B, N, n_states), dtype=np.int64))
+
+
+def run_batch(
+    batch: Batch,
+    sink: Sink,
+    start: int,
+    stop: int,
+    state: BatchState | None = None,
+    trace: Callable[[int], bool] = lambda trial: False,
+) -> BatchState:
+    """Run trials [start, stop) of every run in the batch; feed the sink; return the new state.
+
+    sink.trial is called once per (run, trial) in run order, sink.run_end once per run when
+    stop reaches the runs' trial count.
+    """
+    runs = batch.runs
+    first = runs[0]
+    p, q_p, engine_p = _split_params(first)
+    B, N, T = len(runs), first.team_size, p.trial_steps
+    S, A = foraging.N_STATES, len(foraging.BEHAVIOURS)
+    if not 0 <= start <= stop <= first.trials:
+        raise ValueError(f"bad trial range [{start}, {stop}) for runs of {first.trials} trials")
+    if state is None:
+        if start != 0:
+            raise ValueError("a batch resumed after trial 0 needs its state")
+        state = _fresh_state(batch, S, A, q_p)
+    if state.next_trial != start or state.run_ids != tuple(r.run_id for r in runs):
+        raise ValueError(f"state is for trial {state.next_trial} of {state.run_ids}, not {start}")
+
+    seed = batch.study_seed
+    layouts = [
+        foraging.make_layout(p, seeding.world_rng(seed, r.task, r.world),
+                             seeding.start_rng(seed, r.task, r.world, N), N)
+        for r in runs
+    ]
+    learners = QLearners(state.q, state.epsilon, q_p) if first.learning else None
+    team = None if first.learning else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS)
+    reward_fn = foraging_team.REWARD_FUNCTIONS[first.condition] if first.learning else None
+    window_start = first.trials - visit_window(first.trials)
+    eval_start = first.trials - int(engine_p["evaluation_trials"])
+
+    for trial in range(start, stop):
+        streams = [seeding.trial_rngs(seed, r, trial, 2) for r in runs]
+        worlds = foraging.ForagingWorlds(p, layouts, [s[0] for s in streams])
+        log = _EventLog()
+        traced = trace(trial)
+        rec = _Trace(T, B, N, worlds.M) if traced else None
+        states = np.zeros((T, B, N), dtype=np.int64)
+        reward = np.zeros((B, N))
+        reward_sum = np.zeros(B)
+        if learners is not None:
+            learners.learning = trial < eval_start
+            u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
+            a = np.stack([s[1].integers(0, A, (T, N)) for s in streams], axis=1)
+            learners.begin_trial(u, a)
+            behaviour = np.full((B, N), -1, dtype=np.int64)
+        else:
+            behaviour = team.initial(B)
+        for t in range(T):
+            s = worlds.observe()
+            states[t] = s
+            if learners is not None:
+                new, changes = learners.act(t, s, reward)
+                if changes is not None:
+                    log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
+            else:
+                new = team.act(behaviour, s)
+            switched = new != behaviour
+            if t > 0 and switched.any():
+                bi, ni = np.nonzero(switched)
+                log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
+            behaviour = new.copy()
+            ev = worlds.step(behaviour)
+            for kind, mask in (("pickup", ev.picked), ("drop", ev.dropped), ("delivery", ev.delivered)):
+                if mask.any():
+                    bi, ni = np.nonzero(mask)
+                    k = ev.attractor[bi, ni]
+                    log.add(t, kind, bi, ni, k, worlds.colours[bi, k])
+            if reward_fn is not None:
+                reward = reward_fn(ev)
+                reward_sum += reward.sum(-1)
+            if rec is not None:
+                rec.record(t, worlds, behaviour, s, reward)
+        if learners is not None:
+            changes = learners.end_trial(reward)
+            if changes is not None:
+                log.add(T - 1, "policy_change", changes.b, changes.n, changes.state, changes.action)
+        if trial >= window_start:
+            flat = (np.arange(B * N).reshape(1, B, N) * S + states).ravel()
+            state.visits += np.bincount(flat, minlength=B * N * S).reshape(B, N, S)
+        delivered = worlds.delivered_count()
+        events = log.per_world(B)
+        changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(B, np.int64)
+        for w, run in enumerate(runs):
+            kinds = events[w]["kind"]
+            metrics = {
+                "policy_changes": float(changes_total[w]),
+                "policy_changes_mean": float(changes_total[w]) / N,
+                "steps": float(T),
+                "pickups": float((kinds == _KIND["pickup"]).sum()),
+                "drops": float((kinds == _KIND["drop"]).sum()),
+                "deliveries": float((kinds == _KIND["delivery"]).sum()),
+                "reward_mean": float(reward_sum[w]) / (T * N),
+            }
+            sink.trial(TrialRecord(run, trial, float(delivered[w]), metrics, events[w],
+                                   rec.trace(w, p.dt, worlds) if rec is not None else None))
+        state.next_trial = trial + 1
+
+    if stop == first.trials:
+        policy = learners.greedy_policy() if learners is not None else None
+        for w, run in enumerate(runs):
+            sink.run_end(RunRecord(
+                run,
+                final_policy=policy[w].copy() if policy is not None else None,
+                visits=state.visits[w].copy(),
+                roles=None if team is None else team.roles.copy(),
+                behaviour_names=list(foraging.BEHAVIOURS),
+                scene=scene_of(p, layouts[w]),
+            ))
+    return state
+
+
+class _Trace:
+    """Per-step buffers of a traced trial for the whole batch: (T, B, N, ...) and (T, B, M, ...)."""
+
+    def __init__(self, T: int, B: int, N: int, M: int) -> None:
+        self.xy = np.zeros((T, B, N, 2))
+        self.heading = np.zeros((T, B, N))
+        self.behaviour = np.zeros((T, B, N), dtype=np.int16)
+        self.state = np.zeros((T, B, N), dtype=np.int16)
+        self.reward = np.zeros((T, B, N))
+        self.obj_xy = np.zeros((T, B, M, 2))
+        self.obj_active = np.zeros((T, B, M), dtype=bool)
+
+    def record(self, t: int, worlds: foraging.ForagingWorlds, behaviour: np.ndarray,
+               state: np.ndarray, reward: np.ndarray) -> None:
+        self.xy[t] = worlds.pos
+        self.heading[t] = worlds.heading
+        self.behaviour[t] = behaviour
+        self.state[t] = state
+        self.reward[t] = reward
+        self.obj_xy[t] = worlds.attractors
+        self.obj_active[t] = worlds.status != foraging.DELIVERED
+
+    def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds) -> TrialTrace:
+        return TrialTrace(dt, self.xy[:, w].copy(), self.heading[:, w].copy(),
+                          self.behaviour[:, w].copy(), self.state[:, w].copy(),
+                          self.reward[:, w].copy(), self.obj_xy[:, w].copy(),
+                          self.obj_active[:, w].copy(), worlds.colours[w].copy())

@@ -1,0 +1,172 @@
+"""Foraging teams and reward functions (thesis 6.2.3, 6.4; SPEC.md section 3).
+
+Hand-coded teams are FSAs over the perceptual features of Table 6.2 (perceptual sequencing),
+vectorised over (B, N): each robot has a role, each role a transition function from
+(current behaviour, features) to the next behaviour, applied once per control cycle.
+
+Reads the task's features and events by name only (`learners` does not import `sim`): behaviour
+indices follow the task's BEHAVIOURS order, passed in as `behaviours`.
+
+Choice where the thesis is silent: every FSA returns to its search behaviour when the attractor
+it is acquiring is no longer visible (the thesis states this transition for the colour
+specialists, Fig. 6.5; without it a homogeneous or territorial robot whose target was taken by a
+teammate drifts at the noise gain of 0.2 until another attractor of that colour comes into view).
+Where a robot in its search behaviour sees both colours it goes for red.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from analysis.taxonomy import REWARDS
+
+FEATURE_ORDER = (
+    "red_visible",
+    "blue_visible",
+    "red_visible_outside_homezone",
+    "blue_visible_outside_homezone",
+    "red_in_gripper",
+    "blue_in_gripper",
+    "close_to_homezone",
+    "close_to_red_bin",
+    "close_to_blue_bin",
+)
+"""Table 6.2, first = most significant bit."""
+
+
+def features(state: np.ndarray) -> dict[str, np.ndarray]:
+    """Unpack 9-bit perceptual states (B, N) into named boolean arrays (B, N)."""
+    top = len(FEATURE_ORDER) - 1
+    return {name: ((state >> (top - i)) & 1).astype(bool) for i, name in enumerate(FEATURE_ORDER)}
+
+
+@dataclass(frozen=True)
+class Behaviours:
+    """Behaviour indices of the foraging task (its BEHAVIOURS order)."""
+
+    wander: int
+    stay_near_home: int
+    acquire_red: int
+    acquire_blue: int
+    deliver_red: int
+    deliver_blue: int
+
+    @classmethod
+    def from_names(cls, names: tuple[str, ...]) -> Behaviours:
+        return cls(**{name: names.index(name) for name in cls.__dataclass_fields__})
+
+
+def _forager(
+    cur: np.ndarray, f: dict[str, np.ndarray], b: Behaviours, search: int,
+    see_red: np.ndarray, see_blue: np.ndarray, drop_red: np.ndarray, drop_blue: np.ndarray,
+    red: bool = True, blue: bool = True,
+) -> np.ndarray:
+    """Generic foraging FSA (Figs. 6.3, 6.5, 6.6): search -> acquire -> deliver -> search.
+
+    search: the search behaviour; see_*: the trigger to acquire; drop_*: where to open the
+    gripper while delivering; red / blue: which colours this robot collects.
+    """
+    nxt = cur.copy()
+    searching = cur == search
+    if red:
+        nxt = np.where(searching & see_red, b.acquire_red, nxt)
+    if blue:
+        nxt = np.where(searching & see_blue & ~(see_red & red), b.acquire_blue, nxt)
+    for acquire, deliver, see, held, drop in (
+        (b.acquire_red, b.deliver_red, see_red, f["red_in_gripper"], drop_red),
+        (b.acquire_blue, b.deliver_blue, see_blue, f["blue_in_gripper"], drop_blue),
+    ):
+        acq = cur == acquire
+        nxt = np.where(acq & held, deliver, np.where(acq & ~see, search, nxt))
+        dlv = cur == deliver
+        nxt = np.where(dlv & (drop | ~held), search, nxt)
+    return nxt
+
+
+class HandCodedTeam:
+    """A hand-coded foraging team: roles (N,) and their FSAs, vectorised over (B, N).
+
+    roles: caste label per robot (the team's social entropy comes from these, thesis 6.3.2).
+    """
+
+    def __init__(self, name: str, n_robots: int, behaviour_names: tuple[str, ...]) -> None:
+        self.name = name
+        self.b = Behaviours.from_names(behaviour_names)
+        n = n_robots
+        if name == "homogeneous":
+            self.roles = np.zeros(n, dtype=np.int64)
+        elif name == "territorial":
+            self.roles = np.where(np.arange(n) == 0, 0, 1)
+        elif name == "colour":
+            self.roles = np.where(np.arange(n) < (n + 1) // 2, 0, 1)
+        else:
+            raise ValueError(f"unknown hand-coded foraging team {name!r}")
+
+    def initial(self, n_worlds: int) -> np.ndarray:
+        """Starting behaviours (B, N): every robot searches (the sorter near home)."""
+        b = self.b
+        start = np.full(self.roles.shape, b.wander)
+        if self.name == "territorial":
+            start = np.where(self.roles == 0, b.stay_near_home, b.wander)
+        return np.broadcast_to(start, (n_worlds, len(self.roles))).copy()
+
+    def act(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Next behaviours (B, N) from the current ones and the perceptual states (B, N)."""
+        f = features(state)
+        b = self.b
+        rv, bv = f["red_visible"], f["blue_visible"]
+        at_red, at_blue = f["close_to_red_bin"], f["close_to_blue_bin"]
+        if self.name == "homogeneous":
+            return _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue)
+        if self.name == "colour":
+            reds = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, blue=False)
+            blues = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, red=False)
+            return np.where(self.roles == 0, reds, blues)
+        sorter = _forager(cur, f, b, b.stay_near_home, rv, bv, at_red, at_blue)
+        zone = f["close_to_homezone"]
+        roamer = _forager(
+            cur, f, b, b.wander,
+            f["red_visible_outside_homezone"], f["blue_visible_outside_homezone"], zone, zone,
+        )
+        return np.where(self.roles == 0, sorter, roamer)
+
+
+HAND_CODED = ("homogeneous", "territorial", "colour")
+
+
+def reward_local(ev) -> np.ndarray:
+    """R_local (thesis 6.4): +1 to the robot that delivered, else -1. ev: the task's events."""
+    return np.where(ev.delivered, 1.0, -1.0)
+
+
+def reward_global(ev) -> np.ndarray:
+    """R_global (thesis 6.4): +1 to every robot when any robot of its team delivered, else -1."""
+    return np.broadcast_to(np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0), ev.delivered.shape)
+
+
+def reward_shaped(ev) -> np.ndarray:
+    """R_shaped = R_event + R_progress (thesis 6.4; R_intruder not used, SPEC.md section 3).
+
+    R_event: +1 delivered, +1 picked up, -3 dropped outside its bin, else -1;
+    R_progress: +0.5 / -0.5 when holding an attractor and moving towards / away from its bin.
+    """
+    event = np.where(
+        ev.delivered | ev.picked, 1.0, np.where(ev.dropped, -3.0, -1.0)
+    )
+    return event + 0.5 * ev.progress
+
+
+RewardFn = Callable[..., np.ndarray]
+
+REWARD_FUNCTIONS: dict[str, RewardFn] = {
+    "local": reward_local,
+    "global": reward_global,
+    "shaped": reward_shaped,
+}
+"""Reward name -> function of the task's StepEvents giving (B, N) rewards."""
+
+REWARD_CLASSIFICATION = {name: REWARDS[("foraging", name)] for name in REWARD_FUNCTIONS}
+"""Table 4.2 classification of each reward function (chapter 9, Table 9.1)."""

@@ -1,0 +1,138 @@
+"""Tabular Q-learning for B worlds x N robots at once (thesis 2.3.2; Clay's Q-learner defaults).
+
+Q(s,a) <- (1 - alpha) Q(s,a) + alpha (r + gamma max_u Q(s',u)). Greedy actions break ties to the
+lowest index; with probability epsilon a random action is taken instead, epsilon starting at 0.1
+and multiplied by 0.99 at every query, never reset (SPEC.md section 6). As in Clay's learning
+selector, a robot's learner is queried when its perceptual state changes (or at every step, the
+`every` option), with the reward of that step. A trial ends with a terminal update
+Q(s,a) <- (1 - alpha) Q(s,a) + alpha r using the last reward.
+
+A *policy change* is an update that changes the greedy action of the updated state.
+
+Shapes: Q (B, N, S, A); states, actions, rewards, epsilon (B, N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class QParams:
+    """Learner parameters. query: "change" (Clay's selector) or "every" (query every step).
+    q_init: "zero" or "uniform" (uniform in [-1, 1), thesis 7.4 and 8.4)."""
+
+    alpha: float = 0.2
+    gamma: float = 0.8
+    epsilon: float = 0.1
+    epsilon_decay: float = 0.99
+    query: str = "change"
+    q_init: str = "zero"
+
+
+@dataclass
+class PolicyChanges:
+    """Greedy-action changes of one update round: robot coordinates and what changed.
+
+    b, n: indices of the (world, robot) whose greedy action changed; state: the updated state;
+    action: its new greedy action. All (K,) int arrays.
+    """
+
+    b: np.ndarray
+    n: np.ndarray
+    state: np.ndarray
+    action: np.ndarray
+
+
+class QLearners:
+    """Independent Q-learners, one per robot per world.
+
+    q: (B, N, S, A) float64 tables, carried across the trials of a run (thesis 6.4).
+    epsilon: (B, N) current exploration rates.
+    """
+
+    def __init__(self, q: np.ndarray, epsilon: np.ndarray, params: QParams) -> None:
+        self.q = q
+        self.epsilon = epsilon
+        self.params = params
+        B, N = epsilon.shape
+        self._bi = np.broadcast_to(np.arange(B)[:, None], (B, N))
+        self._ni = np.broadcast_to(np.arange(N)[None, :], (B, N))
+        self.learning = True
+        self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
+
+    @staticmethod
+    def initial_tables(rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str) -> np.ndarray:
+        """Fresh Q-tables for B runs: (B, N, S, A), one Generator per run for uniform init."""
+        if q_init == "zero":
+            return np.zeros((len(rngs), n, s, a))
+        if q_init == "uniform":
+            return np.stack([rng.uniform(-1.0, 1.0, size=(n, s, a)) for rng in rngs])
+        raise ValueError(f"q_init must be 'zero' or 'uniform', not {q_init!r}")
+
+    def begin_trial(self, explore_u: np.ndarray, explore_a: np.ndarray) -> None:
+        """Start a trial. explore_u (T, B, N) uniform [0, 1) draws for the epsilon test and
+        explore_a (T, B, N) random actions, one per step (drawn per world from its trial seed)."""
+        B, N = self.epsilon.shape
+        self._u = explore_u
+        self._a = explore_a
+        self.prev_state = np.full((B, N), -1, dtype=np.int64)
+        self.action = np.zeros((B, N), dtype=np.int64)
+        self.changes = np.zeros((B, N), dtype=np.int64)
+
+    def _update(self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None) -> PolicyChanges:
+        """Q update of (prev_state, action) for robots in mask (B, N); terminal if next_state None."""
+        bi, ni = self._bi[mask], self._ni[mask]
+        s, a = self.prev_state[mask], self.action[mask]
+        p = self.params
+        row = self.q[bi, ni, s]  # (K, A)
+        before = row.argmax(-1)
+        target = reward[mask]
+        if next_state is not None:
+            target = target + p.gamma * self.q[bi, ni, next_state[mask]].max(-1)
+        self.q[bi, ni, s, a] = (1.0 - p.alpha) * row[np.arange(len(a)), a] + p.alpha * target
+        after = self.q[bi, ni, s].argmax(-1)
+        changed = after != before
+        np.add.at(self.changes, (bi[changed], ni[changed]), 1)
+        return PolicyChanges(bi[changed], ni[changed], s[changed], after[changed])
+
+    def act(self, step: int, state: np.ndarray, reward: np.ndarray) -> tuple[np.ndarray, PolicyChanges | None]:
+        """Query the learners whose state changed (or all, with query="every") at this step.
+
+        state: (B, N) perceptual states; reward: (B, N) reward of this step. Returns the active
+        actions (B, N) and the policy changes of this step's updates (None if no update ran).
+        """
+        if self.params.query == "every":
+            query = np.ones(state.shape, bool)
+        else:
+            query = state != self.prev_state
+        if not query.any():
+            return self.action, None
+        changes = None
+        if self.learning:
+            upd = query & (self.prev_state >= 0)
+            if upd.any():
+                changes = self._update(upd, reward, state)
+        greedy = self.q[self._bi, self._ni, state].argmax(-1)
+        if self.learning:
+            explore = self._u[step] < self.epsilon
+            chosen = np.where(explore, self._a[step], greedy)
+            self.epsilon = np.where(query, self.epsilon * self.params.epsilon_decay, self.epsilon)
+        else:
+            chosen = greedy
+        self.action = np.where(query, chosen, self.action)
+        self.prev_state = np.where(query, state, self.prev_state)
+        return self.action, changes
+
+    def end_trial(self, reward: np.ndarray) -> PolicyChanges | None:
+        """Terminal update with the last reward (B, N) for every robot that acted this trial."""
+        mask = self.prev_state >= 0
+        if not self.learning or not mask.any():
+            return None
+        return self._update(mask, reward, None)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy action per state, ties to the lowest index: (B, N, S)."""
+        return self.q.argmax(-1)

@@ -1,0 +1,123 @@
+"""Batched rigid-body physics: B pymunk Spaces stepped in lockstep (ARCHITECTURE.md, core).
+
+Each world keeps its own `pymunk.Space`, so a world's results do not depend on which batch it is
+in. Robots are dynamic circles with infinite moment, each dragged by a kinematic control body
+through a `PivotJoint` with max_bias 0 and bounded max_force (SPEC.md section 1): the control
+body carries the commanded velocity, the joint pulls the robot along, and contacts with walls,
+obstacles and other robots win over the bounded joint, so robots never pass through anything.
+`collision_slop` bounds the resting penetration (2 mm by default, under the 1 cm of the spec).
+
+Body state moves in and out through `pymunk.batch` only. Its rows are the dynamic bodies in
+insertion order (the N robots), then the kinematic ones (the N control bodies), then the static
+body when the space has static shapes; a set needs a row for every row a get returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+_POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+_VEL = pb.BodyFields.VELOCITY
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Physical constants of the simulated robots and the solver.
+
+    radius: robot radius (m); mass: robot mass (kg); max_force: bound of the drive joint (N);
+    collision_slop: allowed penetration (m); iterations: solver iterations; substeps: physics
+    steps per control cycle.
+    """
+
+    radius: float
+    mass: float = 1.0
+    max_force: float = 50.0
+    collision_slop: float = 0.002
+    iterations: int = 10
+    substeps: int = 1
+
+
+class PhysicsBatch:
+    """B independent worlds with N robots each.
+
+    arena: (width, height) of the walled arena (same for all worlds);
+    obstacles: per world a (K, 4) array of axis-aligned rectangles x0, y0, x1, y1;
+    starts: (B, N, 2) robot start positions.
+    """
+
+    def __init__(
+        self,
+        arena: tuple[float, float],
+        obstacles: list[np.ndarray],
+        starts: np.ndarray,
+        params: PhysicsParams,
+    ) -> None:
+        self.params = params
+        self.n_worlds, self.n_robots = starts.shape[:2]
+        self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
+        self._get = [pb.Buffer() for _ in self.spaces]
+        self._set = [pb.Buffer() for _ in self.spaces]
+        self._rows: np.ndarray | None = None
+        self.read()
+
+    def _build(self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray) -> pymunk.Space:
+        p = self.params
+        space = pymunk.Space()
+        space.collision_slop = p.collision_slop
+        space.iterations = p.iterations
+        w, h = arena
+        sb = space.static_body
+        corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
+        walls = [pymunk.Segment(sb, corners[i], corners[(i + 1) % 4], 0.0) for i in range(4)]
+        boxes = [
+            pymunk.Poly(sb, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]) for x0, y0, x1, y1 in rects
+        ]
+        for shape in walls + boxes:
+            shape.friction = 0.0
+        space.add(*walls, *boxes)
+        robots = []
+        for x, y in starts:
+            body = pymunk.Body(p.mass, float("inf"))
+            body.position = (float(x), float(y))
+            shape = pymunk.Circle(body, p.radius)
+            shape.friction = 0.0
+            space.add(body, shape)
+            robots.append(body)
+        for body in robots:
+            control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            control.position = body.position
+            joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
+            joint.max_bias = 0.0
+            joint.max_force = p.max_force
+            space.add(control, joint)
+        return space
+
+    def read(self) -> np.ndarray:
+        """Poses of every robot: (B, N, 2). Keeps the full rows for the next `drive`."""
+        n = self.n_robots
+        rows = []
+        for space, buf in zip(self.spaces, self._get, strict=True):
+            buf.clear()
+            pb.get_space_bodies(space, _POS_VEL, buf)
+            rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4))
+        self._rows = np.stack(rows)
+        return self._rows[:, :n, :2].copy()
+
+    def drive(self, velocity: np.ndarray, dt: float) -> None:
+        """Command each robot's velocity (B, N, 2) through its control body and step dt seconds.
+
+        Robot rows keep the velocity the solver left them with; control rows get the command.
+        """
+        n = self.n_robots
+        out = np.ascontiguousarray(self._rows[:, :, 2:4])
+        out[:, n : 2 * n] = velocity
+        sub = dt / self.params.substeps
+        for b, (space, buf) in enumerate(zip(self.spaces, self._set, strict=True)):
+            buf.set_float_buf(out[b].ravel())
+            pb.set_space_bodies(space, _VEL, buf)
+            for _ in range(self.params.substeps):
+                space.step(sub)
