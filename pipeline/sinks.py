@@ -1,0 +1,197 @@
+"""ShardSink: streams a batch segment's records into Parquet shards and MCAP files.
+
+ARCHITECTURE.md, "Store" and "Per-step streams". One sink serves one segment of one batch (the
+trials between two commits). Rows go straight to one `pyarrow.parquet.ParquetWriter` per table,
+through small buffers, so memory stays flat however many trials the segment has; every file is
+written under a dot-prefixed temporary name in its final directory, invisible to readers
+(`pyarrow.dataset` skips names starting with `.` or `_`, and `*.parquet` globs, DuckDB's included,
+do not match `.<name>.tmp`):
+
+    <store>/<table>/task=<task>/.<batch_id>-s<segment:05d>.parquet.tmp
+    <store>/mcap/<run_id>/.trial-<k>.mcap.tmp
+
+`commit()` closes the writers and renames every temporary into place; `abort()` deletes them.
+Names are deterministic, so re-running a segment (after a crash, or a Ray retry) overwrites its
+earlier files instead of adding to them. Each rename is atomic on a local filesystem but the set
+of them is not: the executor's segment checkpoint, written after `commit()` returns, is what marks
+a segment done (ARCHITECTURE.md, "Store").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.fs as pafs
+import pyarrow.parquet as pq
+
+from pipeline import mcap_writer, schemas
+from pipeline.records import RunRecord, Scene, TrialRecord
+
+BUFFER_ROWS = 65_536
+"""Rows a table buffers before they are written as one Parquet row group."""
+
+
+def mcap_path(base: str, run_id: str, trial: int) -> str:
+    """`<base>/mcap/<run_id>/trial-<trial>.mcap`: the replay of one traced trial."""
+    return f"{base}/mcap/{run_id}/trial-{trial}.mcap"
+
+
+def _temporary(path: str) -> str:
+    """The dot-prefixed temporary name of `path`, in the same directory."""
+    directory, _, name = path.rpartition("/")
+    return f"{directory}/.{name}.tmp"
+
+
+class ShardSink:
+    """A `pipeline.records.Sink` writing one segment of one batch into the store.
+
+    store_root: the study folder (local path, or a URI `pyarrow.fs` understands).
+    batch_id, segment: name the shard files (`schemas.shard_path`). task: the partition; every
+    record must be of this task. scenes: the Scene of each run_id, drawn in the MCAP replays
+    (without it they show robots and objects only); behaviour_names: the task's behaviour names,
+    used in the replays' labels and logs.
+
+    Usable as a context manager: leaving the block by an exception aborts, otherwise the caller
+    commits.
+    """
+
+    def __init__(
+        self,
+        store_root: str,
+        batch_id: str,
+        segment: int,
+        task: str,
+        scenes: Mapping[str, Scene] | None = None,
+        behaviour_names: tuple[str, ...] = (),
+    ) -> None:
+        self._fs, self._base = schemas.resolve_store(store_root)
+        self._batch_id, self._segment, self._task = batch_id, segment, task
+        self._scenes = dict(scenes or {})
+        self._behaviour_names = behaviour_names
+        self._final = {
+            table: schemas.shard_path(self._base, table, task, batch_id, segment)
+            for table in schemas.SHARD_TABLES
+        }
+        self._writers: dict[str, pq.ParquetWriter] = {}
+        self._streams: dict[str, Any] = {}
+        self._buffers: dict[str, list[pa.Table]] = {table: [] for table in schemas.SHARD_TABLES}
+        self._buffered = dict.fromkeys(schemas.SHARD_TABLES, 0)
+        self._rows = dict.fromkeys(schemas.SHARD_TABLES, 0)
+        self._mcaps: list[str] = []
+        self._closed = False
+
+    def __enter__(self) -> ShardSink:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None and not self._closed:
+            self.abort()
+
+    def trial(self, record: TrialRecord) -> None:
+        """Append a trial's `trials` and `events` rows; a traced trial also gets `steps` rows
+        and its MCAP replay."""
+        self._check(record.run.task)
+        self._append("trials", schemas.trials_rows(record))
+        self._append("events", schemas.events_rows(record))
+        if record.trace is not None:
+            self._append("steps", schemas.steps_rows(record))
+            final = mcap_path(self._base, record.run.run_id, record.trial)
+            self._fs.create_dir(final.rpartition("/")[0], recursive=True)
+            self._mcaps.append(final)
+            with self._fs.open_output_stream(_temporary(final)) as stream:
+                mcap_writer.write_trial(
+                    stream, record, self._scenes.get(record.run.run_id), self._behaviour_names
+                )
+
+    def run_end(self, record: RunRecord) -> None:
+        """Append a finished run's `runs` row and its `policies` rows."""
+        self._check(record.run.task)
+        self._append("runs", schemas.runs_rows(record))
+        self._append("policies", schemas.policies_rows(record))
+
+    def commit(self) -> dict[str, Any]:
+        """Close every writer and rename every temporary into place.
+
+        A table that got no rows in this segment has no file; one left by an earlier attempt at
+        the same segment is removed. Returns a small summary: batch_id, segment, task, rows per
+        table, the files (relative to the store) and their total bytes.
+        """
+        self._open_check()
+        for table in schemas.SHARD_TABLES:
+            self._flush(table)
+        self._close_writers()
+        files = []
+        for table, final in self._final.items():
+            if table in self._writers:
+                self._fs.move(_temporary(final), final)
+                files.append(final)
+            elif self._fs.get_file_info(final).type == pafs.FileType.File:
+                self._fs.delete_file(final)
+        for final in self._mcaps:
+            self._fs.move(_temporary(final), final)
+            files.append(final)
+        self._closed = True
+        return {
+            "batch_id": self._batch_id,
+            "segment": self._segment,
+            "task": self._task,
+            "rows": dict(self._rows),
+            "files": [path[len(self._base) + 1:] for path in files],
+            "bytes": sum(info.size for info in self._fs.get_file_info(files)),
+        }
+
+    def abort(self) -> None:
+        """Close the writers and delete every temporary; the store is as before the segment."""
+        self._open_check()
+        self._close_writers()
+        temporaries = [_temporary(self._final[table]) for table in self._writers]
+        temporaries += [_temporary(path) for path in self._mcaps]
+        for path in temporaries:
+            if self._fs.get_file_info(path).type == pafs.FileType.File:
+                self._fs.delete_file(path)
+        self._closed = True
+
+    def _check(self, task: str) -> None:
+        """Refuse records of another task and use after commit or abort."""
+        self._open_check()
+        if task != self._task:
+            raise ValueError(f"record of task {task!r} given to the sink of task {self._task!r}")
+
+    def _open_check(self) -> None:
+        """Refuse use after commit or abort."""
+        if self._closed:
+            raise RuntimeError("the sink was already committed or aborted")
+
+    def _append(self, table: str, rows: pa.Table) -> None:
+        """Buffer rows of a table, writing a row group once BUFFER_ROWS are waiting."""
+        if rows.num_rows == 0:
+            return
+        self._buffers[table].append(rows)
+        self._buffered[table] += rows.num_rows
+        self._rows[table] += rows.num_rows
+        if self._buffered[table] >= BUFFER_ROWS:
+            self._flush(table)
+
+    def _flush(self, table: str) -> None:
+        """Write a table's buffered rows, opening its writer on first use."""
+        if not self._buffers[table]:
+            return
+        if table not in self._writers:
+            final = self._final[table]
+            self._fs.create_dir(final.rpartition("/")[0], recursive=True)
+            stream = self._fs.open_output_stream(_temporary(final))
+            self._streams[table] = stream
+            self._writers[table] = pq.ParquetWriter(
+                stream, schemas.SHARD_TABLES[table], compression=schemas.COMPRESSION
+            )
+        self._writers[table].write_table(pa.concat_tables(self._buffers[table]))
+        self._buffers[table] = []
+        self._buffered[table] = 0
+
+    def _close_writers(self) -> None:
+        """Close every open Parquet writer and its output stream."""
+        for table, writer in self._writers.items():
+            writer.close()
+            self._streams[table].close()
