@@ -1,0 +1,130 @@
+"""MCAP replays: channels, schemas, message counts, timestamps and scene contents."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+import record_factory as f
+from mcap.reader import make_reader
+
+from pipeline import mcap_writer
+from pipeline.records import EVENT_KINDS
+
+
+@pytest.fixture(scope="module")
+def traced():
+    """A traced N=4, T=3000, M=40 trial written to MCAP with its scene, read back."""
+    record = f.trial(f.spec("local", True, 4), 0, 12.0, traced=True, policy_changes=3)
+    buffer = io.BytesIO()
+    counts = mcap_writer.write_trial(buffer, record, f.scene(), f.BEHAVIOURS)
+    buffer.seek(0)
+    messages: dict[str, list] = {}
+    reader = make_reader(buffer)
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        messages.setdefault(channel.topic, []).append((schema, channel, message))
+    buffer.seek(0)
+    return record, counts, messages, make_reader(buffer)
+
+
+def test_channels_schemas_and_counts(traced):
+    record, counts, messages, reader = traced
+    assert counts == {"/scene": 3000, "/robots": 3000, "/events": 50}
+    assert {topic: len(m) for topic, m in messages.items()} == counts
+    names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
+             for topic, m in messages.items()}
+    assert names == {"/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
+                     "/robots": ("balch.RobotStates", "jsonschema", "json"),
+                     "/events": ("foxglove.Log", "jsonschema", "json")}
+    assert json.loads(messages["/scene"][0][0].data)["title"] == "foxglove.SceneUpdate"
+    summary = reader.get_summary()
+    assert summary.statistics.message_count == 6050
+    metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert metadata["trial"]["run_id"] == "foraging.learning.local.n4.w0"
+    assert metadata["trial"]["performance"] == "12.0"
+
+
+def test_timestamps_are_step_plus_one_times_dt(traced):
+    _, _, messages, _ = traced
+    times = [m.log_time for _, _, m in messages["/scene"]]
+    assert times == [(k + 1) * 200_000_000 for k in range(3000)]
+    assert [m.log_time for _, _, m in messages["/robots"]] == times
+    record = traced[0]
+    expected = sorted((int(s) + 1) * 200_000_000 for s in record.events["step"])
+    assert [m.log_time for _, _, m in messages["/events"]] == expected
+
+
+def test_scene_draws_layout_robots_and_active_objects(traced):
+    record, _, messages, _ = traced
+    tr = record.trace
+    k = 150
+    update = json.loads(messages["/scene"][k][2].data)
+    entities = {e["id"]: e for e in update["entities"]}
+    assert sorted(entities) == ["objects/blue", "objects/red", "obstacles", "robot/0", "robot/1",
+                                "robot/2", "robot/3", "walls", "zones"]
+    assert all(e["frame_id"] == "world" for e in entities.values())
+    assert len(entities["walls"]["cubes"]) == 4 and len(entities["obstacles"]["cubes"]) == 5
+    assert entities["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
+    assert [c["size"]["x"] for c in entities["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
+    robot = entities["robot/2"]["cylinders"][0]
+    assert robot["pose"]["position"]["x"] == pytest.approx(tr.robot_xy[k, 2, 0], abs=1e-4)
+    assert robot["size"]["x"] == pytest.approx(0.494)
+    behaviour = f.BEHAVIOURS[tr.behaviour[k, 2]]
+    assert entities["robot/2"]["texts"][0]["text"] == f"2: {behaviour}"
+    yaw = tr.robot_heading[k, 2]
+    assert entities["robot/2"]["arrows"][0]["pose"]["orientation"]["z"] == pytest.approx(
+        np.sin(yaw / 2), abs=1e-6)
+    # object j leaves play at step 10 (j + 1): at step 150, objects 15..39 remain
+    active = np.flatnonzero(tr.object_active[k])
+    assert active.tolist() == list(range(15, 40))
+    red = [j for j in active if j % 2 == 0]
+    assert len(entities["objects/red"]["spheres"]) == len(red)
+    assert entities["objects/red"]["spheres"][0]["color"]["r"] == 0.85
+    last = {e["id"]: e for e in json.loads(messages["/scene"][-1][2].data)["entities"]}
+    assert last["objects/red"]["spheres"] == [] and last["objects/blue"]["spheres"] == []
+
+
+def test_robot_states_and_events(traced):
+    record, _, messages, _ = traced
+    tr = record.trace
+    state = json.loads(messages["/robots"][42][2].data)
+    assert state["step"] == 42 and state["timestamp"] == {"sec": 8, "nsec": 600_000_000}
+    robot = state["robots"][3]
+    assert robot["behaviour"] == tr.behaviour[42, 3]
+    assert robot["behaviour_name"] == f.BEHAVIOURS[tr.behaviour[42, 3]]
+    assert robot["state"] == tr.state[42, 3] and robot["reward"] == tr.reward[42, 3]
+    logs = [json.loads(m.data) for _, _, m in messages["/events"]]
+    order = np.argsort(record.events["step"], kind="stable")
+    kinds = [EVENT_KINDS[record.events["kind"][i]] for i in order]
+    assert [log["message"].split()[0] for log in logs] == [
+        "policy" if k == "policy_change" else k for k in kinds]
+    assert {log["level"] for log in logs} == {2}
+    assert logs[0]["name"] == f"robot/{record.events['robot'][order[0]]}"
+
+
+def test_messages_validate_against_their_schemas(traced):
+    jsonschema = pytest.importorskip("jsonschema")
+    _, _, messages, _ = traced
+    for topic in ("/scene", "/robots", "/events"):
+        schema = json.loads(messages[topic][0][0].data)
+        for _, _, message in messages[topic][:3]:
+            jsonschema.validate(json.loads(message.data), schema)
+
+
+def test_without_scene_draws_robots_with_fallback_radius():
+    record = f.trial(f.spec(), 0, 1.0, traced=True, steps=20)
+    buffer = io.BytesIO()
+    mcap_writer.write_trial(buffer, record)
+    buffer.seek(0)
+    first = next(make_reader(buffer).iter_messages(topics=["/scene"]))[2]
+    entities = {e["id"]: e for e in json.loads(first.data)["entities"]}
+    assert "walls" not in entities and "objects/0" in entities
+    assert entities["robot/0"]["cylinders"][0]["size"]["x"] == 0.5
+    assert entities["robot/0"]["texts"][0]["text"].startswith("0: ")
+
+
+def test_untraced_trial_is_refused():
+    with pytest.raises(ValueError, match="no trace"):
+        mcap_writer.write_trial(io.BytesIO(), f.trial(f.spec(), 0, 1.0))
