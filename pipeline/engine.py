@@ -272,6 +272,8 @@ def run_batch(
             sink.trial(TrialRecord(run, trial, float(delivered[w]), metrics, events[w],
                                    rec.trace(w, p.dt, worlds) if rec is not None else None))
         state.next_trial = trial + 1
+        if learners is not None:
+            state.q, state.epsilon = learners.q, learners.epsilon
 
     if stop == first.trials:
         policy = learners.greedy_policy() if learners is not None else None
@@ -301,12 +303,12 @@ class _Trace:
 
     def record(self, t: int, worlds: foraging.ForagingWorlds, behaviour: np.ndarray,
                state: np.ndarray, reward: np.ndarray) -> None:
-        self.xy[t] = worlds.pos
-        self.heading[t] = worlds.heading
+        self.xy[t] = worlds.robot_xy()
+        self.heading[t] = worlds.heading_angle()
         self.behaviour[t] = behaviour
         self.state[t] = state
         self.reward[t] = reward
-        self.obj_xy[t] = worlds.attractors
+        self.obj_xy[t] = worlds.attractor_xy()
         self.obj_active[t] = worlds.status != foraging.DELIVERED
 
     def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds) -> TrialTrace:

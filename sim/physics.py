@@ -60,9 +60,16 @@ class PhysicsBatch:
         self.n_worlds, self.n_robots = starts.shape[:2]
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
         self._get = [pb.Buffer() for _ in self.spaces]
-        self._set = [pb.Buffer() for _ in self.spaces]
         self._rows: np.ndarray | None = None
         self.read()
+        # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
+        # writes velocities in place instead of handing pymunk a new buffer.
+        self._out = np.zeros_like(self._rows[:, :, 2:4])
+        self._set = []
+        for b in range(self.n_worlds):
+            buf = pb.Buffer()
+            buf.set_float_buf(self._out[b].reshape(-1))
+            self._set.append(buf)
 
     def _build(self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray) -> pymunk.Space:
         p = self.params
@@ -97,27 +104,28 @@ class PhysicsBatch:
         return space
 
     def read(self) -> np.ndarray:
-        """Poses of every robot: (B, N, 2). Keeps the full rows for the next `drive`."""
-        n = self.n_robots
+        """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
         rows = []
         for space, buf in zip(self.spaces, self._get, strict=True):
             buf.clear()
             pb.get_space_bodies(space, _POS_VEL, buf)
-            rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4))
-        self._rows = np.stack(rows)
-        return self._rows[:, :n, :2].copy()
+            rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64))
+        self._rows = np.stack(rows).reshape(self.n_worlds, -1, 4)
+        xy = self._rows[:, : self.n_robots, :2]
+        return xy[..., 0] + 1j * xy[..., 1]
 
     def drive(self, velocity: np.ndarray, dt: float) -> None:
-        """Command each robot's velocity (B, N, 2) through its control body and step dt seconds.
+        """Command each robot's velocity (B, N) complex through its control body; step dt seconds.
 
         Robot rows keep the velocity the solver left them with; control rows get the command.
         """
         n = self.n_robots
-        out = np.ascontiguousarray(self._rows[:, :, 2:4])
-        out[:, n : 2 * n] = velocity
+        out = self._out
+        out[...] = self._rows[:, :, 2:4]
+        out[:, n : 2 * n, 0] = velocity.real
+        out[:, n : 2 * n, 1] = velocity.imag
         sub = dt / self.params.substeps
-        for b, (space, buf) in enumerate(zip(self.spaces, self._set, strict=True)):
-            buf.set_float_buf(out[b].ravel())
+        for space, buf in zip(self.spaces, self._set, strict=True):
             pb.set_space_bodies(space, _VEL, buf)
             for _ in range(self.params.substeps):
                 space.step(sub)

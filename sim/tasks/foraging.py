@@ -82,6 +82,7 @@ FEATURES = (
 """Table 6.2, first = most significant bit of the 9-bit perceptual state."""
 N_STATES = 1 << len(FEATURES)
 FEATURE_BIT = {name: len(FEATURES) - 1 - i for i, name in enumerate(FEATURES)}
+_BIT_WEIGHTS = 1 << np.arange(len(FEATURES) - 1, -1, -1, dtype=np.int64)
 
 RED, BLUE = 0, 1
 COLOURS = ("red", "blue")
@@ -229,6 +230,9 @@ class StepEvents:
 class ForagingWorlds:
     """B foraging worlds in lockstep for one trial, reset to their layouts.
 
+    Positions are complex x + iy. State: pos (B, N) robots; heading (B, N) unit complex, the
+    direction of each robot's last non-zero command; attractors (B, M) positions; status (B, M)
+    ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1.
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
     """
 
@@ -238,146 +242,126 @@ class ForagingWorlds:
 
     def __init__(self, p: ForagingParams, layouts: list[Layout], noise_rngs: list[np.random.Generator]):
         self.p = p
-        self.B = len(layouts)
-        self.N = len(layouts[0].starts)
+        self.B = B = len(layouts)
+        self.N = N = len(layouts[0].starts)
         self.M = len(layouts[0].attractors)
-        self.obstacles = np.stack([lay.obstacles for lay in layouts])  # (B, K, 4)
-        self.attractors = np.stack([lay.attractors for lay in layouts]).copy()  # (B, M, 2)
+        rects = np.stack([lay.obstacles for lay in layouts])  # (B, K, 4)
+        self._lo_x, self._lo_y = rects[:, None, :, 0], rects[:, None, :, 1]
+        self._hi_x, self._hi_y = rects[:, None, :, 2], rects[:, None, :, 3]
+        xy = np.stack([lay.attractors for lay in layouts])  # (B, M, 2)
+        self.attractors = xy[..., 0] + 1j * xy[..., 1]
         self.colours = np.stack([lay.colours for lay in layouts])  # (B, M)
-        self.status = np.full((self.B, self.M), ON_FLOOR, dtype=np.int8)
-        self.holding = np.full((self.B, self.N), -1, dtype=np.int64)  # attractor index or -1
-        starts = np.stack([lay.starts for lay in layouts])
+        self.status = np.full((B, self.M), ON_FLOOR, dtype=np.int8)
+        self.holding = np.full((B, N), -1, dtype=np.int64)
         self.physics = PhysicsBatch(
             (p.arena_width, p.arena_height),
             [lay.obstacles for lay in layouts],
-            starts,
+            np.stack([lay.starts for lay in layouts]),
             PhysicsParams(radius=p.robot_radius, collision_slop=p.collision_slop),
         )
         self.pos = self.physics.read()
-        self.heading = np.zeros((self.B, self.N))
+        self.heading = np.ones((B, N), dtype=np.complex128)
         self.step_index = 0
-        period = max(1, int(round(p.noise_persistence / p.dt)))
-        self._noise_period = period
-        draws = p.trial_steps // period + 1
-        self._noise = np.stack(
-            [rng.uniform(0.0, 2 * np.pi, size=(draws, self.N)) for rng in noise_rngs], axis=1
-        )  # (draws, B, N)
-        self._red = self.colours == RED
-        self._bins = p.bins
-        self._home = p.home
+        self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
+        draws = p.trial_steps // self._noise_period + 1
+        angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
+        self._noise = schemas.noise(angles)  # (draws, B, N)
+        self._red = (self.colours == RED)[:, None, :]
+        self._home = complex(*p.home)
+        self._bins = p.bins[:, 0] + 1j * p.bins[:, 1]  # (2,) red, blue
         self._cos_half_fov = np.cos(p.field_of_view / 2)
-        self._bidx = np.arange(self.B)[:, None]
-        self._nidx = np.arange(self.N)[None, :]
-        self._robot_ids = np.broadcast_to(self._nidx, (self.B, self.N))
-        self._last_bin_dist = np.zeros((self.B, self.N))
+        self._bidx = np.arange(B)[:, None]
+        self._nidx = np.arange(N)[None, :]
+        self._eye = np.eye(N, dtype=bool)
+        self._last_bin_dist = np.zeros((B, N))
 
     # --- perception -------------------------------------------------------------------------
 
     def observe(self) -> np.ndarray:
         """Perceptual features packed into the 9-bit state of Table 6.2: (B, N) int64.
 
-        Also caches the nearest visible red and blue attractor for the move_to schemas.
+        Vision (thesis 3.5, 6.3): attractors on the floor within vision_range and within half the
+        field of view of the heading. Also keeps the nearest visible red and blue attractor for
+        the move_to schemas of this cycle.
         """
         p = self.p
-        rel = self.attractors[:, None, :, :] - self.pos[:, :, None, :]  # (B, N, M, 2)
-        dist = schemas.norm(rel)
-        hx, hy = np.cos(self.heading)[..., None], np.sin(self.heading)[..., None]
-        ahead = rel[..., 0] * hx + rel[..., 1] * hy
+        rel = self.attractors[:, None, :] - self.pos[:, :, None]  # (B, N, M)
+        dist = np.abs(rel)
+        ahead = (rel * self.heading[..., None].conj()).real
         seen = (
             (self.status == ON_FLOOR)[:, None, :]
             & (dist <= p.vision_range)
             & (ahead >= dist * self._cos_half_fov)
         )
-        outside = (schemas.norm(self.attractors - self._home) > p.home_zone_radius)[:, None, :]
-        red = self._red[:, None, :]
-        seen_red, seen_blue = seen & red, seen & ~red
-        self._dist = dist
-        self._rel = rel
-        self._seen_red, self._seen_blue = seen_red, seen_blue
-        held_colour = np.where(
-            self.holding >= 0, np.take_along_axis(self.colours, np.maximum(self.holding, 0), 1), -1
+        outside = (np.abs(self.attractors - self._home) > p.home_zone_radius)[:, None, :]
+        seen_red, seen_blue = seen & self._red, seen & ~self._red
+        self._to_red = self._nearest(rel, dist, seen_red)
+        self._to_blue = self._nearest(rel, dist, seen_blue)
+        held = np.where(self.holding >= 0, self.colours[self._bidx, np.maximum(self.holding, 0)], -1)
+        d_bins = np.abs(self.pos[..., None] - self._bins)  # (B, N, 2)
+        bits = np.stack(
+            (
+                seen_red.any(-1),
+                seen_blue.any(-1),
+                (seen_red & outside).any(-1),
+                (seen_blue & outside).any(-1),
+                held == RED,
+                held == BLUE,
+                np.abs(self.pos - self._home) <= p.home_zone_radius,
+                d_bins[..., 0] <= p.close_to_bin,
+                d_bins[..., 1] <= p.close_to_bin,
+            ),
+            axis=-1,
         )
-        d_home = schemas.norm(self.pos - self._home)
-        d_bins = schemas.norm(self.pos[:, :, None, :] - self._bins)  # (B, N, 2)
-        bits = (
-            (seen_red.any(-1).astype(np.int64) << 8)
-            | (seen_blue.any(-1).astype(np.int64) << 7)
-            | ((seen_red & outside).any(-1).astype(np.int64) << 6)
-            | ((seen_blue & outside).any(-1).astype(np.int64) << 5)
-            | ((held_colour == RED).astype(np.int64) << 4)
-            | ((held_colour == BLUE).astype(np.int64) << 3)
-            | ((d_home <= p.home_zone_radius).astype(np.int64) << 2)
-            | ((d_bins[..., 0] <= p.close_to_bin).astype(np.int64) << 1)
-            | (d_bins[..., 1] <= p.close_to_bin).astype(np.int64)
-        )
-        return bits
+        return bits @ _BIT_WEIGHTS
 
-    def _nearest(self, seen: np.ndarray) -> np.ndarray:
-        """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N, 2)."""
-        d = np.where(seen, self._dist, np.inf)
-        k = d.argmin(-1)
-        vec = np.take_along_axis(self._rel, k[..., None, None], axis=2)[:, :, 0, :]
-        return np.where(seen.any(-1)[..., None], vec, 0.0)
+    def _nearest(self, rel: np.ndarray, dist: np.ndarray, seen: np.ndarray) -> np.ndarray:
+        """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N)."""
+        k = np.where(seen, dist, np.inf).argmin(-1)
+        vec = rel[self._bidx, self._nidx, k]
+        return np.where(seen[self._bidx, self._nidx, k], vec, 0.0)
 
     def _static_away(self) -> tuple[np.ndarray, np.ndarray]:
-        """Vectors from walls and obstacles to each robot and surface gaps: (B,N,K+4,2), (B,N,K+4)."""
+        """Vectors from the closest point of each wall and obstacle to each robot, and the
+        surface gaps (np.inf beyond sonar range): (B, N, 4 + K) complex, (B, N, 4 + K)."""
         p = self.p
-        x, y = self.pos[..., 0], self.pos[..., 1]
-        zero = np.zeros_like(x)
-        walls = np.stack(
-            (
-                np.stack((zero, y), -1),
-                np.stack((zero, y - p.arena_height), -1),
-                np.stack((x, zero), -1),
-                np.stack((x - p.arena_width, zero), -1),
-            ),
-            axis=2,
-        )  # (B, N, 4, 2): from the closest wall point to the robot
-        if self.obstacles.shape[1]:
-            lo = self.obstacles[:, None, :, :2]
-            hi = self.obstacles[:, None, :, 2:]
-            pos = self.pos[:, :, None, :]
-            boxes = pos - np.clip(pos, lo, hi)
-            away = np.concatenate((walls, boxes), axis=2)
-        else:
-            away = walls
-        gap = schemas.norm(away) - p.robot_radius
+        x, y = self.pos.real[..., None], self.pos.imag[..., None]
+        walls = np.concatenate((x + 0j, x - p.arena_width, 1j * y, 1j * (y - p.arena_height)), -1)
+        boxes = (x - np.clip(x, self._lo_x, self._hi_x)) + 1j * (y - np.clip(y, self._lo_y, self._hi_y))
+        away = np.concatenate((walls, boxes), axis=-1)
+        gap = np.abs(away) - p.robot_radius
         return away, np.where(gap <= p.sonar_range, gap, np.inf)
 
     def schema_vectors(self) -> np.ndarray:
-        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10, 2)."""
+        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10) complex."""
         p = self.p
-        period = self._noise_period
-        angle = self._noise[self.step_index // period]
         away, gap = self._static_away()
-        between = self.pos[:, :, None, :] - self.pos[:, None, :, :]  # (B, N, N, 2) from j to i
-        r_rob = schemas.norm(between) - 2 * p.robot_radius
-        r_rob[:, np.arange(self.N), np.arange(self.N)] = np.inf
-        home_away = (self.pos - self._home)[:, :, None, :]
-        bins_away = self.pos[:, :, None, :] - self._bins
-        to_bins = -bins_away
+        between = self.pos[:, :, None] - self.pos[:, None, :]  # (B, N, N) from robot j to i
+        r_rob = np.where(self._eye, np.inf, np.abs(between) - 2 * p.robot_radius)
+        from_home = self.pos - self._home
+        from_bins = self.pos[..., None] - self._bins  # (B, N, 2)
         return np.stack(
             (
-                schemas.noise(angle),
+                self._noise[self.step_index // self._noise_period],
                 schemas.avoid(away, gap, p.avoid_sphere, p.avoid_margin),
                 schemas.avoid(between, r_rob, p.avoid_sphere, p.avoid_margin),
-                schemas.repel_zone(home_away, p.avoid_home_sphere),
-                schemas.attract(-home_away[:, :, 0, :], p.home_controlled, p.home_dead),
-                schemas.repel_zone(bins_away, p.avoid_delivered_sphere),
-                schemas.attract(self._nearest(self._seen_red), p.attractor_controlled, p.attractor_dead),
-                schemas.attract(self._nearest(self._seen_blue), p.attractor_controlled, p.attractor_dead),
-                schemas.attract(to_bins[:, :, 0, :], p.bin_controlled, p.bin_dead),
-                schemas.attract(to_bins[:, :, 1, :], p.bin_controlled, p.bin_dead),
+                schemas.repel_zone(from_home[..., None], p.avoid_home_sphere),
+                schemas.attract(-from_home, p.home_controlled, p.home_dead),
+                schemas.repel_zone(from_bins, p.avoid_delivered_sphere),
+                schemas.attract(self._to_red, p.attractor_controlled, p.attractor_dead),
+                schemas.attract(self._to_blue, p.attractor_controlled, p.attractor_dead),
+                schemas.attract(-from_bins[..., 0], p.bin_controlled, p.bin_dead),
+                schemas.attract(-from_bins[..., 1], p.bin_controlled, p.bin_dead),
             ),
-            axis=2,
+            axis=-1,
         )
 
     # --- rules ------------------------------------------------------------------------------
 
-    def _gripper_point(self) -> np.ndarray:
-        """Where a carried attractor sits: ahead of each robot along its heading, (B, N, 2)."""
+    def _gripper(self, bi: np.ndarray, ni: np.ndarray) -> np.ndarray:
+        """Where a carried attractor sits: ahead of robots (bi, ni) along their headings."""
         reach = self.p.robot_radius + self.p.attractor_radius
-        return self.pos + reach * np.stack((np.cos(self.heading), np.sin(self.heading)), -1)
+        return self.pos[bi, ni] + reach * self.heading[bi, ni]
 
     def step(self, behaviour: np.ndarray) -> StepEvents:
         """One control cycle with the selected behaviours (B, N); returns the cycle's events.
@@ -393,14 +377,13 @@ class ForagingWorlds:
         delivered = np.zeros((B, N), bool)
         picked = np.zeros((B, N), bool)
         attractor = np.full((B, N), -1, dtype=np.int64)
+        progress = np.zeros((B, N), dtype=np.int8)
 
         opening = (self.holding >= 0) & ((behaviour == WANDER) | (behaviour == STAY_NEAR_HOME))
         if opening.any():
             bi, ni = np.nonzero(opening)
             k = self.holding[bi, ni]
-            spot = self.attractors[bi, k]
-            own_bin = self._bins[self.colours[bi, k]]
-            inside = schemas.norm(spot - own_bin) <= p.bin_radius
+            inside = np.abs(self.attractors[bi, k] - self._bins[self.colours[bi, k]]) <= p.bin_radius
             self.status[bi, k] = np.where(inside, DELIVERED, ON_FLOOR)
             delivered[bi, ni] = inside
             dropped[bi, ni] = ~inside
@@ -408,50 +391,59 @@ class ForagingWorlds:
             self.holding[bi, ni] = -1
 
         velocity = schemas.combine(self.schema_vectors(), GAINS[behaviour], p.speed)
-        moving = (velocity[..., 0] != 0.0) | (velocity[..., 1] != 0.0)
-        self.heading = np.where(moving, np.arctan2(velocity[..., 1], velocity[..., 0]), self.heading)
+        speed = np.abs(velocity)
+        self.heading = np.where(speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading)
         self.physics.drive(velocity, p.dt)
         self.pos = self.physics.read()
         self.step_index += 1
 
         carrying = self.holding >= 0
-        progress = np.zeros((B, N), dtype=np.int8)
         if carrying.any():
             bi, ni = np.nonzero(carrying)
             k = self.holding[bi, ni]
-            self.attractors[bi, k] = self._gripper_point()[bi, ni]
-            d_now = schemas.norm(self.pos[bi, ni] - self._bins[self.colours[bi, k]])
+            self.attractors[bi, k] = self._gripper(bi, ni)
+            d_now = np.abs(self.pos[bi, ni] - self._bins[self.colours[bi, k]])
             progress[bi, ni] = np.sign(self._last_bin_dist[bi, ni] - d_now).astype(np.int8)
             self._last_bin_dist[bi, ni] = d_now
 
         wants = np.where(behaviour == ACQUIRE_RED, RED, np.where(behaviour == ACQUIRE_BLUE, BLUE, -1))
         grasping = (wants >= 0) & (self.holding < 0)
         if grasping.any():
-            rel = self.attractors[:, None, :, :] - self.pos[:, :, None, :]
-            near = schemas.norm(rel) <= p.robot_radius + p.grip_reach
-            ok = near & (self.status == ON_FLOOR)[:, None, :] & (self.colours[:, None, :] == wants[..., None])
-            ok &= grasping[..., None]
-            d = np.where(ok, schemas.norm(rel), np.inf)
-            k = d.argmin(-1)  # (B, N)
-            has = ok.any(-1)
-            owner = np.full((B, self.M), N, dtype=np.int64)
-            bi, ni = np.nonzero(has)
-            np.minimum.at(owner, (bi, k[bi, ni]), ni)
-            win = has & (owner[self._bidx, k] == self._nidx)
-            bi, ni = np.nonzero(win)
-            kk = k[bi, ni]
-            self.status[bi, kk] = CARRIED
-            self.holding[bi, ni] = kk
-            self.attractors[bi, kk] = self._gripper_point()[bi, ni]
-            self._last_bin_dist[bi, ni] = schemas.norm(self.pos[bi, ni] - self._bins[self.colours[bi, kk]])
-            picked[bi, ni] = True
-            attractor[bi, ni] = kk
+            gb, gn = np.nonzero(grasping)
+            d = np.abs(self.attractors[gb] - self.pos[gb, gn][:, None])  # (G, M)
+            ok = (
+                (d <= p.robot_radius + p.grip_reach)
+                & (self.status[gb] == ON_FLOOR)
+                & (self.colours[gb] == wants[gb, gn][:, None])
+            )
+            k = np.where(ok, d, np.inf).argmin(-1)
+            has = ok[np.arange(len(gb)), k]
+            gb, gn, k = gb[has], gn[has], k[has]
+            if len(gb):
+                # Two robots at one attractor: the lower-numbered robot gets it (gn is ascending
+                # within each world, so the first occurrence of each (world, attractor) wins).
+                _, first = np.unique(gb * self.M + k, return_index=True)
+                gb, gn, k = gb[first], gn[first], k[first]
+                self.status[gb, k] = CARRIED
+                self.holding[gb, gn] = k
+                self.attractors[gb, k] = self._gripper(gb, gn)
+                self._last_bin_dist[gb, gn] = np.abs(self.pos[gb, gn] - self._bins[self.colours[gb, k]])
+                picked[gb, gn] = True
+                attractor[gb, gn] = k
         return StepEvents(picked, dropped, delivered, attractor, progress)
 
     def delivered_count(self) -> np.ndarray:
         """Performance so far: attractors delivered in each world, (B,) int."""
         return (self.status == DELIVERED).sum(-1)
 
-    def object_kind(self) -> np.ndarray:
-        """(B, M) colour index of each attractor (for traces)."""
-        return self.colours
+    def heading_angle(self) -> np.ndarray:
+        """Headings in radians, (B, N)."""
+        return np.angle(self.heading)
+
+    def attractor_xy(self) -> np.ndarray:
+        """Attractor positions as (B, M, 2) floats."""
+        return np.stack((self.attractors.real, self.attractors.imag), -1)
+
+    def robot_xy(self) -> np.ndarray:
+        """Robot positions as (B, N, 2) floats."""
+        return np.stack((self.pos.real, self.pos.imag), -1)
