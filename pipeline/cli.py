@@ -1,14 +1,181 @@
-"""The `pipeline` command line (typer)."""
+"""The `pipeline` command line (typer): ARCHITECTURE.md, "The command line".
+
+Exit status: 0 done, 1 a failure while running (or the folder is in use), 2 a bad command line,
+study file or output folder (nothing written), 130 interrupted (run the same command to resume).
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+from pathlib import Path
+from typing import Annotated
 
 import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline import status as status_report
+from pipeline import study as studies
+from pipeline.store import Store, StoreError
 
 app = typer.Typer(
     help="Re-run the experiments of Balch's 'Behavioral Diversity in Learning Robot Teams'.",
     no_args_is_help=True,
     add_completion=False,
 )
+err = Console(stderr=True)
 
 
 @app.callback()
 def main() -> None:
     """Plan, run, resume, reduce and query studies of learning robot teams."""
+
+
+def _fail(message: str, code: int) -> typer.Exit:
+    err.print(message, markup=False, highlight=False)
+    return typer.Exit(code)
+
+
+def _positive(value: float | None) -> float | None:
+    if value is not None and not value > 0:
+        raise typer.BadParameter(f"must be above 0, got {value}")
+    return value
+
+
+def _study_folder(folder: Path) -> Store:
+    store = Store(folder)
+    if not store.exists():
+        raise _fail(
+            f"{folder}: not a study folder (no manifest.json). Fix: give the folder "
+            "`pipeline run` wrote, e.g. results/quick-study.",
+            2,
+        )
+    return store
+
+
+@app.command()
+def run(
+    study: Annotated[str, typer.Argument(help="A built-in study name or a study TOML file.")],
+    out: Annotated[Path, typer.Option(help="Parent folder of the study folder.")] = Path("results"),
+    scale: Annotated[
+        float, typer.Option(help="Shrink trials and worlds by this factor.", callback=_positive)
+    ] = 1.0,
+    workers: Annotated[
+        int | None,
+        typer.Option(min=1, help="CPUs to use (default: all cores, or the whole cluster)."),
+    ] = None,
+    address: Annotated[
+        str | None,
+        typer.Option(
+            help="Join the Ray cluster at this address (default: $RAY_ADDRESS, else embedded).",
+            show_default=False,
+        ),
+    ] = None,
+    trace: Annotated[
+        str | None,
+        typer.Option(
+            help="Traced trials: none, first-last, every:K or all (default: the study's).",
+            show_default=False,
+        ),
+    ] = None,
+    fresh: Annotated[
+        bool, typer.Option("--fresh", help="Wipe the study folder and start over.")
+    ] = False,
+) -> None:
+    """Run a study (or resume it: run the same command again)."""
+    try:
+        resolved = studies.load(study, scale=scale, trace=trace)
+    except studies.StudyError as e:
+        raise _fail("\n".join(e.errors), 2) from None
+    store = Store(out / resolved.name)
+    try:
+        store.open_for_run(resolved, fresh=fresh)
+    except StoreError as e:
+        raise _fail(str(e), e.exit_code) from None
+    from pipeline.runner import run_study
+
+    resume = ["pipeline", "run", study, "--out", str(out)]
+    resume += ["--scale", str(scale)] if scale != 1.0 else []
+    resume += ["--workers", str(workers)] if workers else []
+    resume += ["--address", address] if address else []
+    resume += ["--trace", trace] if trace else []
+    try:
+        code = run_study(
+            store,
+            resolved,
+            source=study,
+            workers=workers,
+            address=address,
+            resume_command=shlex.join(resume),
+        )
+    finally:
+        store.release()
+    raise typer.Exit(code)
+
+
+@app.command()
+def status(
+    folder: Annotated[Path, typer.Argument(help="A study folder written by `pipeline run`.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """What is done, what is left, and an estimate of the time left."""
+    report = status_report.report(_study_folder(folder))
+    if as_json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(status_report.render(report))
+
+
+@app.command()
+def query(
+    folder: Annotated[Path, typer.Argument(help="A study folder.")],
+    sql: Annotated[str, typer.Argument(help="SQL over the study's tables (DuckDB, read-only).")],
+    fmt: Annotated[str, typer.Option("--format", help="table, csv or json.")] = "table",
+) -> None:
+    """Query the study's tables with SQL (DuckDB)."""
+    if fmt not in ("table", "csv", "json"):
+        raise _fail(f"--format: unknown format {fmt!r}. Fix: use table, csv or json.", 2)
+    store = _study_folder(folder)
+    import duckdb
+
+    from pipeline.query import run_query
+
+    try:
+        print(run_query(str(store.root), sql, fmt))
+    except duckdb.Error as e:
+        raise _fail(f"query failed: {e}", 1) from None
+
+
+@app.command()
+def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
+    """Print the study's final tables."""
+    store = _study_folder(folder)
+    from pipeline.reduce import render_tables
+
+    print(render_tables(str(store.root)))
+
+
+@app.command("studies")
+def list_studies() -> None:
+    """The built-in studies with their trial counts."""
+    table = Table("study", "experiments", "runs", "trials", "description")
+    for name in studies.builtin_names():
+        s = studies.load(name)
+        runs = sum(len(e.conditions()) * len(e.team_sizes) * e.worlds for e in s.experiments)
+        table.add_row(
+            name,
+            ", ".join(e.name for e in s.experiments),
+            f"{runs:,}",
+            f"{s.total_trials():,}",
+            s.description,
+        )
+    Console().print(table)
+
+
+try:
+    from pipeline.bench import bench
+except ImportError:  # the sim engineer's module lands later; the rest of the CLI works without
+    pass
+else:
+    app.command("bench")(bench)

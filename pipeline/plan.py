@@ -1,0 +1,167 @@
+"""Plan: a study expands to runs, runs group into batches, batches cut into segments.
+
+ARCHITECTURE.md, "The pipeline": Plan. A *run* is one team in one world for its whole sequence of
+trials (thesis 3.7, 6.4). Runs of one experiment, condition and team size share everything but
+the world, so they are stepped in lockstep as one *batch*; the batch size follows the cluster
+size so that there are several tasks per CPU. A batch's trials are cut into *segments* of K
+trials, its commit points. Results do not depend on the grouping (ARCHITECTURE.md, "Randomness
+and determinism"), so the plan only trades vectorisation against parallelism; but checkpoints
+name batches, so a study keeps the batch size it started with (the store records it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from pipeline.records import RunSpec
+from pipeline.study import Study
+
+TASKS_PER_CPU = 4
+"""Batches wanted per CPU, so that long and short batches even out across the workers."""
+
+
+@dataclass(frozen=True)
+class BatchPlan:
+    """Runs stepped together, and the trial ranges [start, stop) at which they commit."""
+
+    batch_id: str
+    runs: tuple[RunSpec, ...]
+    segments: tuple[tuple[int, int], ...]
+
+    @property
+    def experiment(self) -> str:
+        return self.runs[0].experiment
+
+    @property
+    def task(self) -> str:
+        return self.runs[0].task
+
+    def trials(self, segment: int | None = None) -> int:
+        """Trials (summed over the batch's runs) of one segment, or of the whole batch."""
+        start, stop = (0, self.runs[0].trials) if segment is None else self.segments[segment]
+        return (stop - start) * len(self.runs)
+
+    def cost_per_trial(self) -> float:
+        """Work estimate of one lockstep trial of the batch, in seconds of a 3000-step foraging
+        trial of one robot: 1 + 0.15 B + 0.02 B N, fitted to the engine's measured times (a
+        batch's worlds share most of the per-step overhead), times trial_steps / 3000 where the
+        task has that parameter. Used for ordering and time-left estimates only."""
+        r = self.runs[0]
+        steps = dict(r.params).get("trial_steps", 3000) / 3000
+        b = len(self.runs)
+        return steps * (1 + 0.15 * b + 0.02 * b * r.team_size)
+
+    def cost(self, segment: int | None = None) -> float:
+        """Work estimate of one segment, or of the whole batch."""
+        return self.trials(segment) / len(self.runs) * self.cost_per_trial()
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain description for manifest.json."""
+        r = self.runs[0]
+        return {
+            "id": self.batch_id,
+            "task": r.task,
+            "experiment": r.experiment,
+            "condition": r.condition,
+            "learning": r.learning,
+            "team_size": r.team_size,
+            "worlds": [run.world for run in self.runs],
+            "trials": r.trials,
+            "segments": [list(s) for s in self.segments],
+            "cost_per_trial": self.cost_per_trial(),
+        }
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Every batch of a study, in study order (experiment, condition, team size, worlds)."""
+
+    seed: int
+    batch_size: int
+    batches: tuple[BatchPlan, ...]
+
+    def trials(self) -> int:
+        return sum(b.trials() for b in self.batches)
+
+    def experiments(self) -> dict[str, list[BatchPlan]]:
+        """Batches of each experiment, experiments in study order."""
+        out: dict[str, list[BatchPlan]] = {}
+        for b in self.batches:
+            out.setdefault(b.experiment, []).append(b)
+        return out
+
+    def matches(self, stored: dict[str, Any]) -> bool:
+        """Whether a plan read from manifest.json has these batches, worlds and segments (the
+        names checkpoints rely on); cost estimates may differ."""
+
+        def shape(batches: list[dict[str, Any]]) -> list[tuple[Any, ...]]:
+            return [(b["id"], b["worlds"], b["segments"]) for b in batches]
+
+        return shape(stored["batches"]) == shape(self.to_json()["batches"])
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "seed": self.seed,
+            "batch_size": self.batch_size,
+            "batches": [b.to_json() for b in self.batches],
+        }
+
+
+def run_groups(study: Study) -> list[list[RunSpec]]:
+    """The study's runs, grouped by (experiment, condition, team size); worlds 0..W-1 in each."""
+    groups = []
+    for e in study.experiments:
+        for condition, learning in e.conditions():
+            for size in e.team_sizes:
+                groups.append(
+                    [
+                        RunSpec(
+                            e.task,
+                            e.name,
+                            condition,
+                            learning,
+                            size,
+                            world,
+                            e.run_trials(learning),
+                            e.run_params(learning),
+                        )
+                        for world in range(e.worlds)
+                    ]
+                )
+    return groups
+
+
+def batch_size_for(study: Study, cpus: int) -> int:
+    """Largest batch that still leaves TASKS_PER_CPU batches per CPU (at least 1)."""
+    runs = sum(len(g) for g in run_groups(study))
+    return max(1, math.ceil(runs / (TASKS_PER_CPU * max(1, cpus))))
+
+
+def segments(trials: int, every: int) -> tuple[tuple[int, int], ...]:
+    """[start, stop) ranges of `every` trials covering 0..trials-1; the last may be shorter."""
+    return tuple((s, min(s + every, trials)) for s in range(0, trials, every))
+
+
+def make_plan(study: Study, batch_size: int) -> Plan:
+    """Cut each run group into batches of at most `batch_size` runs, sizes as even as possible,
+    and each batch into segments of the experiment's `segment_trials`."""
+    every = {e.name: e.segment_trials for e in study.experiments}
+    batches = []
+    for group in run_groups(study):
+        count = math.ceil(len(group) / batch_size)
+        base, extra = divmod(len(group), count)
+        start = 0
+        for i in range(count):
+            runs = tuple(group[start : start + base + (i < extra)])
+            start += len(runs)
+            first = runs[0]
+            batch_id = (
+                f"{first.task}.{first.experiment}.{first.condition}.n{first.team_size}"
+                f".w{runs[0].world}-{runs[-1].world}"
+            )
+            batches.append(
+                BatchPlan(batch_id, runs, segments(first.trials, every[first.experiment]))
+            )
+    return Plan(study.seed, batch_size, tuple(batches))
