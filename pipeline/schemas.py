@@ -212,6 +212,7 @@ entropy, SND, Meyer index, and the (N, N) difference matrix as JSON."""
 RANKING = pa.schema(
     [
         *_GROUP,
+        pa.field("domain", pa.string(), nullable=False),
         pa.field("family", pa.string(), nullable=False),
         pa.field("performance", pa.float64(), nullable=False),
         pa.field("performance_ci95", pa.float64(), nullable=True),
@@ -221,11 +222,15 @@ RANKING = pa.schema(
         pa.field("diversity_rank", pa.float64(), nullable=False),
     ]
 )
-"""The pairs of ranks behind the diversity-performance correlation (thesis 6.3.3, 6.5.3)."""
+"""The pairs of ranks behind the diversity-performance correlation (thesis 6.3.3, 6.5.3): per
+experiment and team size (>= 2) the conditions ranked by mean performance and by mean hierarchic
+social entropy (1 = smallest), overlapping 95 % intervals tied. `domain` is the task's column of
+Table 9.2 (`analysis.taxonomy.TASKS` key); `family` is "hand-coded" or "learning"."""
 
 CORRELATION = pa.schema(
     [
         pa.field("task", pa.string(), nullable=False),
+        pa.field("domain", pa.string(), nullable=False),
         pa.field("family", pa.string(), nullable=False),
         pa.field("pairs", pa.int32(), nullable=False),
         pa.field("team_sizes", pa.string(), nullable=False),
@@ -234,17 +239,17 @@ CORRELATION = pa.schema(
         pa.field("finding", pa.string(), nullable=False),
     ]
 )
-"""Spearman's rank-order correlation of diversity and performance per task and family."""
+"""Spearman's rank-order correlation of diversity and performance per domain and family."""
 
 SUMMARY = pa.schema(
     [
-        pa.field("task", pa.string(), nullable=False),
+        pa.field("domain", pa.string(), nullable=False),
         pa.field("item", pa.string(), nullable=False),
         pa.field("measured", pa.string(), nullable=False),
         pa.field("thesis", pa.string(), nullable=False),
     ]
 )
-"""Table 9.2 of the thesis, one row per (task, item), measured beside the thesis's finding."""
+"""Table 9.2 of the thesis, one row per (domain, item), measured beside the thesis's entry."""
 
 RESULT_TABLES: dict[str, pa.Schema] = {
     "performance": PERFORMANCE,

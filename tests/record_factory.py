@@ -67,7 +67,7 @@ def trial(run: RunSpec, k: int, performance: float, traced: bool = False,
     """A TrialRecord with 50 events, optionally traced."""
     rng = np.random.default_rng([seed, k, run.world, run.team_size])
     metrics = {"steps": float(steps), "pickups": 12.0, "drops": 3.0,
-               "deliveries": float(performance), "reward_mean": -0.9}
+               "deliveries": float(int(performance)), "reward_mean": -0.9}
     if policy_changes is not None:
         metrics["policy_changes"] = float(policy_changes)
         metrics["policy_changes_mean"] = policy_changes / run.team_size

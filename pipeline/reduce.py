@@ -1,0 +1,601 @@
+"""Reductions: fold a study's shards into the tables of `<store>/tables/` (ARCHITECTURE.md,
+"Reductions"; SPEC.md section 7; thesis 6.3, 6.5, 7.4-7.6, 8.4-8.5, Table 9.2).
+
+Two stages, so that reduction overlaps simulation:
+
+- `reduce_experiment(store, experiment)`, as soon as an experiment's batches are done: its
+  per-experiment tables `performance`, `learning_curve`, `convergence` and `diversity`, written to
+  `tables/parts/<experiment>/` with a `sources.json` naming (path, size) of every shard they were
+  computed from, written last.
+- `reduce_study(store)`, at the end: re-reduces only the experiments whose shards differ from
+  their `sources.json`, concatenates the parts and adds the cross-experiment tables `ranking`,
+  `correlation` and `summary`. Every table is written as `tables/<name>.parquet`, `.csv` and
+  `.md`, with `tables/index.md`.
+
+Only finished runs (those with a row in `runs`) enter the tables, and each must have all its
+trials. Every table is sorted by its key columns, holds no wall-clock value, and is computed from
+inputs read in a fixed order, so resumed and uninterrupted studies give identical files.
+
+Choices where the thesis leaves room (each also visible in the tables):
+
+- Performance is the mean over all trials of all worlds (or runs) of a condition and team size,
+  with a Student-t 95 % interval over those trials (thesis 6.3.1 averages "the teams in each of
+  the five randomly generated environments over 100 trials"). Window: all trials, except the last
+  `evaluation_trials` of runs that set it (the lab calibration, SPEC.md section 9) and the last 50
+  trials of cooperative-movement runs (SPEC.md section 5); column `window` says which.
+- Diversity of learning teams: D = `behavioral_difference(final policy, visit profile)` (eq. 5.8);
+  of hand-coded teams: D[i, j] = 0 when robots i and j have the same role, else 1, whose
+  hierarchic social entropy is the simple social entropy of the roles (thesis 6.3.3). Castes,
+  simple entropy and the Meyer index are taken at h = 0.
+- Diversity-performance correlation (thesis 6.3.3 and 6.5.3, footnotes 2 and 3): within each
+  experiment and team size >= 2, the conditions are ranked by mean hierarchic social entropy and by
+  mean performance, overlapping 95 % intervals tied (`analysis.stats.rank_conditions`); the pairs
+  of ranks of all team sizes (and of all experiments of the same task column of Table 9.2 and the
+  same family, hand-coded or learning) are pooled into one Spearman test
+  (`analysis.stats.spearman`, Appendix B). A group with one condition carries no comparison and
+  is left out. With 7 team sizes x 3 conditions this is the thesis's N = 21.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+from collections import defaultdict
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+import pyarrow.dataset as ds
+import pyarrow.fs as pafs
+import pyarrow.parquet as pq
+
+from analysis import convergence, diversity, stats, taxonomy
+from pipeline import schemas
+
+FAMILY = {False: "hand-coded", True: "learning"}
+"""Family of a condition by RunSpec.learning."""
+
+LAST_TRIALS = {"movement": 50}
+"""Tasks whose performance is the mean of the last K trials of each run (SPEC.md section 5)."""
+
+PART_TABLES = ("performance", "learning_curve", "convergence", "diversity")
+"""Tables computed per experiment; the rest of `schemas.RESULT_TABLES` are cross-experiment."""
+
+SIGNIFICANCE = 0.05
+"""p below which a correlation counts as found (thesis Appendix B)."""
+
+CURVE_MARKDOWN_EVERY = 10
+"""The Markdown rendering of `learning_curve` shows every 10th trial and the last one."""
+
+MARKDOWN_OMIT = ("difference_json",)
+"""Columns left out of the Markdown renderings (in the Parquet and CSV files only)."""
+
+TITLES = {
+    "performance": "Performance by condition and team size (mean, 95 % CI)",
+    "learning_curve": "Learning curves: policy changes and performance per trial",
+    "convergence": "Trials to convergence per learning run",
+    "diversity": "Diversity per run (social entropy, hierarchic entropy, SND, castes)",
+    "ranking": "Ranks by diversity and performance per team size (ties: overlapping CIs)",
+    "correlation": "Spearman's diversity-performance correlation",
+    "summary": "Summary in the form of thesis Table 9.2",
+}
+"""Headings of the rendered tables."""
+
+_SHARD = re.compile(r"^(?P<batch>.+)-s\d{5}\.parquet$")
+_GROUP_KEYS = ("task", "experiment", "condition", "learning", "team_size")
+_SORT = {
+    "performance": [*_GROUP_KEYS],
+    "learning_curve": [*_GROUP_KEYS, "trial"],
+    "convergence": [*_GROUP_KEYS, "world", "run_id"],
+    "diversity": [*_GROUP_KEYS, "world", "run_id"],
+}
+
+
+def reduce_experiment(store_root: str, experiment: str) -> None:
+    """Write the per-experiment tables of `experiment` to `tables/parts/<experiment>/`.
+
+    Safe to call while other experiments are still running, and concurrently for different
+    experiments. Raises ValueError when the experiment has no finished runs.
+    """
+    fs, base = schemas.resolve_store(store_root)
+    sources = _sources(fs, base)
+    if experiment not in sources:
+        raise ValueError(f"experiment {experiment!r} has no finished runs in {store_root}")
+    _reduce_part(fs, base, experiment, sources[experiment])
+
+
+def reduce_study(store_root: str) -> None:
+    """Bring every experiment's part up to date, then write the final tables and `index.md`."""
+    fs, base = schemas.resolve_store(store_root)
+    sources = _sources(fs, base)
+    for experiment, source in sorted(sources.items()):
+        if _stored_fingerprint(fs, base, experiment) != source["fingerprint"]:
+            _reduce_part(fs, base, experiment, source)
+    tables = _study_tables(fs, base, sorted(sources))
+    for name, table in tables.items():
+        stem = f"{base}/tables/{name}"
+        _write_file(fs, f"{stem}.parquet", _parquet_bytes(table))
+        _write_file(fs, f"{stem}.csv", _csv_bytes(table))
+        _write_file(fs, f"{stem}.md", to_markdown(name, table).encode())
+    _write_file(fs, f"{base}/tables/index.md", _index(tables).encode())
+
+
+def render_tables(store_root: str) -> str:
+    """Markdown of every table reduced so far (`pipeline tables`), from the experiments' parts."""
+    fs, base = schemas.resolve_store(store_root)
+    experiments = [e for e in sorted(_sources(fs, base))
+                   if _stored_fingerprint(fs, base, e) is not None]
+    if not experiments:
+        return "No tables yet: no experiment of this study has been reduced.\n"
+    tables = _study_tables(fs, base, experiments)
+    return "\n".join(to_markdown(name, table) for name, table in tables.items())
+
+
+def domain_of(task: str, experiment: str) -> str:
+    """The task's column of thesis Table 9.2 (a key of `analysis.taxonomy.TASKS`).
+
+    A task that is a key is its own domain; otherwise the key `<task>_<variant>` whose variant
+    occurs in the experiment's name (soccer: "simplified", "robocup"); else the task itself.
+    """
+    if task in taxonomy.TASKS:
+        return task
+    matches = [key for key in taxonomy.TASKS
+               if key.startswith(f"{task}_") and key[len(task) + 1:] in experiment]
+    return matches[0] if len(matches) == 1 else task
+
+
+# --- inputs ---------------------------------------------------------------------------------
+
+def _shards(fs: pafs.FileSystem, base: str, table: str) -> list[pafs.FileInfo]:
+    """Committed shard files of a table (no temporaries), sorted by path."""
+    infos = fs.get_file_info(pafs.FileSelector(f"{base}/{table}", allow_not_found=True,
+                                               recursive=True))
+    return sorted((i for i in infos if i.type == pafs.FileType.File
+                   and _SHARD.match(i.base_name) and not i.base_name.startswith((".", "_"))),
+                  key=lambda i: i.path)
+
+
+def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
+    """Per experiment with finished runs: its shard files per table and their fingerprint.
+
+    A batch's shards share its batch id; the batches of an experiment are those whose `runs`
+    shards hold a run of it. fingerprint: sorted [path relative to the store, size] pairs.
+    """
+    batches: dict[str, set[str]] = defaultdict(set)
+    for info in _shards(fs, base, "runs"):
+        column = pq.read_table(info.path, filesystem=fs, columns=["experiment"])["experiment"]
+        batches[_SHARD.match(info.base_name)["batch"]].update(column.to_pylist())
+    sources: dict[str, dict[str, Any]] = {}
+    for table in ("runs", "trials", "policies"):
+        for info in _shards(fs, base, table):
+            for experiment in sorted(batches.get(_SHARD.match(info.base_name)["batch"], ())):
+                source = sources.setdefault(
+                    experiment, {"files": {"runs": [], "trials": [], "policies": []},
+                                 "fingerprint": []})
+                source["files"][table].append(info.path)
+                source["fingerprint"].append([info.path[len(base) + 1:], info.size])
+    for source in sources.values():
+        source["fingerprint"].sort()
+    return sources
+
+
+def _read(fs: pafs.FileSystem, paths: list[str], table: str,
+          where: ds.Expression) -> pa.Table:
+    """Rows of a shard table from these files that satisfy `where`."""
+    schema = schemas.SHARD_TABLES[table]
+    if not paths:
+        return schema.empty_table()
+    return ds.dataset(paths, schema=schema, filesystem=fs, format="parquet").to_table(
+        filter=where)
+
+
+def _stored_fingerprint(fs: pafs.FileSystem, base: str, experiment: str) -> list | None:
+    """The fingerprint a part was computed from, None when the part is missing."""
+    path = f"{_part_dir(base, experiment)}/sources.json"
+    if fs.get_file_info(path).type != pafs.FileType.File:
+        return None
+    with fs.open_input_stream(path) as stream:
+        return json.loads(stream.read())["fingerprint"]
+
+
+def _part_dir(base: str, experiment: str) -> str:
+    """`<store>/tables/parts/<experiment>`."""
+    return f"{base}/tables/parts/{experiment}"
+
+
+# --- per-experiment tables ------------------------------------------------------------------
+
+def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
+                 source: dict[str, Any]) -> None:
+    """Compute an experiment's part tables from its shards and write them, sources.json last."""
+    files = source["files"]
+    runs = _read(fs, files["runs"], "runs", ds.field("experiment") == experiment)
+    runs = runs.sort_by("run_id")
+    run_ids = pa.array(runs["run_id"].to_pylist(), pa.string())
+    trials = _read(fs, files["trials"], "trials",
+                   (ds.field("experiment") == experiment) & ds.field("run_id").isin(run_ids))
+    policies = _read(fs, files["policies"], "policies", ds.field("run_id").isin(run_ids))
+    tables = experiment_tables(runs, trials, policies)
+    directory = _part_dir(base, experiment)
+    for name, table in tables.items():
+        _write_file(fs, f"{directory}/{name}.parquet", _parquet_bytes(table))
+    _write_file(fs, f"{directory}/sources.json",
+                json.dumps({"fingerprint": source["fingerprint"]}, indent=1).encode())
+
+
+def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
+    """`performance`, `learning_curve`, `convergence` and `diversity` of finished runs.
+
+    runs, trials, policies: rows of the shard tables (`schemas.RUNS`, `TRIALS`, `POLICIES`) of the
+    runs to reduce; every run in `runs` must have exactly its trials 0 .. trials-1.
+    """
+    meta = {row["run_id"]: row for row in runs.to_pylist()}
+    per_run = _per_run_trials(meta, trials)
+    groups: dict[tuple, list[str]] = defaultdict(list)
+    for run_id in sorted(meta):
+        groups[tuple(meta[run_id][k] for k in _GROUP_KEYS)].append(run_id)
+
+    performance, curve, converge, divers = [], [], [], []
+    for key, ids in sorted(groups.items()):
+        group = dict(zip(_GROUP_KEYS, key, strict=True))
+        start, window = _window(meta[ids[0]])
+        values = np.concatenate([per_run[r]["performance"][start:] for r in ids])
+        mean, half = stats.mean_ci(values)
+        half = None if math.isnan(half) else half
+        performance.append({**group, "runs": len(ids), "trials": int(values.size),
+                            "window": window, "mean": mean, "ci95": half,
+                            "low": None if half is None else mean - half,
+                            "high": None if half is None else mean + half})
+        if group["learning"]:
+            curve += _curve_rows(group, [per_run[r] for r in ids])
+            for r in ids:
+                changes = per_run[r]["policy_changes"]
+                converge.append({"run_id": r, **group, "world": meta[r]["world"],
+                                 "trials": meta[r]["trials"],
+                                 "trials_to_convergence":
+                                     convergence.trials_to_convergence(changes),
+                                 "policy_changes_total": int(changes.sum())})
+    policy_rows = _policies_by_run(policies)
+    for run_id in sorted(meta):
+        divers.append(_diversity_row(meta[run_id], policy_rows.get(run_id)))
+    rows = {"performance": performance, "learning_curve": curve, "convergence": converge,
+            "diversity": divers}
+    return {name: pa.Table.from_pylist(rows[name], schema=schemas.RESULT_TABLES[name])
+            .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
+
+
+def _per_run_trials(meta: dict[str, dict], trials: pa.Table) -> dict[str, dict[str, np.ndarray]]:
+    """Per run, its trial columns as (T,) arrays in trial order; checks that all T are there."""
+    order = pc.sort_indices(trials, [("run_id", "ascending"), ("trial", "ascending")])
+    trials = trials.take(order)
+    run_id = trials["run_id"].to_numpy(zero_copy_only=False)
+    columns = {name: trials[name].to_numpy(zero_copy_only=False)
+               for name in ("trial", "performance", "policy_changes", "policy_changes_mean")}
+    out = {}
+    for lo, hi in _runs_of(run_id):
+        out[run_id[lo]] = {name: values[lo:hi] for name, values in columns.items()}
+    for rid, row in meta.items():
+        got = out.get(rid, {"trial": np.zeros(0)})["trial"]
+        if not np.array_equal(got, np.arange(row["trials"])):
+            raise ValueError(f"run {rid} should have trials 0..{row['trials'] - 1} once each, "
+                             f"the store has {len(got)} trial rows")
+        if row["learning"] and np.any(np.isnan(out[rid]["policy_changes"].astype(float))):
+            raise ValueError(f"learning run {rid} lacks policy_changes in some trial")
+    return out
+
+
+def _window(run: dict[str, Any]) -> tuple[int, str]:
+    """First trial of the performance window of a run, and the window's description."""
+    trials = run["trials"]
+    evaluation = int(json.loads(run["params_json"]).get("evaluation_trials", 0))
+    if evaluation > 0:
+        return trials - evaluation, f"evaluation: last {evaluation} trials"
+    last = LAST_TRIALS.get(run["task"])
+    if last is not None and last < trials:
+        return trials - last, f"last {last} trials"
+    return 0, f"all {trials} trials"
+
+
+def _curve_rows(group: dict[str, Any], runs: list[dict[str, np.ndarray]]) -> list[dict]:
+    """Learning-curve rows of one condition and team size (thesis Figures 6.12, 6.13)."""
+    lengths = {len(r["trial"]) for r in runs}
+    if len(lengths) != 1:
+        raise ValueError(f"runs of {group} have different numbers of trials: {sorted(lengths)}")
+    changes = np.stack([r["policy_changes"].astype(float) for r in runs])
+    per_robot = np.stack([r["policy_changes_mean"].astype(float) for r in runs])
+    performance = np.stack([r["performance"] for r in runs])
+    change_mean, change_half = convergence.learning_curve(changes)
+    perf_mean, perf_half = convergence.learning_curve(performance)
+    robot_mean = per_robot.mean(axis=0)
+    return [{**group, "trial": t, "runs": len(runs),
+             "policy_changes": float(change_mean[t]),
+             "policy_changes_ci95": _finite(change_half[t]),
+             "policy_changes_per_robot": float(robot_mean[t]),
+             "performance": float(perf_mean[t]), "performance_ci95": _finite(perf_half[t])}
+            for t in range(changes.shape[1])]
+
+
+def _finite(value: float) -> float | None:
+    """value, or None (a null cell) when it is NaN."""
+    return None if math.isnan(value) else float(value)
+
+
+def _policies_by_run(policies: pa.Table) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per run, (actions, visits) as (N, S) arrays; actions hold -1 where null."""
+    order = pc.sort_indices(policies, [("run_id", "ascending"), ("robot", "ascending"),
+                                       ("state", "ascending")])
+    policies = policies.take(order)
+    run_id = policies["run_id"].to_numpy(zero_copy_only=False)
+    robot = policies["robot"].to_numpy()
+    actions = policies["action"].fill_null(-1).to_numpy().astype(np.int64)
+    visits = policies["visits"].to_numpy()
+    out = {}
+    for lo, hi in _runs_of(run_id):
+        n = int(robot[hi - 1]) + 1
+        out[run_id[lo]] = (actions[lo:hi].reshape(n, -1), visits[lo:hi].reshape(n, -1))
+    return out
+
+
+def _runs_of(run_id: np.ndarray) -> list[tuple[int, int]]:
+    """[lo, hi) row ranges of equal run ids in an array sorted by run id."""
+    if len(run_id) == 0:
+        return []
+    bounds = np.flatnonzero(np.r_[True, run_id[1:] != run_id[:-1], True])
+    return list(zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True))
+
+
+def difference_matrix(run: dict[str, Any],
+                      policy: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """(N, N) behavioural difference of a run's robots (see the module docstring).
+
+    run: its `runs` row; policy: (actions, visits), each (N, S), from `policies` (learning).
+    """
+    if run["learning"]:
+        if policy is None or np.any(policy[0] < 0):
+            raise ValueError(f"learning run {run['run_id']} has no complete final policy")
+        return diversity.behavioral_difference(*policy)
+    if run["roles"] is None:
+        raise ValueError(f"hand-coded run {run['run_id']} has no roles")
+    roles = np.asarray(run["roles"])
+    return (roles[:, None] != roles[None, :]).astype(float)
+
+
+def _diversity_row(run: dict[str, Any], policy: tuple[np.ndarray, np.ndarray] | None) -> dict:
+    """The `diversity` row of one run (thesis chapter 5)."""
+    D = difference_matrix(run, policy)
+    groups = diversity.castes(D, 0.0)
+    sizes = [len(c) for c in groups]
+    return {
+        "run_id": run["run_id"],
+        **{k: run[k] for k in _GROUP_KEYS},
+        "world": run["world"],
+        "simple_entropy": diversity.social_entropy(sizes),
+        "hierarchic_entropy": diversity.hierarchic_social_entropy(D, upper=1.0),
+        "snd": diversity.system_neural_diversity(D),
+        "meyer_index": diversity.meyer_index(sizes),
+        "castes": len(groups),
+        "castes_json": json.dumps([sorted(c) for c in groups]),
+        "difference_json": json.dumps(D.tolist()),
+    }
+
+
+# --- cross-experiment tables ----------------------------------------------------------------
+
+def _study_tables(fs: pafs.FileSystem, base: str,
+                  experiments: Iterable[str]) -> dict[str, pa.Table]:
+    """Every result table from the parts of these experiments, in `RESULT_TABLES` order."""
+    parts: dict[str, list[pa.Table]] = {name: [] for name in PART_TABLES}
+    for experiment in experiments:
+        for name in PART_TABLES:
+            path = f"{_part_dir(base, experiment)}/{name}.parquet"
+            parts[name].append(pq.read_table(path, filesystem=fs,
+                                             schema=schemas.RESULT_TABLES[name]))
+    tables = {name: pa.concat_tables(parts[name] or [schemas.RESULT_TABLES[name].empty_table()])
+              .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
+    tables["ranking"] = ranking_table(tables["performance"], tables["diversity"])
+    tables["correlation"] = correlation_table(tables["ranking"])
+    tables["summary"] = summary_table(tables["ranking"], tables["correlation"])
+    return {name: tables[name] for name in schemas.RESULT_TABLES}
+
+
+def ranking_table(performance: pa.Table, diversity_runs: pa.Table) -> pa.Table:
+    """Ranks of the conditions of every (experiment, team size >= 2) by diversity and performance.
+
+    Diversity of a condition: mean hierarchic social entropy of its runs with a 95 % interval.
+    """
+    entropy: dict[tuple, list[float]] = defaultdict(list)
+    for row in diversity_runs.to_pylist():
+        entropy[tuple(row[k] for k in _GROUP_KEYS)].append(row["hierarchic_entropy"])
+    cells: dict[tuple, list[dict]] = defaultdict(list)
+    for row in performance.to_pylist():
+        key = tuple(row[k] for k in _GROUP_KEYS)
+        if row["team_size"] < 2 or key not in entropy:
+            continue
+        div_mean, div_half = stats.mean_ci(entropy[key])
+        cells[(row["task"], row["experiment"], row["learning"], row["team_size"])].append(
+            {**{k: row[k] for k in _GROUP_KEYS},
+             "domain": domain_of(row["task"], row["experiment"]),
+             "family": FAMILY[row["learning"]],
+             "performance": row["mean"], "performance_ci95": row["ci95"],
+             "diversity": div_mean, "diversity_ci95": _finite(div_half)})
+    rows = []
+    for _, members in sorted(cells.items()):
+        if len(members) < 2:
+            continue
+        perf_rank = stats.rank_conditions([m["performance"] for m in members],
+                                          [_nan(m["performance_ci95"]) for m in members])
+        div_rank = stats.rank_conditions([m["diversity"] for m in members],
+                                         [_nan(m["diversity_ci95"]) for m in members])
+        for member, p, d in zip(members, perf_rank, div_rank, strict=True):
+            rows.append({**member, "performance_rank": float(p), "diversity_rank": float(d)})
+    return pa.Table.from_pylist(rows, schema=schemas.RANKING).sort_by(
+        [(k, "ascending") for k in ("task", "domain", "family", "experiment", "team_size",
+                                    "condition")])
+
+
+def _nan(value: float | None) -> float:
+    """A null cell as NaN (an unknown half width)."""
+    return math.nan if value is None else value
+
+
+def correlation_table(ranking: pa.Table) -> pa.Table:
+    """Spearman's test on the pooled rank pairs of each (task, domain, family)."""
+    pooled: dict[tuple, list[dict]] = defaultdict(list)
+    for row in ranking.to_pylist():
+        pooled[(row["task"], row["domain"], row["family"])].append(row)
+    rows = []
+    for (task, domain, family), members in sorted(pooled.items()):
+        r, p = stats.spearman([m["diversity_rank"] for m in members],
+                              [m["performance_rank"] for m in members])
+        sizes = sorted({m["team_size"] for m in members})
+        rows.append({"task": task, "domain": domain, "family": family, "pairs": len(members),
+                     "team_sizes": ",".join(map(str, sizes)), "r": _finite(r), "p": _finite(p),
+                     "finding": correlation_finding(r, p)})
+    return pa.Table.from_pylist(rows, schema=schemas.CORRELATION)
+
+
+def correlation_finding(r: float, p: float) -> str:
+    """Table 9.2's answer to "diversity/performance correlated?" for a measured (r, p)."""
+    if math.isnan(r):
+        return "undetermined (no spread in the ranks)"
+    if p < SIGNIFICANCE:
+        return f"yes, {'positively' if r > 0 else 'negatively'} (r = {r:.2f}, p = {p:.2g})"
+    return f"no (r = {r:.2f}, p = {p:.2g})"
+
+
+def _symbol(task: str, condition: str) -> str:
+    """The thesis's symbol of a reward condition (R_local), else the condition's name."""
+    reward = taxonomy.REWARDS.get((task, condition))
+    return reward.symbol if reward is not None else condition
+
+
+def summary_table(ranking: pa.Table, correlation: pa.Table) -> pa.Table:
+    """Thesis Table 9.2 with the measured findings beside the thesis's, per domain.
+
+    Measured from the ranked comparisons (team sizes >= 2, experiments with several conditions):
+    per condition its mean performance and hierarchic entropy over the ranked team sizes; best
+    strategy / reward(s): the conditions with the highest mean performance rank.
+    """
+    rows: list[dict[str, str]] = []
+    by_domain: dict[str, list[dict]] = defaultdict(list)
+    for row in ranking.to_pylist():
+        by_domain[row["domain"]].append(row)
+    findings = defaultdict(dict)
+    for row in correlation.to_pylist():
+        findings[row["domain"]][row["family"]] = row["finding"]
+    order = [d for d in taxonomy.TASKS if d in by_domain] + sorted(
+        d for d in by_domain if d not in taxonomy.TASKS)
+    for domain in order:
+        known = taxonomy.TASKS.get(domain)
+        thesis = taxonomy.FINDINGS.get(domain)
+
+        def add(item: str, measured: str, entry: str, domain: str = domain) -> None:
+            rows.append({"domain": domain, "item": item, "measured": measured, "thesis": entry})
+
+        add("classification", "-", " ".join(known.tags) if known else "-")
+        members = by_domain[domain]
+        for family in ("hand-coded", "learning"):
+            cells = [m for m in members if m["family"] == family]
+            if not cells:
+                continue
+            means = _condition_means(cells)
+            for (task, condition), (perf, div, _) in sorted(means.items()):
+                reward = taxonomy.REWARDS.get((task, condition)) if family == "learning" else None
+                add(f"{family} {_symbol(task, condition) if reward else condition}",
+                    f"performance {perf:.4g}, hierarchic entropy {div:.3g}",
+                    " ".join(reward.tags) if reward else "-")
+            add(f"diversity/perf. correlated? ({family})", findings[domain].get(family, "-"),
+                thesis.diversity_performance if thesis else "-")
+            best_rank = max(rank for _, _, rank in means.values())
+            best = [_symbol(task, c) if family == "learning" else c
+                    for (task, c), (_, _, rank) in sorted(means.items())
+                    if math.isclose(rank, best_rank)]
+            if family == "learning":
+                add("best reward(s)", ", ".join(best),
+                    ", ".join(thesis.best_rewards) if thesis else "-")
+            else:
+                add("best fixed strategy", ", ".join(best), "-")
+        if thesis:
+            add("thesis findings", "-", f"{thesis.summary} ({thesis.reference})")
+    return pa.Table.from_pylist(rows, schema=schemas.SUMMARY)
+
+
+def _condition_means(cells: list[dict]) -> dict[tuple[str, str], tuple[float, float, float]]:
+    """(task, condition) -> mean performance, mean diversity, mean performance rank."""
+    acc: dict[tuple[str, str], list[tuple[float, float, float]]] = defaultdict(list)
+    for m in cells:
+        acc[(m["task"], m["condition"])].append((m["performance"], m["diversity"],
+                                                 m["performance_rank"]))
+    return {key: tuple(float(np.mean(col)) for col in zip(*values, strict=True))
+            for key, values in acc.items()}
+
+
+# --- files ----------------------------------------------------------------------------------
+
+def _write_file(fs: pafs.FileSystem, path: str, data: bytes) -> None:
+    """Write bytes under a dot-prefixed temporary name, then rename into place."""
+    directory, _, name = path.rpartition("/")
+    fs.create_dir(directory, recursive=True)
+    temporary = f"{directory}/.{name}.tmp"
+    with fs.open_output_stream(temporary) as stream:
+        stream.write(data)
+    fs.move(temporary, path)
+
+
+def _parquet_bytes(table: pa.Table) -> bytes:
+    """A table as zstd Parquet."""
+    sink = io.BytesIO()
+    pq.write_table(table, sink, compression=schemas.COMPRESSION)
+    return sink.getvalue()
+
+
+def _csv_bytes(table: pa.Table) -> bytes:
+    """A table as CSV with a header row."""
+    sink = io.BytesIO()
+    pacsv.write_csv(table, sink)
+    return sink.getvalue()
+
+
+def _cell(value: Any) -> str:
+    """A Markdown table cell: floats to 4 significant digits, booleans yes / no, null empty,
+    pipes escaped."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value).replace("|", "\\|")
+
+
+def to_markdown(name: str, table: pa.Table) -> str:
+    """A result table as a Markdown section (`learning_curve`: every 10th and the last trial)."""
+    columns = [c for c in table.column_names if c not in MARKDOWN_OMIT]
+    rows = table.to_pylist()
+    if name == "learning_curve":
+        last: dict[tuple, int] = {}
+        for row in rows:
+            key = tuple(row[k] for k in _GROUP_KEYS)
+            last[key] = max(last.get(key, 0), row["trial"])
+        rows = [row for row in rows if row["trial"] % CURVE_MARKDOWN_EVERY == 0
+                or row["trial"] == last[tuple(row[k] for k in _GROUP_KEYS)]]
+    lines = [f"## {TITLES[name]}", "", "| " + " | ".join(columns) + " |",
+             "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_cell(row[c]) for c in columns) + " |" for row in rows]
+    if not rows:
+        lines.append("| " + " | ".join("" for _ in columns) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _index(tables: dict[str, pa.Table]) -> str:
+    """`tables/index.md`: every table with its files and row count."""
+    lines = ["# Tables", ""]
+    for name, table in tables.items():
+        lines.append(f"- [{TITLES[name]}]({name}.md): {table.num_rows} rows "
+                     f"([Parquet]({name}.parquet), [CSV]({name}.csv))")
+    return "\n".join(lines) + "\n"
