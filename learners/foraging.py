@@ -60,9 +60,16 @@ class Behaviours:
 
 
 def _forager(
-    cur: np.ndarray, f: dict[str, np.ndarray], b: Behaviours, search: int,
-    see_red: np.ndarray, see_blue: np.ndarray, drop_red: np.ndarray, drop_blue: np.ndarray,
-    red: bool = True, blue: bool = True,
+    cur: np.ndarray,
+    f: dict[str, np.ndarray],
+    b: Behaviours,
+    search: int,
+    see_red: np.ndarray,
+    see_blue: np.ndarray,
+    drop_red: np.ndarray,
+    drop_blue: np.ndarray,
+    red: bool = True,
+    blue: bool = True,
 ) -> np.ndarray:
     """Generic foraging FSA (Figs. 6.3, 6.5, 6.6): search -> acquire -> deliver -> search.
 
@@ -128,8 +135,14 @@ class HandCodedTeam:
         sorter = _forager(cur, f, b, b.stay_near_home, rv, bv, at_red, at_blue)
         zone = f["close_to_homezone"]
         roamer = _forager(
-            cur, f, b, b.wander,
-            f["red_visible_outside_homezone"], f["blue_visible_outside_homezone"], zone, zone,
+            cur,
+            f,
+            b,
+            b.wander,
+            f["red_visible_outside_homezone"],
+            f["blue_visible_outside_homezone"],
+            zone,
+            zone,
         )
         return np.where(self.roles == 0, sorter, roamer)
 
@@ -144,7 +157,9 @@ def reward_local(ev) -> np.ndarray:
 
 def reward_global(ev) -> np.ndarray:
     """R_global (thesis 6.4): +1 to every robot when any robot of its team delivered, else -1."""
-    return np.broadcast_to(np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0), ev.delivered.shape)
+    return np.broadcast_to(
+        np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0), ev.delivered.shape
+    )
 
 
 def reward_shaped(ev) -> np.ndarray:
@@ -153,9 +168,7 @@ def reward_shaped(ev) -> np.ndarray:
     R_event: +1 delivered, +1 picked up, -3 dropped outside its bin, else -1;
     R_progress: +0.5 / -0.5 when holding an attractor and moving towards / away from its bin.
     """
-    event = np.where(
-        ev.delivered | ev.picked, 1.0, np.where(ev.dropped, -3.0, -1.0)
-    )
+    event = np.where(ev.delivered | ev.picked, 1.0, np.where(ev.dropped, -3.0, -1.0))
     return event + 0.5 * ev.progress
 
 

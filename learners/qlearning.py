@@ -64,7 +64,9 @@ class QLearners:
         self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
 
     @staticmethod
-    def initial_tables(rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str) -> np.ndarray:
+    def initial_tables(
+        rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str
+    ) -> np.ndarray:
         """Fresh Q-tables for B runs: (B, N, S, A), one Generator per run for uniform init."""
         if q_init == "zero":
             return np.zeros((len(rngs), n, s, a))
@@ -82,8 +84,10 @@ class QLearners:
         self.action = np.zeros((B, N), dtype=np.int64)
         self.changes = np.zeros((B, N), dtype=np.int64)
 
-    def _update(self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None) -> PolicyChanges:
-        """Q update of (prev_state, action) for robots in mask (B, N); terminal if next_state None."""
+    def _update(
+        self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None
+    ) -> PolicyChanges:
+        """Q update of (prev_state, action) for robots in mask (B, N); terminal if no next_state."""
         bi, ni = self._bi[mask], self._ni[mask]
         s, a = self.prev_state[mask], self.action[mask]
         p = self.params
@@ -98,7 +102,9 @@ class QLearners:
         np.add.at(self.changes, (bi[changed], ni[changed]), 1)
         return PolicyChanges(bi[changed], ni[changed], s[changed], after[changed])
 
-    def act(self, step: int, state: np.ndarray, reward: np.ndarray) -> tuple[np.ndarray, PolicyChanges | None]:
+    def act(
+        self, step: int, state: np.ndarray, reward: np.ndarray
+    ) -> tuple[np.ndarray, PolicyChanges | None]:
         """Query the learners whose state changed (or all, with query="every") at this step.
 
         state: (B, N) perceptual states; reward: (B, N) reward of this step. Returns the active

@@ -82,16 +82,25 @@ def _pin_one_core() -> None:
 
 def bench(
     task: Annotated[str, typer.Option(help="Task to simulate.")] = "foraging",
-    robots: Annotated[int | None, typer.Option(min=1, help="Robots per world (default: a sweep).")] = None,
-    batch: Annotated[int | None, typer.Option(min=1, help="Worlds in lockstep (default: a sweep).")] = None,
-    team: Annotated[str, typer.Option(help="learning, hand-coded, or a team / reward name.")] = "learning",
+    robots: Annotated[
+        int | None, typer.Option(min=1, help="Robots per world (default: a sweep).")
+    ] = None,
+    batch: Annotated[
+        int | None, typer.Option(min=1, help="Worlds in lockstep (default: a sweep).")
+    ] = None,
+    team: Annotated[
+        str, typer.Option(help="learning, hand-coded, or a team / reward name.")
+    ] = "learning",
     steps: Annotated[int, typer.Option(min=10, help="Control cycles timed per world.")] = 3000,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per measurement.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object per measurement.")
+    ] = False,
 ) -> None:
     """Simulation throughput (robot-steps per second per core)."""
     if task not in engine.TASKS:
-        raise typer.BadParameter(f"unknown task {task!r}; known: {', '.join(engine.TASKS)}",
-                                 param_hint="--task")
+        raise typer.BadParameter(
+            f"unknown task {task!r}; known: {', '.join(engine.TASKS)}", param_hint="--task"
+        )
     _condition(task, team)
     _pin_one_core()
     sizes = [robots] if robots else [1, 8]
@@ -105,6 +114,11 @@ def bench(
     for col in ("team", "robots", "batch", "wall s", "robot-steps/s/core"):
         table.add_column(col, justify="right")
     for r in results:
-        table.add_row(r["team"], str(r["robots"]), str(r["batch"]), f"{r['wall_s']:.2f}",
-                      f"{r['robot_steps_per_s_per_core']:,.0f}")
+        table.add_row(
+            r["team"],
+            str(r["robots"]),
+            str(r["batch"]),
+            f"{r['wall_s']:.2f}",
+            f"{r['robot_steps_per_s_per_core']:,.0f}",
+        )
     Console().print(table)

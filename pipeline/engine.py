@@ -53,8 +53,10 @@ def task_defaults(task: str) -> dict[str, Any]:
 def conditions(task: str) -> dict[str, bool]:
     """Condition names of a task -> whether the condition is a learning team (reward name)."""
     _check_task(task)
-    return {**{t: False for t in foraging_team.HAND_CODED},
-            **{r: True for r in foraging_team.REWARD_FUNCTIONS}}
+    return {
+        **{t: False for t in foraging_team.HAND_CODED},
+        **{r: True for r in foraging_team.REWARD_FUNCTIONS},
+    }
 
 
 def _check_task(task: str) -> None:
@@ -72,10 +74,24 @@ class Batch:
     def __post_init__(self) -> None:
         first = self.runs[0]
         for run in self.runs[1:]:
-            same = (run.task, run.experiment, run.condition, run.learning, run.team_size,
-                    run.trials, run.params)
-            if same != (first.task, first.experiment, first.condition, first.learning,
-                        first.team_size, first.trials, first.params):
+            same = (
+                run.task,
+                run.experiment,
+                run.condition,
+                run.learning,
+                run.team_size,
+                run.trials,
+                run.params,
+            )
+            if same != (
+                first.task,
+                first.experiment,
+                first.condition,
+                first.learning,
+                first.team_size,
+                first.trials,
+                first.params,
+            ):
                 raise ValueError(f"run {run.run_id} cannot share a batch with {first.run_id}")
 
 
@@ -117,16 +133,37 @@ def scene_of(p: foraging.ForagingParams, layout: foraging.Layout) -> Scene:
     """The static scene of a foraging world for replays."""
     home, bins = p.home, p.bins
     zones = [
-        {"name": "home_zone", "x": home[0], "y": home[1], "radius": p.home_zone_radius,
-         "color": (0.6, 0.6, 0.6, 0.15)},
-        {"name": "red_bin", "x": bins[0, 0], "y": bins[0, 1], "radius": p.bin_radius,
-         "color": (0.9, 0.1, 0.1, 0.4)},
-        {"name": "blue_bin", "x": bins[1, 0], "y": bins[1, 1], "radius": p.bin_radius,
-         "color": (0.1, 0.2, 0.9, 0.4)},
+        {
+            "name": "home_zone",
+            "x": home[0],
+            "y": home[1],
+            "radius": p.home_zone_radius,
+            "color": (0.6, 0.6, 0.6, 0.15),
+        },
+        {
+            "name": "red_bin",
+            "x": bins[0, 0],
+            "y": bins[0, 1],
+            "radius": p.bin_radius,
+            "color": (0.9, 0.1, 0.1, 0.4),
+        },
+        {
+            "name": "blue_bin",
+            "x": bins[1, 0],
+            "y": bins[1, 1],
+            "radius": p.bin_radius,
+            "color": (0.1, 0.2, 0.9, 0.4),
+        },
     ]
     zones = [{**z, "x": float(z["x"]), "y": float(z["y"])} for z in zones]
-    return Scene((p.arena_width, p.arena_height), layout.obstacles.copy(), zones,
-                 p.robot_radius, p.attractor_radius, list(foraging.COLOURS))
+    return Scene(
+        (p.arena_width, p.arena_height),
+        layout.obstacles.copy(),
+        zones,
+        p.robot_radius,
+        p.attractor_radius,
+        list(foraging.COLOURS),
+    )
 
 
 class _EventLog:
@@ -135,23 +172,34 @@ class _EventLog:
     def __init__(self) -> None:
         self.parts: list[tuple[np.ndarray, ...]] = []
 
-    def add(self, step: int, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray,
-            v: np.ndarray) -> None:
+    def add(
+        self, step: int, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray, v: np.ndarray
+    ) -> None:
         if len(b):
-            self.parts.append((np.full(len(b), step, np.int32), np.full(len(b), _KIND[kind], np.int8),
-                               b, n, a, v))
+            self.parts.append(
+                (np.full(len(b), step, np.int32), np.full(len(b), _KIND[kind], np.int8), b, n, a, v)
+            )
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
         if self.parts:
             step, kind, b, n, a, v = (np.concatenate(c) for c in zip(*self.parts, strict=True))
         else:
-            step, kind, b, n, a, v = (np.zeros(0, dt) for dt in
-                                      (np.int32, np.int8, np.int64, np.int64, np.int64, np.int64))
+            step, kind, b, n, a, v = (
+                np.zeros(0, dt)
+                for dt in (np.int32, np.int8, np.int64, np.int64, np.int64, np.int64)
+            )
         out = []
         for w in range(n_worlds):
             sel = b == w
-            out.append({"step": step[sel], "robot": n[sel].astype(np.int16), "kind": kind[sel],
-                        "a": a[sel].astype(np.int32), "b": v[sel].astype(np.int32)})
+            out.append(
+                {
+                    "step": step[sel],
+                    "robot": n[sel].astype(np.int16),
+                    "kind": kind[sel],
+                    "a": a[sel].astype(np.int32),
+                    "b": v[sel].astype(np.int32),
+                }
+            )
         return out
 
 
@@ -163,8 +211,9 @@ def _fresh_state(batch: Batch, n_states: int, n_actions: int, q_p: QParams) -> B
         rngs = [seeding.run_rng(batch.study_seed, r) for r in runs]
         q = QLearners.initial_tables(rngs, N, n_states, n_actions, q_p.q_init)
         eps = np.full((B, N), q_p.epsilon)
-    return BatchState(tuple(r.run_id for r in runs), 0, q, eps,
-                      np.zeros((B, N, n_states), dtype=np.int64))
+    return BatchState(
+        tuple(r.run_id for r in runs), 0, q, eps, np.zeros((B, N, n_states), dtype=np.int64)
+    )
 
 
 def run_batch(
@@ -196,12 +245,20 @@ def run_batch(
 
     seed = batch.study_seed
     layouts = [
-        foraging.make_layout(p, seeding.world_rng(seed, r.task, r.world),
-                             seeding.start_rng(seed, r.task, r.world, N), N)
+        foraging.make_layout(
+            p,
+            seeding.world_rng(seed, r.task, r.world),
+            seeding.start_rng(seed, r.task, r.world, N),
+            N,
+        )
         for r in runs
     ]
     learners = QLearners(state.q, state.epsilon, q_p) if first.learning else None
-    team = None if first.learning else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS)
+    team = (
+        None
+        if first.learning
+        else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS)
+    )
     reward_fn = foraging_team.REWARD_FUNCTIONS[first.condition] if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
@@ -238,7 +295,11 @@ def run_batch(
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
             ev = worlds.step(behaviour)
-            for kind, mask in (("pickup", ev.picked), ("drop", ev.dropped), ("delivery", ev.delivered)):
+            for kind, mask in (
+                ("pickup", ev.picked),
+                ("drop", ev.dropped),
+                ("delivery", ev.delivered),
+            ):
                 if mask.any():
                     bi, ni = np.nonzero(mask)
                     k = ev.attractor[bi, ni]
@@ -269,8 +330,16 @@ def run_batch(
                 "deliveries": float((kinds == _KIND["delivery"]).sum()),
                 "reward_mean": float(reward_sum[w]) / (T * N),
             }
-            sink.trial(TrialRecord(run, trial, float(delivered[w]), metrics, events[w],
-                                   rec.trace(w, p.dt, worlds) if rec is not None else None))
+            sink.trial(
+                TrialRecord(
+                    run,
+                    trial,
+                    float(delivered[w]),
+                    metrics,
+                    events[w],
+                    rec.trace(w, p.dt, worlds) if rec is not None else None,
+                )
+            )
         state.next_trial = trial + 1
         if learners is not None:
             state.q, state.epsilon = learners.q, learners.epsilon
@@ -278,14 +347,16 @@ def run_batch(
     if stop == first.trials:
         policy = learners.greedy_policy() if learners is not None else None
         for w, run in enumerate(runs):
-            sink.run_end(RunRecord(
-                run,
-                final_policy=policy[w].copy() if policy is not None else None,
-                visits=state.visits[w].copy(),
-                roles=None if team is None else team.roles.copy(),
-                behaviour_names=list(foraging.BEHAVIOURS),
-                scene=scene_of(p, layouts[w]),
-            ))
+            sink.run_end(
+                RunRecord(
+                    run,
+                    final_policy=policy[w].copy() if policy is not None else None,
+                    visits=state.visits[w].copy(),
+                    roles=None if team is None else team.roles.copy(),
+                    behaviour_names=list(foraging.BEHAVIOURS),
+                    scene=scene_of(p, layouts[w]),
+                )
+            )
     return state
 
 
@@ -301,8 +372,14 @@ class _Trace:
         self.obj_xy = np.zeros((T, B, M, 2))
         self.obj_active = np.zeros((T, B, M), dtype=bool)
 
-    def record(self, t: int, worlds: foraging.ForagingWorlds, behaviour: np.ndarray,
-               state: np.ndarray, reward: np.ndarray) -> None:
+    def record(
+        self,
+        t: int,
+        worlds: foraging.ForagingWorlds,
+        behaviour: np.ndarray,
+        state: np.ndarray,
+        reward: np.ndarray,
+    ) -> None:
         self.xy[t] = worlds.robot_xy()
         self.heading[t] = worlds.heading_angle()
         self.behaviour[t] = behaviour
@@ -312,7 +389,14 @@ class _Trace:
         self.obj_active[t] = worlds.status != foraging.DELIVERED
 
     def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds) -> TrialTrace:
-        return TrialTrace(dt, self.xy[:, w].copy(), self.heading[:, w].copy(),
-                          self.behaviour[:, w].copy(), self.state[:, w].copy(),
-                          self.reward[:, w].copy(), self.obj_xy[:, w].copy(),
-                          self.obj_active[:, w].copy(), worlds.colours[w].copy())
+        return TrialTrace(
+            dt,
+            self.xy[:, w].copy(),
+            self.heading[:, w].copy(),
+            self.behaviour[:, w].copy(),
+            self.state[:, w].copy(),
+            self.reward[:, w].copy(),
+            self.obj_xy[:, w].copy(),
+            self.obj_active[:, w].copy(),
+            worlds.colours[w].copy(),
+        )

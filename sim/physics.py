@@ -31,14 +31,21 @@ class PhysicsParams:
     radius: robot radius (m); mass: robot mass (kg); max_force: bound of the drive joint (N);
     collision_slop: allowed penetration (m); iterations: solver iterations; substeps: physics
     steps per control cycle.
+
+    Why these values: pymunk integrates positions before it detects collisions, so a robot
+    arriving at a wall overshoots by up to its travel in one physics step before the contact
+    pushes it out. Three substeps of a 0.2 s cycle keep that under 1 cm for two robots meeting
+    head-on at 0.1 m/s each (measured: 4 mm against a wall, 8 mm robot to robot; one substep
+    gives 19 mm and 38 mm). A drive bound of 2 N (a 1 kg robot reaches 0.1 m/s in 0.05 s) lets
+    the contacts win within the solver's iterations; 50 N fought them and let robots sink 3 cm.
     """
 
     radius: float
     mass: float = 1.0
-    max_force: float = 50.0
+    max_force: float = 2.0
     collision_slop: float = 0.002
     iterations: int = 10
-    substeps: int = 1
+    substeps: int = 3
 
 
 class PhysicsBatch:
@@ -71,7 +78,9 @@ class PhysicsBatch:
             buf.set_float_buf(self._out[b].reshape(-1))
             self._set.append(buf)
 
-    def _build(self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray) -> pymunk.Space:
+    def _build(
+        self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray
+    ) -> pymunk.Space:
         p = self.params
         space = pymunk.Space()
         space.collision_slop = p.collision_slop

@@ -23,7 +23,7 @@ def unit(z: np.ndarray, length: np.ndarray | None = None) -> np.ndarray:
 
 
 def avoid_magnitude(r: np.ndarray, sphere: float, margin: float) -> np.ndarray:
-    """Appendix A avoid magnitude: 0 for r > S, (S-r)/(S-M) for M < r <= S, 'infinite' for r <= M."""
+    """Appendix A avoid magnitude: 0 (r > S), (S-r)/(S-M) (M < r <= S), 'infinite' (r <= M)."""
     linear = (sphere - r) / (sphere - margin)
     return np.where(r > sphere, 0.0, np.where(r > margin, linear, INFINITE_REPULSION))
 

@@ -125,6 +125,8 @@ class ForagingParams:
     bin_controlled: float = 0.4
     bin_dead: float = 0.0
     collision_slop: float = 0.002
+    physics_substeps: int = 3
+    drive_force: float = 2.0
 
     @classmethod
     def from_overrides(cls, overrides: dict) -> ForagingParams:
@@ -161,12 +163,18 @@ class Layout:
 
 
 def _free_point(
-    rng: np.random.Generator, p: ForagingParams, rects: np.ndarray, clearance: float,
-    taken: list[np.ndarray], spacing: float,
+    rng: np.random.Generator,
+    p: ForagingParams,
+    rects: np.ndarray,
+    clearance: float,
+    taken: list[np.ndarray],
+    spacing: float,
 ) -> np.ndarray:
     """A uniform point at least `clearance` from walls and obstacles and `spacing` from `taken`."""
     for _ in range(100_000):
-        pt = rng.uniform((clearance, clearance), (p.arena_width - clearance, p.arena_height - clearance))
+        pt = rng.uniform(
+            (clearance, clearance), (p.arena_width - clearance, p.arena_height - clearance)
+        )
         if len(rects):
             near = np.clip(pt, rects[:, :2], rects[:, 2:])
             if (np.hypot(*(near - pt).T) < clearance).any():
@@ -206,7 +214,9 @@ def make_layout(
     starts: list[np.ndarray] = []
     for _ in range(n_robots):
         starts.append(
-            _free_point(start_rng, p, obstacles, p.robot_radius + 0.05, starts, 2 * p.robot_radius + 0.1)
+            _free_point(
+                start_rng, p, obstacles, p.robot_radius + 0.05, starts, 2 * p.robot_radius + 0.1
+            )
         )
     return Layout(obstacles, attractors, colours, np.array(starts).reshape(n_robots, 2))
 
@@ -232,7 +242,8 @@ class ForagingWorlds:
 
     Positions are complex x + iy. State: pos (B, N) robots; heading (B, N) unit complex, the
     direction of each robot's last non-zero command; attractors (B, M) positions; status (B, M)
-    ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1.
+    ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1;
+    held_colour (B, N) its colour or -1.
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
     """
 
@@ -240,7 +251,9 @@ class ForagingWorlds:
     behaviours = BEHAVIOURS
     n_states = N_STATES
 
-    def __init__(self, p: ForagingParams, layouts: list[Layout], noise_rngs: list[np.random.Generator]):
+    def __init__(
+        self, p: ForagingParams, layouts: list[Layout], noise_rngs: list[np.random.Generator]
+    ):
         self.p = p
         self.B = B = len(layouts)
         self.N = N = len(layouts[0].starts)
@@ -253,11 +266,17 @@ class ForagingWorlds:
         self.colours = np.stack([lay.colours for lay in layouts])  # (B, M)
         self.status = np.full((B, self.M), ON_FLOOR, dtype=np.int8)
         self.holding = np.full((B, N), -1, dtype=np.int64)
+        self.held_colour = np.full((B, N), -1, dtype=np.int64)
         self.physics = PhysicsBatch(
             (p.arena_width, p.arena_height),
             [lay.obstacles for lay in layouts],
             np.stack([lay.starts for lay in layouts]),
-            PhysicsParams(radius=p.robot_radius, collision_slop=p.collision_slop),
+            PhysicsParams(
+                radius=p.robot_radius,
+                max_force=p.drive_force,
+                collision_slop=p.collision_slop,
+                substeps=p.physics_substeps,
+            ),
         )
         self.pos = self.physics.read()
         self.heading = np.ones((B, N), dtype=np.complex128)
@@ -297,7 +316,7 @@ class ForagingWorlds:
         seen_red, seen_blue = seen & self._red, seen & ~self._red
         self._to_red = self._nearest(rel, dist, seen_red)
         self._to_blue = self._nearest(rel, dist, seen_blue)
-        held = np.where(self.holding >= 0, self.colours[self._bidx, np.maximum(self.holding, 0)], -1)
+        held = self.held_colour
         d_bins = np.abs(self.pos[..., None] - self._bins)  # (B, N, 2)
         bits = np.stack(
             (
@@ -317,6 +336,8 @@ class ForagingWorlds:
 
     def _nearest(self, rel: np.ndarray, dist: np.ndarray, seen: np.ndarray) -> np.ndarray:
         """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N)."""
+        if self.M == 0:
+            return np.zeros(seen.shape[:2], dtype=np.complex128)
         k = np.where(seen, dist, np.inf).argmin(-1)
         vec = rel[self._bidx, self._nidx, k]
         return np.where(seen[self._bidx, self._nidx, k], vec, 0.0)
@@ -327,7 +348,9 @@ class ForagingWorlds:
         p = self.p
         x, y = self.pos.real[..., None], self.pos.imag[..., None]
         walls = np.concatenate((x + 0j, x - p.arena_width, 1j * y, 1j * (y - p.arena_height)), -1)
-        boxes = (x - np.clip(x, self._lo_x, self._hi_x)) + 1j * (y - np.clip(y, self._lo_y, self._hi_y))
+        boxes = (x - np.clip(x, self._lo_x, self._hi_x)) + 1j * (
+            y - np.clip(y, self._lo_y, self._hi_y)
+        )
         away = np.concatenate((walls, boxes), axis=-1)
         gap = np.abs(away) - p.robot_radius
         return away, np.where(gap <= p.sonar_range, gap, np.inf)
@@ -383,16 +406,21 @@ class ForagingWorlds:
         if opening.any():
             bi, ni = np.nonzero(opening)
             k = self.holding[bi, ni]
-            inside = np.abs(self.attractors[bi, k] - self._bins[self.colours[bi, k]]) <= p.bin_radius
+            inside = (
+                np.abs(self.attractors[bi, k] - self._bins[self.colours[bi, k]]) <= p.bin_radius
+            )
             self.status[bi, k] = np.where(inside, DELIVERED, ON_FLOOR)
             delivered[bi, ni] = inside
             dropped[bi, ni] = ~inside
             attractor[bi, ni] = k
             self.holding[bi, ni] = -1
+            self.held_colour[bi, ni] = -1
 
         velocity = schemas.combine(self.schema_vectors(), GAINS[behaviour], p.speed)
         speed = np.abs(velocity)
-        self.heading = np.where(speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading)
+        self.heading = np.where(
+            speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading
+        )
         self.physics.drive(velocity, p.dt)
         self.pos = self.physics.read()
         self.step_index += 1
@@ -406,7 +434,9 @@ class ForagingWorlds:
             progress[bi, ni] = np.sign(self._last_bin_dist[bi, ni] - d_now).astype(np.int8)
             self._last_bin_dist[bi, ni] = d_now
 
-        wants = np.where(behaviour == ACQUIRE_RED, RED, np.where(behaviour == ACQUIRE_BLUE, BLUE, -1))
+        wants = np.where(
+            behaviour == ACQUIRE_RED, RED, np.where(behaviour == ACQUIRE_BLUE, BLUE, -1)
+        )
         grasping = (wants >= 0) & (self.holding < 0)
         if grasping.any():
             gb, gn = np.nonzero(grasping)
@@ -426,8 +456,11 @@ class ForagingWorlds:
                 gb, gn, k = gb[first], gn[first], k[first]
                 self.status[gb, k] = CARRIED
                 self.holding[gb, gn] = k
+                self.held_colour[gb, gn] = self.colours[gb, k]
                 self.attractors[gb, k] = self._gripper(gb, gn)
-                self._last_bin_dist[gb, gn] = np.abs(self.pos[gb, gn] - self._bins[self.colours[gb, k]])
+                self._last_bin_dist[gb, gn] = np.abs(
+                    self.pos[gb, gn] - self._bins[self.colours[gb, k]]
+                )
                 picked[gb, gn] = True
                 attractor[gb, gn] = k
         return StepEvents(picked, dropped, delivered, attractor, progress)

@@ -1,0 +1,28 @@
+"""Constructed foraging scenes for the tests: one world with a hand-placed layout."""
+
+import numpy as np
+
+from sim.tasks import foraging
+
+
+def scene(starts, attractors=(), colours=(), obstacles=(), headings=None, **params):
+    """A one-world ForagingWorlds with robots at `starts` and attractors where given.
+
+    headings: optional robot headings in radians (default: all facing +x).
+    """
+    p = foraging.ForagingParams(**params)
+    layout = foraging.Layout(
+        np.array(obstacles, dtype=float).reshape(-1, 4),
+        np.array(attractors, dtype=float).reshape(-1, 2),
+        np.array(colours, dtype=np.int64),
+        np.array(starts, dtype=float).reshape(-1, 2),
+    )
+    worlds = foraging.ForagingWorlds(p, [layout], [np.random.default_rng(0)])
+    if headings is not None:
+        worlds.heading = np.exp(1j * np.array(headings, dtype=float))[None, :]
+    return worlds
+
+
+def bit(state, name):
+    """One named feature of a packed perceptual state."""
+    return bool((int(state) >> foraging.FEATURE_BIT[name]) & 1)
