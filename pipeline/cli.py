@@ -24,7 +24,6 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
 )
-err = Console(stderr=True)
 
 
 @app.callback()
@@ -33,14 +32,8 @@ def main() -> None:
 
 
 def _fail(message: str, code: int) -> typer.Exit:
-    err.print(message, markup=False, highlight=False)
+    typer.echo(message, err=True)
     return typer.Exit(code)
-
-
-def _positive(value: float | None) -> float | None:
-    if value is not None and not value > 0:
-        raise typer.BadParameter(f"must be above 0, got {value}")
-    return value
 
 
 def _study_folder(folder: Path) -> Store:
@@ -56,11 +49,11 @@ def _study_folder(folder: Path) -> Store:
 
 @app.command()
 def run(
-    study: Annotated[str, typer.Argument(help="A built-in study name or a study TOML file.")],
+    study: Annotated[
+        str, typer.Argument(help="A built-in study name or a study TOML file.", metavar="STUDY")
+    ],
     out: Annotated[Path, typer.Option(help="Parent folder of the study folder.")] = Path("results"),
-    scale: Annotated[
-        float, typer.Option(help="Shrink trials and worlds by this factor.", callback=_positive)
-    ] = 1.0,
+    scale: Annotated[float, typer.Option(help="Shrink trials and worlds by this factor.")] = 1.0,
     workers: Annotated[
         int | None,
         typer.Option(min=1, help="CPUs to use (default: all cores, or the whole cluster)."),

@@ -134,9 +134,13 @@ def run_groups(study: Study) -> list[list[RunSpec]]:
 
 
 def batch_size_for(study: Study, cpus: int) -> int:
-    """Largest batch that still leaves TASKS_PER_CPU batches per CPU (at least 1)."""
-    runs = sum(len(g) for g in run_groups(study))
-    return max(1, math.ceil(runs / (TASKS_PER_CPU * max(1, cpus))))
+    """The largest batch size that still gives TASKS_PER_CPU batches per CPU (or 1)."""
+    groups = [len(g) for g in run_groups(study)]
+    wanted = TASKS_PER_CPU * max(1, cpus)
+    for size in range(max(groups), 1, -1):
+        if sum(math.ceil(n / size) for n in groups) >= wanted:
+            return size
+    return 1
 
 
 def segments(trials: int, every: int) -> tuple[tuple[int, int], ...]:

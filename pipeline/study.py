@@ -9,11 +9,13 @@ store writes as ``study.toml`` and what its hash (the study's identity for resum
 
 from __future__ import annotations
 
+import difflib
 import hashlib
+import json
 import math
 import re
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -249,7 +251,7 @@ class _Validator:
         for key in table:
             if key not in known:
                 where = f"{path}.{key}" if path else key
-                self.error(where, "unknown key", f"remove it, or use one of {', '.join(known)}")
+                self.error(where, "unknown key", f"remove it, or {_choose(key, known)}")
 
     def integer(
         self, table: dict[str, Any], key: str, path: str, minimum: int, default: int | None = None
@@ -347,9 +349,7 @@ class _Validator:
         task = self.string(row, "task", path)
         known_task = task in engine.TASKS
         if task and not known_task:
-            self.error(
-                f"{path}.task", f"unknown task {task!r}", f"use one of {', '.join(engine.TASKS)}"
-            )
+            self.error(f"{path}.task", f"unknown task {task!r}", _choose(task, engine.TASKS))
         conditions = engine.conditions(task) if known_task else {}
         teams = self.conditions(row, "teams", path, conditions, learning=False)
         rewards = self.conditions(row, "rewards", path, conditions, learning=True)
@@ -394,7 +394,7 @@ class _Validator:
             self.error(
                 where,
                 f"must be a list of names, got {values!r}",
-                f"write {key} = [{', '.join(repr(c) for c in allowed[:2])}]",
+                f"write {key} = {json.dumps(allowed[:2])}",
             )
             return ()
         out: list[str] = []
@@ -404,7 +404,7 @@ class _Validator:
                     f"{where}[{i}]", f"must be a name, got {value!r}", f"use one of {choices}"
                 )
             elif known and value not in allowed:
-                self.error(f"{where}[{i}]", f"unknown {kind} {value!r}", f"use one of {choices}")
+                self.error(f"{where}[{i}]", f"unknown {kind} {value!r}", _choose(value, allowed))
             elif value in out:
                 self.error(f"{where}[{i}]", f"{value!r} is listed twice", "list it once")
             else:
@@ -450,7 +450,7 @@ class _Validator:
                 self.error(
                     f"{where}.{key}",
                     f"unknown parameter of task {task!r}",
-                    f"use one of {', '.join(sorted(defaults))}",
+                    _choose(key, sorted(defaults)),
                 )
                 continue
             ok, converted = _coerce(value, defaults[key])
@@ -464,6 +464,13 @@ class _Validator:
                 continue
             resolved[key] = converted
         return tuple(sorted(resolved.items()))
+
+
+def _choose(value: str, options: Sequence[str]) -> str:
+    """The fix for an unknown name: the closest known one, if any, then all of them."""
+    close = difflib.get_close_matches(value, options, n=1)
+    listed = ", ".join(options)
+    return f"did you mean {close[0]!r}? Or use one of {listed}" if close else f"use one of {listed}"
 
 
 def _coerce(value: Any, default: Any) -> tuple[bool, Any]:

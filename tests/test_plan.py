@@ -1,0 +1,93 @@
+"""Plan: runs, batches and segments (ARCHITECTURE.md, "The pipeline": Plan)."""
+
+from __future__ import annotations
+
+from pipeline import study as studies
+from pipeline.plan import TASKS_PER_CPU, batch_size_for, make_plan, run_groups, segments
+
+
+def test_segments_cover_every_trial_once() -> None:
+    assert segments(10, 4) == ((0, 4), (4, 8), (8, 10))
+    assert segments(3, 5) == ((0, 3),)
+    assert segments(1, 1) == ((0, 1),)
+
+
+def test_runs_expand_every_condition_size_and_world() -> None:
+    s = studies.load("full-study")
+    groups = run_groups(s)
+    runs = [r for g in groups for r in g]
+    assert len(runs) == 3 * 8 * 5 + 3 * 8 * 5 + 2 * 2 * 5
+    assert len({r.run_id for r in runs}) == len(runs)
+    assert sum(r.trials for r in runs) == s.total_trials() == 51_100
+    for g in groups:
+        assert len({(r.experiment, r.condition, r.team_size, r.trials, r.params) for r in g}) == 1
+        assert [r.world for r in g] == list(range(len(g)))
+
+
+def test_plan_is_deterministic_and_json_stable() -> None:
+    s = studies.load("full-study")
+    a, b = make_plan(s, 3), make_plan(studies.load("full-study"), 3)
+    assert a == b
+    assert a.to_json() == b.to_json()
+    assert a.matches(b.to_json())
+    assert not a.matches(make_plan(s, 2).to_json())
+
+
+def test_batches_split_worlds_evenly_with_stable_ids() -> None:
+    s = studies.load("full-study")
+    plan = make_plan(s, 2)
+    first = [
+        b for b in plan.batches if b.batch_id.startswith("foraging.hand-coded.homogeneous.n1.")
+    ]
+    assert [b.batch_id for b in first] == [
+        "foraging.hand-coded.homogeneous.n1.w0-1",
+        "foraging.hand-coded.homogeneous.n1.w2-3",
+        "foraging.hand-coded.homogeneous.n1.w4-4",
+    ]
+    assert len({b.batch_id for b in plan.batches}) == len(plan.batches)
+    assert plan.trials() == s.total_trials()
+    whole = make_plan(s, 5)
+    assert all(len(b.runs) == 5 for b in whole.batches)
+    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2
+
+
+def test_batch_size_leaves_several_tasks_per_cpu() -> None:
+    s = studies.load("full-study")
+    runs = sum(len(g) for g in run_groups(s))
+    assert batch_size_for(s, 1) == 5
+    for cpus in (1, 2, 16, 64, 1000):
+        size = batch_size_for(s, cpus)
+        batches = len(make_plan(s, size).batches)
+        assert batches >= min(TASKS_PER_CPU * cpus, runs)
+        if size < 5:
+            assert len(make_plan(s, size + 1).batches) < TASKS_PER_CPU * cpus
+    assert batch_size_for(s, 1000) == 1
+
+
+def test_segments_follow_segment_trials_and_training() -> None:
+    s = studies.load("full-study")
+    plan = make_plan(s, 5)
+    by_id = {b.batch_id: b for b in plan.batches}
+    hand = by_id["foraging.hand-coded.colour.n3.w0-4"]
+    assert hand.segments == ((0, 25), (25, 50), (50, 75), (75, 100))
+    lab = by_id["foraging.lab.local.n2.w0-4"]
+    assert lab.segments[-1] == (300, 305) and len(lab.segments) == 13
+    assert dict(lab.runs[0].params)["evaluation_trials"] == 5
+    assert by_id["foraging.lab.homogeneous.n1.w0-4"].segments == ((0, 5),)
+
+
+def test_scale_shrinks_the_plan() -> None:
+    small = make_plan(studies.load("full-study", scale=0.2), 5)
+    assert {len(b.runs) for b in small.batches} == {1}
+    hand = next(b for b in small.batches if b.experiment == "hand-coded")
+    assert hand.segments == ((0, 20),)
+    assert small.trials() == studies.load("full-study", scale=0.2).total_trials()
+
+
+def test_cost_grows_with_team_and_batch_size() -> None:
+    plan = make_plan(studies.load("full-study"), 5)
+    by_id = {b.batch_id: b for b in plan.batches}
+    one = by_id["foraging.hand-coded.colour.n1.w0-4"]
+    eight = by_id["foraging.hand-coded.colour.n8.w0-4"]
+    assert 0 < one.cost() < eight.cost()
+    assert sum(one.cost(k) for k in range(len(one.segments))) == one.cost()

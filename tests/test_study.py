@@ -1,0 +1,142 @@
+"""Study files: loading, resolution, hashing, scale and trace policies (ARCHITECTURE.md,
+"The pipeline": Study; SPEC.md section 9)."""
+
+from __future__ import annotations
+
+import pytest
+
+from pipeline import engine
+from pipeline import study as studies
+from pipeline.plan import make_plan
+
+GOOD = """
+[study]
+name = "s"
+seed = 4
+
+[[experiment]]
+name = "e"
+task = "foraging"
+teams = ["homogeneous"]
+rewards = ["local"]
+team_sizes = [1, 3]
+worlds = 5
+trials = 10
+
+[experiment.params]
+trial_steps = 50
+speed = 1
+"""
+
+
+def test_builtins_load_and_round_trip() -> None:
+    assert {"full-study", "quick-study", "smoke"} <= set(studies.builtin_names())
+    for name in studies.builtin_names():
+        s = studies.load(name)
+        again = studies.parse(s.to_toml(), "resolved")
+        assert again == s
+        assert again.digest() == s.digest()
+
+
+def test_full_study_matches_spec_section_9() -> None:
+    s = studies.load("full-study")
+    by_name = {e.name: e for e in s.experiments}
+    hand, learn, lab = by_name["hand-coded"], by_name["learning"], by_name["lab"]
+    assert hand.teams == ("homogeneous", "territorial", "colour")
+    assert hand.team_sizes == tuple(range(1, 9)) and hand.worlds == 5 and hand.trials == 100
+    assert hand.total_trials() == 12_000
+    assert learn.rewards == ("local", "global", "shaped") and learn.trials == 300
+    assert learn.total_trials() == 36_000
+    params = dict(lab.params)
+    assert (params["arena_width"], params["arena_height"]) == (10.0, 5.0)
+    assert params["attractors_per_colour"] == 10 and params["obstacles"] == 0
+    assert lab.team_sizes == (1, 2) and lab.total_trials() == 3_100
+    assert dict(lab.run_params(True))["evaluation_trials"] == 5
+    assert dict(lab.run_params(False))["evaluation_trials"] == 0
+    assert lab.run_trials(True) == 305 and lab.run_trials(False) == 5
+
+
+def test_params_resolve_every_default_and_accept_int_for_float() -> None:
+    s = studies.parse(GOOD, "good.toml")
+    params = dict(s.experiments[0].params)
+    assert set(params) == set(engine.task_defaults("foraging"))
+    assert params["trial_steps"] == 50
+    assert params["speed"] == 1.0 and isinstance(params["speed"], float)
+
+
+def test_defaults() -> None:
+    s = studies.parse(GOOD, "good.toml")
+    assert s.trace == studies.DEFAULT_TRACE
+    assert s.description == ""
+    assert s.experiments[0].segment_trials == studies.DEFAULT_SEGMENT_TRIALS
+
+
+def test_hash_changes_with_content_not_with_formatting() -> None:
+    base = studies.parse(GOOD, "a").digest()
+    assert (
+        studies.parse("# a comment\n" + GOOD.replace("seed = 4", "seed   =   4"), "b").digest()
+        == base
+    )
+    assert studies.parse(GOOD.replace("trials = 10", "trials = 11"), "c").digest() != base
+
+
+def test_scale_rounds_up_and_keeps_at_least_one() -> None:
+    s = studies.parse(GOOD, "good.toml")
+    small = s.scaled(0.01)
+    assert small.experiments[0].worlds == 1 and small.experiments[0].trials == 1
+    half = s.scaled(0.25)
+    assert half.experiments[0].worlds == 2 and half.experiments[0].trials == 3
+    lab = next(e for e in studies.load("full-study", scale=0.1).experiments if e.name == "lab")
+    assert (lab.trials, lab.training_trials, lab.worlds) == (1, 30, 1)
+
+
+def test_trace_override_changes_the_study() -> None:
+    s = studies.load("smoke", trace="all")
+    assert s.trace == "all"
+    assert s.digest() != studies.load("smoke").digest()
+
+
+@pytest.mark.parametrize(
+    ("policy", "trials", "traced"),
+    [
+        ("none", 4, []),
+        ("all", 4, [0, 1, 2, 3]),
+        ("first-last", 4, [0, 3]),
+        ("first-last", 1, [0]),
+        ("every:2", 5, [0, 2, 4]),
+    ],
+)
+def test_trace_selector(policy: str, trials: int, traced: list[int]) -> None:
+    select = studies.trace_selector(policy, trials)
+    assert [t for t in range(trials) if select(t)] == traced
+
+
+@pytest.mark.parametrize("policy", ["every:0", "every:", "every:x", "first", "", "ALL"])
+def test_bad_trace_policies(policy: str) -> None:
+    assert studies.trace_problem(policy) is not None
+
+
+def test_every_error_is_collected() -> None:
+    text = GOOD.replace("worlds = 5", "worlds = 0").replace("trials = 10", 'trials = "ten"')
+    text = text.replace('teams = ["homogeneous"]', 'teams = ["homogeneous", "lazy"]')
+    text += "colour = 3\n"
+    with pytest.raises(studies.StudyError) as info:
+        studies.parse(text, "bad.toml")
+    errors = info.value.errors
+    assert len(errors) == 4
+    assert all(e.startswith("bad.toml: ") and "Fix: " in e for e in errors)
+    joined = "\n".join(errors)
+    for path in (
+        "experiment[0].worlds",
+        "experiment[0].trials",
+        "experiment[0].teams[1]",
+        "experiment[0].params.colour",
+    ):
+        assert path in joined
+
+
+def test_plan_of_scaled_study_is_smaller() -> None:
+    full = make_plan(studies.load("full-study"), 5)
+    small = make_plan(studies.load("full-study", scale=0.1), 5)
+    assert small.trials() < full.trials() / 5
+    assert len(small.batches) == len(full.batches)
