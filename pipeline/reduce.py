@@ -5,8 +5,8 @@ Two stages, so that reduction overlaps simulation:
 
 - `reduce_experiment(store, experiment)`, as soon as an experiment's batches are done: its
   per-experiment tables `performance`, `learning_curve`, `convergence` and `diversity`, written to
-  `tables/parts/<experiment>/` with a `sources.json` naming (path, size) of every shard they were
-  computed from, written last.
+  `tables/parts/<experiment>/` with a `sources.json` naming (path, size, mtime) of every shard
+  they were computed from, written last.
 - `reduce_study(store)`, at the end: re-reduces only the experiments whose shards differ from
   their `sources.json`, concatenates the parts and adds the cross-experiment tables `ranking`,
   `correlation` and `summary`. Every table is written as `tables/<name>.parquet`, `.csv` and
@@ -41,7 +41,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import re
 from collections import defaultdict
 from collections.abc import Iterable
 from typing import Any
@@ -86,7 +85,6 @@ TITLES = {
 }
 """Headings of the rendered tables."""
 
-_SHARD = re.compile(r"^(?P<batch>.+)-s\d{5}\.parquet$")
 _GROUP_KEYS = ("task", "experiment", "condition", "learning", "team_size")
 _SORT = {
     "performance": [*_GROUP_KEYS],
@@ -151,34 +149,27 @@ def domain_of(task: str, experiment: str) -> str:
 
 # --- inputs ---------------------------------------------------------------------------------
 
-def _shards(fs: pafs.FileSystem, base: str, table: str) -> list[pafs.FileInfo]:
-    """Committed shard files of a table (no temporaries), sorted by path."""
-    infos = fs.get_file_info(pafs.FileSelector(f"{base}/{table}", allow_not_found=True,
-                                               recursive=True))
-    return sorted((i for i in infos if i.type == pafs.FileType.File
-                   and _SHARD.match(i.base_name) and not i.base_name.startswith((".", "_"))),
-                  key=lambda i: i.path)
-
-
 def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
     """Per experiment with finished runs: its shard files per table and their fingerprint.
 
     A batch's shards share its batch id; the batches of an experiment are those whose `runs`
-    shards hold a run of it. fingerprint: sorted [path relative to the store, size] pairs.
+    shards hold a run of it. fingerprint: sorted [path relative to the store, size, mtime_ns].
     """
     batches: dict[str, set[str]] = defaultdict(set)
-    for info in _shards(fs, base, "runs"):
+    for info in schemas.committed_shards(fs, base, "runs"):
         column = pq.read_table(info.path, filesystem=fs, columns=["experiment"])["experiment"]
-        batches[_SHARD.match(info.base_name)["batch"]].update(column.to_pylist())
+        batches[schemas.SHARD_FILE.match(info.base_name)["batch"]].update(column.to_pylist())
     sources: dict[str, dict[str, Any]] = {}
     for table in ("runs", "trials", "policies"):
-        for info in _shards(fs, base, table):
-            for experiment in sorted(batches.get(_SHARD.match(info.base_name)["batch"], ())):
+        for info in schemas.committed_shards(fs, base, table):
+            batch = schemas.SHARD_FILE.match(info.base_name)["batch"]
+            for experiment in sorted(batches.get(batch, ())):
                 source = sources.setdefault(
                     experiment, {"files": {"runs": [], "trials": [], "policies": []},
                                  "fingerprint": []})
                 source["files"][table].append(info.path)
-                source["fingerprint"].append([info.path[len(base) + 1:], info.size])
+                source["fingerprint"].append([info.path[len(base) + 1:], info.size,
+                                              info.mtime_ns])
     for source in sources.values():
         source["fingerprint"].sort()
     return sources

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -273,12 +274,25 @@ def resolve_store(store_root: str) -> tuple[pafs.FileSystem, str]:
     return pafs.LocalFileSystem(), os.path.abspath(store_root)
 
 
+SHARD_FILE = re.compile(r"^(?P<batch>[^./_][^/]*)-s(?P<segment>\d{5})\.parquet$")
+"""A committed shard's file name; temporaries (`.<name>.tmp`) and `_`-files never match."""
+
+
+def committed_shards(fs: pafs.FileSystem, base: str, table: str) -> list[pafs.FileInfo]:
+    """The committed shard files of a shard table, every task partition, sorted by path."""
+    infos = fs.get_file_info(pafs.FileSelector(f"{base}/{table}", allow_not_found=True,
+                                               recursive=True))
+    return sorted((i for i in infos
+                   if i.type == pafs.FileType.File and SHARD_FILE.match(i.base_name)),
+                  key=lambda i: i.path)
+
+
 def shard_name(batch_id: str, segment: int) -> str:
     """File name of a segment's shard, the same for every table: `<batch_id>-s<segment:05d>`."""
-    if not batch_id or "/" in batch_id or batch_id.startswith((".", "_")):
-        raise ValueError(f"batch id must be a non-empty file name not starting with . or _: "
-                         f"{batch_id!r}")
-    return f"{batch_id}-s{segment:05d}.parquet"
+    name = f"{batch_id}-s{segment:05d}.parquet"
+    if not SHARD_FILE.match(name):
+        raise ValueError(f"batch id must be a file name not starting with . or _: {batch_id!r}")
+    return name
 
 
 def shard_path(base: str, table: str, task: str, batch_id: str, segment: int) -> str:
