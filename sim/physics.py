@@ -123,18 +123,24 @@ class PhysicsBatch:
         xy = self._rows[:, : self.n_robots, :2]
         return xy[..., 0] + 1j * xy[..., 1]
 
-    def drive(self, velocity: np.ndarray, dt: float) -> None:
+    def drive(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None) -> None:
         """Command each robot's velocity (B, N) complex through its control body; step dt seconds.
 
         Robot rows keep the velocity the solver left them with; control rows get the command.
+        fine: (B,) bool, the worlds to step in `substeps` physics steps (the others take one);
+        None steps every world finely. Callers pass the worlds where a contact may begin this
+        cycle: away from any contact one step and several give the same free motion.
         """
         n = self.n_robots
         out = self._out
         out[...] = self._rows[:, :, 2:4]
         out[:, n : 2 * n, 0] = velocity.real
         out[:, n : 2 * n, 1] = velocity.imag
-        sub = dt / self.params.substeps
-        for space, buf in zip(self.spaces, self._set, strict=True):
+        k = self.params.substeps
+        for b, (space, buf) in enumerate(zip(self.spaces, self._set, strict=True)):
             pb.set_space_bodies(space, _VEL, buf)
-            for _ in range(self.params.substeps):
-                space.step(sub)
+            if fine is None or fine[b]:
+                for _ in range(k):
+                    space.step(dt / k)
+            else:
+                space.step(dt)

@@ -52,3 +52,29 @@ def test_worlds_in_a_batch_are_independent():
         both.drive(np.array([[-0.1j], [0.1 + 0.05j]]), 0.2)
         alone.drive(np.array([[0.1 + 0.05j]]), 0.2)
     assert both.read()[1, 0] == alone.read()[0, 0]
+
+
+def test_no_robot_sinks_into_anything_during_a_crowded_trial():
+    """Eight foragers for a full 10-minute trial: every gap stays above -1 cm."""
+    from learners.foraging import HandCodedTeam
+    from pipeline import seeding
+    from sim.tasks import foraging
+
+    p = foraging.ForagingParams()
+    layout = foraging.make_layout(
+        p, seeding.world_rng(0, "foraging", 0), seeding.start_rng(0, "foraging", 0, 8), 8
+    )
+    w = foraging.ForagingWorlds(p, [layout], [np.random.default_rng(0)])
+    team = HandCodedTeam("homogeneous", 8, foraging.BEHAVIOURS)
+    behaviour = team.initial(1)
+    worst_static, worst_robot, fine = np.inf, np.inf, 0
+    for _ in range(p.trial_steps):
+        behaviour = team.act(behaviour, w.observe())
+        w.step(behaviour)
+        fine += int(w._fine[0])
+        _, gap = w._static_away()
+        worst_static = min(worst_static, gap.min())
+        d = np.abs(w.pos[0, :, None] - w.pos[0, None, :]) + np.eye(8) * 10
+        worst_robot = min(worst_robot, d.min() - 2 * R)
+    assert worst_static > -0.01 and worst_robot > -0.01
+    assert w.delivered_count()[0] > 10

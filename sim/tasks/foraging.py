@@ -293,6 +293,10 @@ class ForagingWorlds:
         self._nidx = np.arange(N)[None, :]
         self._eye = np.eye(N, dtype=bool)
         self._last_bin_dist = np.zeros((B, N))
+        # Worlds where some robot is this close to a wall, an obstacle or another robot step
+        # their physics finely this cycle (two robots closing at full speed, with the one-cycle
+        # lag of the drive joint, cover 4 * speed * dt).
+        self._contact_horizon = 4 * p.speed * p.dt
 
     # --- perception -------------------------------------------------------------------------
 
@@ -361,6 +365,8 @@ class ForagingWorlds:
         away, gap = self._static_away()
         between = self.pos[:, :, None] - self.pos[:, None, :]  # (B, N, N) from robot j to i
         r_rob = np.where(self._eye, np.inf, np.abs(between) - 2 * p.robot_radius)
+        horizon = self._contact_horizon
+        self._fine = (gap < horizon).any(axis=(1, 2)) | (r_rob < horizon).any(axis=(1, 2))
         from_home = self.pos - self._home
         from_bins = self.pos[..., None] - self._bins  # (B, N, 2)
         return np.stack(
@@ -421,7 +427,7 @@ class ForagingWorlds:
         self.heading = np.where(
             speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading
         )
-        self.physics.drive(velocity, p.dt)
+        self.physics.drive(velocity, p.dt, self._fine)
         self.pos = self.physics.read()
         self.step_index += 1
 
