@@ -6,13 +6,15 @@ import json
 import os
 
 import numpy as np
+import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 import record_factory as f
+from mcap.reader import make_reader
 
-from pipeline import schemas
-from pipeline.records import EVENT_KINDS
+from pipeline import engine, schemas
+from pipeline.records import EVENT_KINDS, RunSpec
 from pipeline.sinks import ShardSink
 
 
@@ -159,3 +161,30 @@ def test_refuses_unknown_metrics_and_foreign_tasks(tmp_path):
         sink.trial(f.trial(f.spec(task="soccer"), 0, 1.0))
     sink.abort()
     assert _files(tmp_path) == []
+
+
+def test_a_real_engine_batch_streams_into_the_store(tmp_path):
+    """pipeline.engine.run_batch -> ShardSink, two segments of one trial, trial 1 traced."""
+    runs = tuple(RunSpec("foraging", "learning", "local", True, 2, w, 2, (("trial_steps", 60),))
+                 for w in (0, 1))
+    batch = engine.Batch(runs, study_seed=7)
+    first = ShardSink(str(tmp_path), "b-local-n2", 0, "foraging")
+    state = engine.run_batch(batch, first, start=0, stop=1, trace=lambda k: k == 1)
+    assert first.commit()["rows"]["runs"] == 0
+    second = ShardSink(str(tmp_path), "b-local-n2", 1, "foraging")
+    engine.run_batch(batch, second, start=1, stop=2, state=state, trace=lambda k: k == 1)
+    summary = second.commit()
+    assert summary["rows"]["steps"] == 2 * 60 * 2 and summary["rows"]["runs"] == 2
+    assert summary["rows"]["policies"] == 2 * 2 * 512
+
+    trials = ds.dataset(tmp_path / "trials", partitioning="hive").to_table()
+    keys = zip(trials["run_id"].to_pylist(), trials["trial"].to_pylist(), strict=True)
+    assert sorted(keys) == [(r.run_id, k) for r in runs for k in (0, 1)]
+    assert trials["steps"].to_pylist() == [60] * 4
+    assert trials["policy_changes"].null_count == 0
+    events = ds.dataset(tmp_path / "events", partitioning="hive").to_table()
+    assert set(events["kind"].to_pylist()) <= set(EVENT_KINDS)
+    assert pc.max(events["step"]).as_py() < 60
+    with open(tmp_path / f"mcap/{runs[0].run_id}/trial-1.mcap", "rb") as stream:
+        counts = make_reader(stream).get_summary().statistics.channel_message_counts
+    assert sorted(counts.values())[-2:] == [60, 60]
