@@ -15,6 +15,7 @@ import record_factory as f
 from scipy import stats as scipy_stats
 
 from pipeline import reduce
+from pipeline.records import RunSpec
 from pipeline.sinks import ShardSink
 
 HAND = {"homogeneous": 30.0, "territorial": 20.0, "colour": 10.0}
@@ -259,3 +260,34 @@ def test_a_finished_run_with_missing_trials_is_an_error(tmp_path):
         reduce.reduce_study(str(tmp_path))
     with pytest.raises(ValueError, match="no finished runs"):
         reduce.reduce_experiment(str(tmp_path), "learning")
+
+
+def test_performance_windows(tmp_path):
+    """Evaluation trials (lab calibration) and cooperative movement's last 50 trials."""
+    lab = RunSpec("foraging", "lab", "local", True, 1, 0, 6, (("evaluation_trials", 2),))
+    movement = RunSpec("movement", "fixed", "line", False, 2, 0, 60)
+    for run, roles in ((lab, None), (movement, [0, 0])):
+        sink = ShardSink(str(tmp_path), f"{run.experiment}-b", 0, run.task)
+        for k in range(run.trials):
+            sink.trial(f.trial(run, k, float(k), policy_changes=1 if run.learning else None,
+                               steps=5))
+        sink.run_end(f.run_end(run, roles=roles, states=STATES,
+                               policy=np.zeros((1, STATES), int) if run.learning else None))
+        sink.commit()
+    reduce.reduce_study(str(tmp_path))
+    rows = {r["experiment"]: r for r in _table(tmp_path, "performance")}
+    assert rows["lab"]["window"] == "evaluation: last 2 trials"
+    assert (rows["lab"]["trials"], rows["lab"]["mean"]) == (2, 4.5)
+    assert rows["fixed"]["window"] == "last 50 trials"
+    assert (rows["fixed"]["trials"], rows["fixed"]["mean"]) == (50, np.mean(np.arange(10, 60)))
+    assert _table(tmp_path, "ranking") == [] and _table(tmp_path, "summary") == []
+
+
+def test_domains_and_findings():
+    assert reduce.domain_of("foraging", "lab") == "foraging"
+    assert reduce.domain_of("soccer", "simplified") == "soccer_simplified"
+    assert reduce.domain_of("soccer", "robocup-gamma") == "soccer_robocup"
+    assert reduce.domain_of("soccer", "friendly") == "soccer"
+    assert reduce.correlation_finding(-0.92, 4.3e-5) == "yes, negatively (r = -0.92, p = 4.3e-05)"
+    assert reduce.correlation_finding(0.5, 0.2) == "no (r = 0.50, p = 0.2)"
+    assert reduce.correlation_finding(math.nan, math.nan).startswith("undetermined")
