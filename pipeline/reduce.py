@@ -390,7 +390,8 @@ def _study_tables(fs: pafs.FileSystem, base: str,
               .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     tables["ranking"] = ranking_table(tables["performance"], tables["diversity"])
     tables["correlation"] = correlation_table(tables["ranking"])
-    tables["summary"] = summary_table(tables["ranking"], tables["correlation"])
+    tables["summary"] = summary_table(tables["performance"], tables["ranking"],
+                                      tables["correlation"])
     return {name: tables[name] for name in schemas.RESULT_TABLES}
 
 
@@ -465,15 +466,19 @@ def _symbol(task: str, condition: str) -> str:
     return reward.symbol if reward is not None else condition
 
 
-def summary_table(ranking: pa.Table, correlation: pa.Table) -> pa.Table:
-    """Thesis Table 9.2 with the measured findings beside the thesis's, per domain.
+def summary_table(performance: pa.Table, ranking: pa.Table, correlation: pa.Table) -> pa.Table:
+    """Thesis Table 9.2 with the measured findings beside the thesis's, per domain measured.
 
     Measured from the ranked comparisons (team sizes >= 2, experiments with several conditions):
     per condition its mean performance and hierarchic entropy over the ranked team sizes; best
-    strategy / reward(s): the conditions with the highest mean performance rank.
+    strategy / reward(s): the conditions with the highest mean performance rank. A domain
+    without such comparisons gets its classification and the thesis's findings only.
     """
     rows: list[dict[str, str]] = []
-    by_domain: dict[str, list[dict]] = defaultdict(list)
+    by_domain: dict[str, list[dict]] = {
+        domain_of(task, experiment): []
+        for task, experiment in zip(performance["task"].to_pylist(),
+                                    performance["experiment"].to_pylist(), strict=True)}
     for row in ranking.to_pylist():
         by_domain[row["domain"]].append(row)
     findings = defaultdict(dict)

@@ -280,7 +280,10 @@ def test_performance_windows(tmp_path):
     assert (rows["lab"]["trials"], rows["lab"]["mean"]) == (2, 4.5)
     assert rows["fixed"]["window"] == "last 50 trials"
     assert (rows["fixed"]["trials"], rows["fixed"]["mean"]) == (50, np.mean(np.arange(10, 60)))
-    assert _table(tmp_path, "ranking") == [] and _table(tmp_path, "summary") == []
+    assert _table(tmp_path, "ranking") == []
+    summary = [(r["domain"], r["item"]) for r in _table(tmp_path, "summary")]
+    assert summary == [("foraging", "classification"), ("foraging", "thesis findings"),
+                       ("movement", "classification"), ("movement", "thesis findings")]
 
 
 def test_domains_and_findings():
