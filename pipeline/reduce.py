@@ -285,11 +285,16 @@ def _window(run: dict[str, Any]) -> tuple[int, str]:
     trials = run["trials"]
     evaluation = int(json.loads(run["params_json"]).get("evaluation_trials", 0))
     if evaluation > 0:
-        return trials - evaluation, f"evaluation: last {evaluation} trials"
+        return trials - evaluation, f"evaluation: last {_trials(evaluation)}"
     last = LAST_TRIALS.get(run["task"])
     if last is not None and last < trials:
-        return trials - last, f"last {last} trials"
-    return 0, f"all {trials} trials"
+        return trials - last, f"last {_trials(last)}"
+    return 0, f"all {_trials(trials)}"
+
+
+def _trials(count: int) -> str:
+    """"1 trial", "5 trials"."""
+    return f"{count} trial{'' if count == 1 else 's'}"
 
 
 def _curve_rows(group: dict[str, Any], runs: list[dict[str, np.ndarray]]) -> list[dict]:
