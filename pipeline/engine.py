@@ -253,6 +253,7 @@ def run_batch(
         )
         for r in runs
     ]
+    scenes = [scene_of(p, layout) for layout in layouts]
     learners = QLearners(state.q, state.epsilon, q_p) if first.learning else None
     team = (
         None
@@ -337,7 +338,7 @@ def run_batch(
                     float(delivered[w]),
                     metrics,
                     events[w],
-                    rec.trace(w, p.dt, worlds) if rec is not None else None,
+                    rec.trace(w, p.dt, worlds, scenes[w]) if rec is not None else None,
                 )
             )
         state.next_trial = trial + 1
@@ -354,7 +355,7 @@ def run_batch(
                     visits=state.visits[w].copy(),
                     roles=None if team is None else team.roles.copy(),
                     behaviour_names=list(foraging.BEHAVIOURS),
-                    scene=scene_of(p, layouts[w]),
+                    scene=scenes[w],
                 )
             )
     return state
@@ -388,7 +389,7 @@ class _Trace:
         self.obj_xy[t] = worlds.attractor_xy()
         self.obj_active[t] = worlds.status != foraging.DELIVERED
 
-    def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds) -> TrialTrace:
+    def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds, scene: Scene) -> TrialTrace:
         return TrialTrace(
             dt,
             self.xy[:, w].copy(),
@@ -399,4 +400,6 @@ class _Trace:
             self.obj_xy[:, w].copy(),
             self.obj_active[:, w].copy(),
             worlds.colours[w].copy(),
+            scene,
+            foraging.BEHAVIOURS,
         )

@@ -74,6 +74,8 @@ class TrialTrace:
     reward: (T, N) float (0 for hand-coded teams).
     object_xy: (T, M, 2) float; object_active: (T, M) bool (False once delivered / out of play);
     object_kind: (M,) int index into Scene.object_kind_names.
+    scene: the world's static layout and behaviour_names: the names of the behaviour indices,
+    so a replay can be drawn from the trace alone.
     """
 
     dt: float
@@ -85,6 +87,8 @@ class TrialTrace:
     object_xy: np.ndarray
     object_active: np.ndarray
     object_kind: np.ndarray
+    scene: Scene | None = None
+    behaviour_names: tuple[str, ...] = ()
 
 
 EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change")

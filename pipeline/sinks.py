@@ -19,7 +19,6 @@ a segment done (ARCHITECTURE.md, "Store").
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import pyarrow as pa
@@ -27,7 +26,7 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 from pipeline import mcap_writer, schemas
-from pipeline.records import RunRecord, Scene, TrialRecord
+from pipeline.records import RunRecord, TrialRecord
 
 BUFFER_ROWS = 65_536
 """Rows a table buffers before they are written as one Parquet row group."""
@@ -49,9 +48,8 @@ class ShardSink:
 
     store_root: the study folder (local path, or a URI `pyarrow.fs` understands).
     batch_id, segment: name the shard files (`schemas.shard_path`). task: the partition; every
-    record must be of this task. scenes: the Scene of each run_id, drawn in the MCAP replays
-    (without it they show robots and objects only); behaviour_names: the task's behaviour names,
-    used in the replays' labels and logs.
+    record must be of this task. A traced trial's replay draws the scene and behaviour names its
+    trace carries.
 
     Usable as a context manager: leaving the block by an exception aborts, otherwise the caller
     commits.
@@ -63,13 +61,9 @@ class ShardSink:
         batch_id: str,
         segment: int,
         task: str,
-        scenes: Mapping[str, Scene] | None = None,
-        behaviour_names: tuple[str, ...] = (),
     ) -> None:
         self._fs, self._base = schemas.resolve_store(store_root)
         self._batch_id, self._segment, self._task = batch_id, segment, task
-        self._scenes = dict(scenes or {})
-        self._behaviour_names = behaviour_names
         self._final = {
             table: schemas.shard_path(self._base, table, task, batch_id, segment)
             for table in schemas.SHARD_TABLES
@@ -102,7 +96,7 @@ class ShardSink:
             self._mcaps.append(final)
             with self._fs.open_output_stream(_temporary(final)) as stream:
                 mcap_writer.write_trial(
-                    stream, record, self._scenes.get(record.run.run_id), self._behaviour_names
+                    stream, record, record.trace.scene, record.trace.behaviour_names
                 )
 
     def run_end(self, record: RunRecord) -> None:

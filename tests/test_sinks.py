@@ -26,7 +26,7 @@ def _files(root) -> list[str]:
 
 def _write_segment(root, segment: int = 0, traced: bool = True, steps: int = 3000) -> ShardSink:
     """Two learning runs of N=4, trials 0-1 (trial 0 traced) ending in this segment."""
-    sink = ShardSink(str(root), "b0007", segment, "foraging", scenes={}, behaviour_names=())
+    sink = ShardSink(str(root), "b0007", segment, "foraging")
     runs = [f.spec("local", True, 4, world=w, trials=2) for w in (0, 1)]
     for k in range(2):
         for run in runs:
@@ -188,3 +188,9 @@ def test_a_real_engine_batch_streams_into_the_store(tmp_path):
     with open(tmp_path / f"mcap/{runs[0].run_id}/trial-1.mcap", "rb") as stream:
         counts = make_reader(stream).get_summary().statistics.channel_message_counts
     assert sorted(counts.values())[-2:] == [60, 60]
+    with open(tmp_path / f"mcap/{runs[0].run_id}/trial-1.mcap", "rb") as stream:
+        _, channel, message = next(iter(make_reader(stream).iter_messages(topics=["/scene"])))
+    scene = json.loads(message.data)
+    ids = " ".join(entity["id"] for entity in scene["entities"])
+    assert "obstacles" in ids and "zones" in ids  # the world's layout travels with the trace
+    assert "objects/red" in ids
