@@ -92,6 +92,7 @@ def run_segment(
         "trials": trials,
         "seconds": time.perf_counter() - started,
         "host": os.uname().nodename,
+        "node": ray.get_runtime_context().get_node_id(),
         "rows": counts["rows"],
         "bytes": counts["bytes"],
     }

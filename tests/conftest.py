@@ -1,7 +1,7 @@
 """Shared helpers for the pipeline's command-line and end-to-end tests.
 
 The end-to-end tests drive the real `pipeline` command in subprocesses with an embedded Ray
-(ARCHITECTURE.md, "The pipeline"), and compare what they wrote table by table.
+(ARCHITECTURE.md, "The pipeline") and compare what two runs wrote, table by table.
 """
 
 from __future__ import annotations
@@ -10,92 +10,120 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pyarrow.dataset as ds
-import pyarrow.parquet as pq
 import pytest
 
 SHARD_TABLES = ("runs", "trials", "events", "steps", "policies")
-WALL_CLOCK_COLUMNS = frozenset({"seconds", "wall_s", "elapsed_s", "created", "written_at"})
-"""Columns that may hold wall-clock times, left out of content comparisons."""
+
+RESUME_STUDY = """
+[study]
+name = "resume"
+seed = 3
+trace = "every:3"
+segment_trials = 2
+
+[[experiment]]
+name = "hand"
+task = "foraging"
+teams = ["homogeneous", "territorial"]
+team_sizes = [1, 3]
+worlds = 2
+trials = 6
+params = { trial_steps = 600 }
+
+[[experiment]]
+name = "learn"
+task = "foraging"
+rewards = ["shaped"]
+team_sizes = [2]
+worlds = 3
+trials = 8
+params = { trial_steps = 600 }
+"""
+"""A study of some 15 s of simulation on two cores, in 36 segments: long enough to be killed
+part-way, small enough for CI. Both hand-coded and learning batches (whose Q-tables and
+exploration rates cross segment boundaries), traced and untraced trials."""
 
 
-def cli_env() -> dict[str, str]:
-    """The environment for a `pipeline` subprocess: embedded Ray, never a cluster found in
-    the caller's environment."""
-    env = dict(os.environ)
-    env.pop("RAY_ADDRESS", None)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+def cli_env(**extra: str) -> dict[str, str]:
+    """The environment of a `pipeline` subprocess: an embedded Ray unless told otherwise."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    return {**env, "PYTHONUNBUFFERED": "1", **extra}
 
 
-def pipeline_cmd(*args: str) -> list[str]:
-    return [sys.executable, "-m", "pipeline", *args]
-
-
-def run_pipeline(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    """Run `pipeline ARGS...` to its end; its process group is killed if it overruns."""
-    with subprocess.Popen(
-        pipeline_cmd(*args),
-        env=cli_env(),
+def start_pipeline(*args: str, **env: str) -> subprocess.Popen[str]:
+    """Start `pipeline ARGS...` as the leader of a new process group (see `kill_group`)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *args],
+        env=cli_env(**env),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
         start_new_session=True,
-    ) as proc:
-        try:
-            out, _ = proc.communicate(timeout=timeout)
-        finally:
-            kill_group(proc)
+    )
+
+
+def run_pipeline(*args: str, timeout: float = 300, **env: str) -> subprocess.CompletedProcess[str]:
+    """Run `pipeline ARGS...` to its end; returns its exit status and its merged output."""
+    proc = start_pipeline(*args, **env)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    finally:
+        kill_group(proc)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, "")
 
 
-def kill_group(proc: subprocess.Popen[Any]) -> None:
-    """SIGKILL what is left of the process group `proc` leads (embedded Ray's helpers too)."""
+def kill_group(proc: subprocess.Popen[str]) -> None:
+    """SIGKILL whatever is left of the process group that `proc` leads (the embedded Ray's
+    helper processes outlive a killed driver), then reap `proc`."""
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
+    proc.wait()
 
 
-def table_rows(folder: Path, table: str) -> list[tuple[Any, ...]]:
-    """Every row of a shard table, wall-clock columns left out, sorted (shard order is free)."""
-    path = folder / table
-    if not path.exists():
-        return []
-    t = ds.dataset(path, format="parquet", partitioning="hive").to_table()
-    columns = sorted(c for c in t.column_names if c not in WALL_CLOCK_COLUMNS)
-    data = t.select(columns).to_pylist()
-    return sorted(tuple((k, repr(row[k])) for k in columns) for row in data)
-
-
-def final_tables(folder: Path) -> dict[str, list[tuple[Any, ...]]]:
-    """Every Parquet file of tables/, as sorted rows without wall-clock columns."""
-    out = {}
-    for path in sorted((folder / "tables").rglob("*.parquet")):
-        t = pq.read_table(path)
-        columns = sorted(c for c in t.column_names if c not in WALL_CLOCK_COLUMNS)
-        rows = t.select(columns).to_pylist()
-        out[str(path.relative_to(folder))] = sorted(
-            tuple((k, repr(r[k])) for k in columns) for r in rows
-        )
-    return out
+def _rows(table: Any) -> list[tuple[tuple[str, str], ...]]:
+    """A pyarrow table's rows as sorted, comparable tuples (shard order is free)."""
+    columns = sorted(table.column_names)
+    return sorted(tuple((c, repr(row[c])) for c in columns) for row in table.to_pylist())
 
 
 def study_content(folder: Path) -> dict[str, Any]:
-    """What a finished study folder holds, for comparing two runs of one study."""
-    return {
-        **{table: table_rows(folder, table) for table in SHARD_TABLES},
-        "tables": final_tables(folder),
-        "mcap": sorted(str(p.relative_to(folder)) for p in (folder / "mcap").rglob("*.mcap")),
-    }
+    """What a finished study folder holds: every shard table's rows, every final table's rows
+    and the names of the MCAP replays. No table holds wall-clock values (pipeline.reduce)."""
+    content: dict[str, Any] = {}
+    for table in SHARD_TABLES:
+        path = folder / table
+        content[table] = (
+            _rows(ds.dataset(path, format="parquet", partitioning="hive").to_table())
+            if path.exists()
+            else []
+        )
+    for path in sorted((folder / "tables").glob("*.parquet")):
+        content[f"tables/{path.name}"] = _rows(ds.dataset(path, format="parquet").to_table())
+    content["mcap"] = sorted(str(p.relative_to(folder)) for p in (folder / "mcap").rglob("*.mcap"))
+    return content
 
 
-@pytest.fixture
-def no_ray_address(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """In-process CLI tests must not join a cluster named in the environment."""
-    monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    yield
+@pytest.fixture(scope="session")
+def resume_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The resume study's file."""
+    path = tmp_path_factory.mktemp("studies") / "resume.toml"
+    path.write_text(RESUME_STUDY)
+    return path
+
+
+@pytest.fixture(scope="session")
+def reference(resume_study: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The resume study run once, uninterrupted, on two workers: what every other way of
+    running it must reproduce."""
+    out = tmp_path_factory.mktemp("reference")
+    result = run_pipeline("run", str(resume_study), "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stdout
+    content = study_content(out / "resume")
+    assert len(content["trials"]) == 2 * 2 * 2 * 6 + 3 * 8
+    return content

@@ -1,0 +1,84 @@
+"""Resume: a driver killed with SIGKILL part-way and run again, and a Ray worker killed in the
+middle of a segment, both end with exactly what an uninterrupted run writes: no trial missing
+or duplicated (ARCHITECTURE.md, "Randomness and determinism" and "Store")."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import kill_group, run_pipeline, start_pipeline, study_content
+
+from pipeline.store import Store
+
+pytestmark = pytest.mark.slow
+
+
+def _wait_for(condition: Any, proc: Any, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert proc.poll() is None, f"pipeline ended early:\n{proc.stdout.read()}"
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def _checkpoints(folder: Path) -> int:
+    return len(list((folder / "checkpoints").glob("*/segment-*.json")))
+
+
+def _segment_workers(session: int) -> list[int]:
+    """Pids of the Ray workers of session `session` (a driver's) now running a segment."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+            if cmdline.startswith(b"ray::run_segment") and os.getsid(int(entry.name)) == session:
+                pids.append(int(entry.name))
+        except (OSError, ProcessLookupError):
+            continue
+    return pids
+
+
+def test_driver_killed_then_rerun_gives_the_uninterrupted_result(
+    resume_study: Path, reference: dict[str, Any], tmp_path: Path
+) -> None:
+    folder = tmp_path / "resume"
+    command = ("run", str(resume_study), "--out", str(tmp_path), "--workers", "2")
+    proc = start_pipeline(*command)
+    try:
+        _wait_for(lambda: _checkpoints(folder) >= 1, proc)
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait() == -signal.SIGKILL
+    finally:
+        kill_group(proc)
+    left = run_pipeline("status", str(folder), "--json")
+    assert '"state": "stopped"' in left.stdout, left.stdout
+    assert not Store(folder).is_reduced("study")
+
+    again = run_pipeline(*command)
+    assert again.returncode == 0, again.stdout
+    assert "already done" in again.stdout
+    assert study_content(folder) == reference
+
+
+def test_worker_killed_mid_segment_is_retried(
+    resume_study: Path, reference: dict[str, Any], tmp_path: Path
+) -> None:
+    proc = start_pipeline("run", str(resume_study), "--out", str(tmp_path), "--workers", "2")
+    try:
+        victims: list[int] = []
+        _wait_for(lambda: victims.extend(_segment_workers(proc.pid)) or victims, proc)
+        os.kill(victims[0], signal.SIGKILL)
+        out, _ = proc.communicate(timeout=300)
+    finally:
+        kill_group(proc)
+    assert proc.returncode == 0, out
+    assert not Path(f"/proc/{victims[0]}").exists()
+    assert "will be retried" in out
+    assert study_content(tmp_path / "resume") == reference
