@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pipeline.records import RunSpec
-from pipeline.study import Study
+from pipeline.study import Study, trace_selector
 
 TASKS_PER_CPU = 4
 """Batches wanted per CPU, so that long and short batches even out across the workers."""
@@ -29,6 +29,7 @@ class BatchPlan:
     batch_id: str
     runs: tuple[RunSpec, ...]
     segments: tuple[tuple[int, int], ...]
+    trace: str
 
     @property
     def experiment(self) -> str:
@@ -43,19 +44,21 @@ class BatchPlan:
         start, stop = (0, self.runs[0].trials) if segment is None else self.segments[segment]
         return (stop - start) * len(self.runs)
 
-    def cost_per_trial(self) -> float:
-        """Work estimate of one lockstep trial of the batch, in seconds of a 3000-step foraging
-        trial of one robot: 1 + 0.15 B + 0.02 B N, fitted to the engine's measured times (a
-        batch's worlds share most of the per-step overhead), times trial_steps / 3000 where the
+    def cost(self, segment: int | None = None) -> float:
+        """Work estimate of one segment, or of the whole batch, in seconds of one core.
+
+        Fitted to measured times of 3000-step foraging trials on this project's 2-core test
+        machine: a lockstep trial of B worlds of N robots costs 1 + 0.15 B + 0.02 B N (the
+        worlds share most of the per-step overhead), and tracing it (steps rows and an MCAP
+        replay per world) adds B (1.07 + 0.07 N); both scale with trial_steps / 3000 where the
         task has that parameter. Used for ordering and time-left estimates only."""
         r = self.runs[0]
+        b, n = len(self.runs), r.team_size
         steps = dict(r.params).get("trial_steps", 3000) / 3000
-        b = len(self.runs)
-        return steps * (1 + 0.15 * b + 0.02 * b * r.team_size)
-
-    def cost(self, segment: int | None = None) -> float:
-        """Work estimate of one segment, or of the whole batch."""
-        return self.trials(segment) / len(self.runs) * self.cost_per_trial()
+        start, stop = (0, r.trials) if segment is None else self.segments[segment]
+        traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
+        untraced = (1 + 0.15 * b + 0.02 * b * n) * (stop - start)
+        return steps * (untraced + traced * b * (1.07 + 0.07 * n))
 
     def to_json(self) -> dict[str, Any]:
         """Plain description for manifest.json."""
@@ -70,7 +73,7 @@ class BatchPlan:
             "worlds": [run.world for run in self.runs],
             "trials": r.trials,
             "segments": [list(s) for s in self.segments],
-            "cost_per_trial": self.cost_per_trial(),
+            "segment_costs": [round(self.cost(k), 3) for k in range(len(self.segments))],
         }
 
 
@@ -166,6 +169,8 @@ def make_plan(study: Study, batch_size: int) -> Plan:
                 f".w{runs[0].world}-{runs[-1].world}"
             )
             batches.append(
-                BatchPlan(batch_id, runs, segments(first.trials, every[first.experiment]))
+                BatchPlan(
+                    batch_id, runs, segments(first.trials, every[first.experiment]), study.trace
+                )
             )
     return Plan(study.seed, batch_size, tuple(batches))

@@ -31,16 +31,15 @@ def report(store: Store) -> dict[str, Any]:
             },
         )
         summaries = store.summaries(b["id"])
-        runs, weight = len(b["worlds"]), b["cost_per_trial"] / len(b["worlds"])
-        trials = [(stop - start) * runs for start, stop in b["segments"]]
-        done = len(summaries)
+        trials = [(stop - start) * len(b["worlds"]) for start, stop in b["segments"]]
+        costs, done = b["segment_costs"], len(summaries)
         e["batches"] += 1
         e["batches_done"] += done == len(trials)
         e["trials"] += sum(trials)
         e["trials_done"] += sum(trials[:done])
         seconds += sum(s["seconds"] for s in summaries)
-        cost_done += sum(trials[:done]) * weight
-        cost_left += sum(trials[done:]) * weight
+        cost_done += sum(costs[:done])
+        cost_left += sum(costs[done:])
     for e in experiments.values():
         e["reduced"] = store.is_reduced(f"experiment-{e['name']}")
     workers = manifest["starts"][-1]["workers"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from pipeline import study as studies
 from pipeline.plan import TASKS_PER_CPU, batch_size_for, make_plan, run_groups, segments
 
@@ -90,4 +92,8 @@ def test_cost_grows_with_team_and_batch_size() -> None:
     one = by_id["foraging.hand-coded.colour.n1.w0-4"]
     eight = by_id["foraging.hand-coded.colour.n8.w0-4"]
     assert 0 < one.cost() < eight.cost()
-    assert sum(one.cost(k) for k in range(len(one.segments))) == one.cost()
+    assert sum(one.cost(k) for k in range(len(one.segments))) == pytest.approx(one.cost())
+    traced, untraced = one.cost(0), one.cost(1)
+    assert traced > untraced
+    untraced_plan = make_plan(studies.load("full-study", trace="none"), 5)
+    assert untraced_plan.batches[0].cost(0) == pytest.approx(untraced)
