@@ -17,6 +17,7 @@ from rich.table import Table
 
 from pipeline import status as status_report
 from pipeline import study as studies
+from pipeline.bench import bench
 from pipeline.store import Store, StoreError
 
 app = typer.Typer(
@@ -126,18 +127,16 @@ def query(
     sql: Annotated[str, typer.Argument(help="SQL over the study's tables (DuckDB, read-only).")],
     fmt: Annotated[str, typer.Option("--format", help="table, csv or json.")] = "table",
 ) -> None:
-    """Query the study's tables with SQL (DuckDB)."""
-    if fmt not in ("table", "csv", "json"):
-        raise _fail(f"--format: unknown format {fmt!r}. Fix: use table, csv or json.", 2)
+    """Query the study's tables with SQL (DuckDB); a bad or writing query exits 2."""
+    from pipeline.query import FORMATS, QueryError, run_query
+
+    if fmt not in FORMATS:
+        raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
     store = _study_folder(folder)
-    import duckdb
-
-    from pipeline.query import run_query
-
     try:
         print(run_query(str(store.root), sql, fmt))
-    except duckdb.Error as e:
-        raise _fail(f"query failed: {e}", 1) from None
+    except QueryError as e:
+        raise _fail(f"query refused: {e}", 2) from None
 
 
 @app.command()
@@ -166,9 +165,4 @@ def list_studies() -> None:
     Console().print(table)
 
 
-try:
-    from pipeline.bench import bench
-except ImportError:  # the sim engineer's module lands later; the rest of the CLI works without
-    pass
-else:
-    app.command("bench")(bench)
+app.command("bench")(bench)

@@ -1,0 +1,60 @@
+"""The read-side commands on a planned study folder, `studies`, and the `bench` registration
+(ARCHITECTURE.md, "The command line")."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from pipeline import study as studies
+from pipeline.cli import app
+from pipeline.plan import make_plan
+from pipeline.store import Store
+
+
+@pytest.fixture
+def planned(tmp_path: Path) -> Path:
+    """A smoke study folder with its manifest and nothing run yet."""
+    s = studies.load("smoke")
+    store = Store(tmp_path / "smoke")
+    store.open_for_run(s, fresh=False)
+    store.record_start(s, make_plan(s, 2).to_json(), "smoke", workers=2, address=None)
+    store.release()
+    return store.root
+
+
+def _invoke(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(app, list(args))
+    return result.exit_code, result.output
+
+
+def test_studies_lists_the_builtins_with_trial_counts() -> None:
+    code, output = _invoke("studies")
+    assert code == 0
+    for name in studies.builtin_names():
+        assert name in output
+        assert f"{studies.load(name).total_trials():,}" in output
+    assert "51,100" in output
+
+
+def test_query_answers_and_refuses_writes(planned: Path) -> None:
+    code, output = _invoke("query", str(planned), "SELECT 6 * 7 AS answer", "--format", "json")
+    assert code == 0 and json.loads(output) == [{"answer": 42}]
+    code, output = _invoke("query", str(planned), "CREATE TABLE x AS SELECT 1")
+    assert code == 2 and "read-only" in output
+    code, output = _invoke("query", str(planned), "SELECT * FROM nowhere")
+    assert code == 2 and "nowhere" in output
+
+
+def test_status_of_a_fresh_study(planned: Path) -> None:
+    code, output = _invoke("status", str(planned))
+    assert code == 0
+    assert "stopped" in output and f"0/{studies.load('smoke').total_trials()}" in output
+
+
+def test_bench_is_registered() -> None:
+    code, output = _invoke("bench", "--help")
+    assert code == 0 and "robot-steps" in output
