@@ -35,7 +35,6 @@ def run_study(
 ) -> int:
     """Run what is left of `study` into `store`; returns the exit status (0, 1, 2 or 130)."""
     started = time.monotonic()
-    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         plan = None
         if store.exists():
@@ -51,8 +50,12 @@ def run_study(
                 print(f"{study.name}: already complete in {store.root}.")
                 return 0
         with ray_session(workers, address) as slots:
-            plan = plan or make_plan(study, batch_size_for(study, slots))
-            _execute(store, study, plan, source, slots, address)
+            previous = signal.signal(signal.SIGTERM, _interrupt)  # after Ray installs its own
+            try:
+                plan = plan or make_plan(study, batch_size_for(study, slots))
+                _execute(store, study, plan, source, slots, address)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
     except KeyboardInterrupt:
         print(
             f"\nInterrupted; everything committed so far is kept. Resume with:\n  {resume_command}",
@@ -67,8 +70,6 @@ def run_study(
             flush=True,
         )
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     print(
         f"Done in {format_duration(time.monotonic() - started)}. Tables: "
         f'pipeline tables {store.root}   SQL: pipeline query {store.root} "SELECT ..."'

@@ -82,3 +82,23 @@ def test_worker_killed_mid_segment_is_retried(
     assert not Path(f"/proc/{victims[0]}").exists()
     assert "will be retried" in out
     assert study_content(tmp_path / "resume") == reference
+
+
+def test_ctrl_c_stops_cleanly_and_says_how_to_resume(
+    resume_study: Path, reference: dict[str, Any], tmp_path: Path
+) -> None:
+    folder = tmp_path / "resume"
+    command = ("run", str(resume_study), "--out", str(tmp_path), "--workers", "2")
+    proc = start_pipeline(*command)
+    try:
+        _wait_for(lambda: _checkpoints(folder) >= 1, proc)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        kill_group(proc)
+    assert proc.returncode == 130, out
+    assert f"Resume with:\n  pipeline run {resume_study} --out {tmp_path} --workers 2" in out
+    assert not Store(folder).locked_by_other()
+    again = run_pipeline(*command)
+    assert again.returncode == 0, again.stdout
+    assert study_content(folder) == reference
