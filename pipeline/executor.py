@@ -5,9 +5,9 @@ segment from the store, runs the segment's trials through `engine.run_batch` int
 `ShardSink`, commits the shards, and writes the segment's checkpoint last: that file marks the
 segment done. Re-running a segment rewrites the same shard names, so Ray may retry a task whose
 worker died (`max_retries`). The driver chains segment k + 1 of a batch after segment k, keeps a
-bounded window of tasks in flight with `ray.wait` (longest remaining batch first), and receives
-only small summaries. An experiment's reduction starts as soon as its batches are done; the
-study's reduction runs last.
+bounded window of tasks in flight with `ray.wait` (`plan.next_batches` says which), and
+receives only small summaries. An experiment's reduction starts as soon as its batches are
+done; the study's reduction runs last.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 import ray
 
 from pipeline import engine
-from pipeline.plan import BatchPlan, Plan
+from pipeline.plan import BatchPlan, Plan, next_batches
 from pipeline.progress import Progress
 from pipeline.reduce import reduce_experiment, reduce_study
 from pipeline.sinks import ShardSink
@@ -141,14 +141,9 @@ class Driver:
     def _finished(self, b: BatchPlan) -> bool:
         return self.next[b.batch_id] >= len(b.segments)
 
-    def _remaining_cost(self, b: BatchPlan) -> float:
-        return sum(b.cost(k) for k in range(self.next[b.batch_id], len(b.segments)))
-
     def _submit_segments(self) -> None:
         busy = {b.batch_id for b, _ in self.in_flight.values() if b is not None}
-        ready = [b for b in self.plan.batches if not self._finished(b) and b.batch_id not in busy]
-        ready.sort(key=self._remaining_cost, reverse=True)
-        for b in ready[: max(0, self.window - len(busy))]:
+        for b in next_batches(self.plan, self.next, busy, self.window - len(busy)):
             k = self.next[b.batch_id]
             ref = run_segment.remote(
                 self.root,
@@ -182,6 +177,7 @@ class Driver:
             if not self.in_flight:
                 return
             ready, _ = ray.wait(list(self.in_flight), num_returns=1, timeout=1.0)
+            progress.tick()
             for ref in ready:
                 batch, stage = self.in_flight.pop(ref)
                 result = ray.get(ref)

@@ -174,3 +174,21 @@ def make_plan(study: Study, batch_size: int) -> Plan:
                 )
             )
     return Plan(study.seed, batch_size, tuple(batches))
+
+
+def next_batches(plan: Plan, done: dict[str, int], busy: set[str], slots: int) -> list[BatchPlan]:
+    """The batches whose next segment should run now, given `done` segments per batch id, the
+    batches `busy` with a segment in flight, and `slots` free places in the window.
+
+    Started batches go first, so that batches finish (and experiments are reduced) as the study
+    goes rather than all at its end; among the rest the costliest remaining work goes first, so
+    that no long batch is left for last (longest-processing-time order)."""
+
+    def remaining(b: BatchPlan) -> float:
+        return sum(b.cost(k) for k in range(done[b.batch_id], len(b.segments)))
+
+    ready = [
+        b for b in plan.batches if done[b.batch_id] < len(b.segments) and b.batch_id not in busy
+    ]
+    ready.sort(key=lambda b: (done[b.batch_id] == 0, -remaining(b)))
+    return ready[: max(0, slots)]

@@ -15,7 +15,8 @@ from rich.console import Console
 from rich.progress import BarColumn, TaskID, TextColumn
 from rich.progress import Progress as RichProgress
 
-PLAIN_EVERY_S = 10.0
+PLAIN_EVERY_S = 30.0
+"""Seconds between plain progress lines (when stdout is not a terminal)."""
 
 
 def format_duration(seconds: float | None) -> str:
@@ -99,6 +100,11 @@ class Progress:
         self.cost += cost
         self.session_trials += trials
         self.session_cost += cost
+        self.tick()
+
+    def tick(self) -> None:
+        """Refresh the rate and time left (the driver calls this about once a second): the bar
+        at once, plain lines every PLAIN_EVERY_S seconds."""
         if self.bar is not None and self.task is not None:
             self.bar.update(self.task, completed=self.cost, **self._fields())
         elif time.monotonic() - self.last_line >= PLAIN_EVERY_S:

@@ -5,7 +5,14 @@ from __future__ import annotations
 import pytest
 
 from pipeline import study as studies
-from pipeline.plan import TASKS_PER_CPU, batch_size_for, make_plan, run_groups, segments
+from pipeline.plan import (
+    TASKS_PER_CPU,
+    batch_size_for,
+    make_plan,
+    next_batches,
+    run_groups,
+    segments,
+)
 
 
 def test_segments_cover_every_trial_once() -> None:
@@ -97,3 +104,19 @@ def test_cost_grows_with_team_and_batch_size() -> None:
     assert traced > untraced
     untraced_plan = make_plan(studies.load("full-study", trace="none"), 5)
     assert untraced_plan.batches[0].cost(0) == pytest.approx(untraced)
+
+
+def test_next_batches_keep_started_ones_going_then_costliest_first() -> None:
+    plan = make_plan(studies.load("full-study"), 5)
+    done = {b.batch_id: 0 for b in plan.batches}
+    first = next_batches(plan, done, set(), 2)
+    assert [b.batch_id for b in first] == [
+        "foraging.learning.local.n8.w0-4",
+        "foraging.learning.global.n8.w0-4",
+    ]
+    done[first[0].batch_id] = 1
+    again = next_batches(plan, done, {first[1].batch_id}, 1)
+    assert again == [first[0]]
+    assert next_batches(plan, done, set(), 0) == []
+    finished = {b.batch_id: len(b.segments) for b in plan.batches}
+    assert next_batches(plan, finished, set(), 4) == []
