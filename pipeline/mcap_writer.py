@@ -214,6 +214,35 @@ def _event_text(kind: str, a: int, b: int, behaviours: Sequence[str], kinds: Seq
     return f"{kind} a={a} b={b}"
 
 
+class _SphereCache:
+    """JSON of each object's sphere, rebuilt only when the object moves (most lie still).
+
+    radius: object radius (m); colours: (r, g, b) per object.
+    """
+
+    def __init__(self, radius: float, colours: Sequence[Sequence[float]]) -> None:
+        self._radius = radius
+        self._colours = [json.dumps(_colour(c), separators=(",", ":")) for c in colours]
+        self._size = json.dumps(_size(2 * radius, 2 * radius, 2 * radius), separators=(",", ":"))
+        self._at: dict[int, tuple[float, float]] = {}
+        self._json: dict[int, str] = {}
+
+    def get(self, j: int, xy: np.ndarray) -> str:
+        """The sphere of object j at position xy (2,)."""
+        at = (float(xy[0]), float(xy[1]))
+        if self._at.get(j) != at:
+            pose = json.dumps(_pose(at[0], at[1], self._radius), separators=(",", ":"))
+            self._json[j] = f'{{"pose":{pose},"size":{self._size},"color":{self._colours[j]}}}'
+            self._at[j] = at
+        return self._json[j]
+
+
+def _with_primitives(entity: dict[str, Any], kind: str, items_json: str) -> str:
+    """The entity as JSON with its `kind` list replaced by pre-rendered JSON items."""
+    text = json.dumps(entity, separators=(",", ":"))
+    return text.replace(f'"{kind}":[]', f'"{kind}":[{items_json}]', 1)
+
+
 def _events_by_step(events: dict[str, np.ndarray]) -> Iterator[tuple[int, int, str, int, int]]:
     """(step, robot, kind name, a, b) of every event, stably sorted by step."""
     step = np.asarray(events["step"])
@@ -283,6 +312,7 @@ def write_trial(
         if scene is not None
         else ""
     )
+    spheres_json = _SphereCache(object_r, [_object_colour(int(c), kind_names) for c in object_kind])
     events = _events_by_step(record.events)
     pending = next(events, None)
     for k in range(steps):
@@ -322,19 +352,13 @@ def write_trial(
                            "behaviour_name": name, "state": state, "reward": reward})
         active = np.asarray(trace.object_active[k], dtype=bool)
         for kind in kinds_present:
-            spheres = [
-                {
-                    "pose": _pose(float(trace.object_xy[k, j, 0]), float(trace.object_xy[k, j, 1]),
-                                  object_r),
-                    "size": _size(2 * object_r, 2 * object_r, 2 * object_r),
-                    "color": _colour(_object_colour(kind, kind_names)),
-                }
-                for j in np.flatnonzero(active & (object_kind == kind))
-            ]
             label = kind_names[kind] if kind < len(kind_names) else str(kind)
-            dynamic.append(_entity(f"objects/{label}", ns, spheres=spheres))
-        entities = ",".join([static] * bool(static)
-                            + [json.dumps(e, separators=(",", ":")) for e in dynamic])
+            in_play = np.flatnonzero(active & (object_kind == kind))
+            spheres = ",".join(spheres_json.get(j, trace.object_xy[k, j]) for j in in_play)
+            dynamic.append(_with_primitives(_entity(f"objects/{label}", ns), "spheres", spheres))
+        entities = ",".join([static] * bool(static) + [
+            e if isinstance(e, str) else json.dumps(e, separators=(",", ":")) for e in dynamic
+        ])
         emit("/scene", ns, f'{{"deletions":[],"entities":[{entities}]}}')
         emit("/robots", ns, {"timestamp": _time(ns), "step": k, "robots": states})
         while pending is not None and pending[0] <= k:
