@@ -47,18 +47,19 @@ class BatchPlan:
     def cost(self, segment: int | None = None) -> float:
         """Work estimate of one segment, or of the whole batch, in seconds of one core.
 
-        Fitted to measured times of 3000-step foraging trials on this project's 2-core test
-        machine: a lockstep trial of B worlds of N robots costs 1 + 0.15 B + 0.02 B N (the
-        worlds share most of the per-step overhead), and tracing it (steps rows and an MCAP
-        replay per world) adds B (1.07 + 0.07 N); both scale with trial_steps / 3000 where the
-        task has that parameter. Used for ordering and time-left estimates only."""
+        Fitted to measured times of 3000-step foraging trials (engine, sink and commit) on this
+        project's 2-core test machine: a lockstep trial of B worlds of N robots costs
+        0.55 + 0.1 B + 0.01 B N (the worlds share most of the per-step overhead), and tracing
+        it (steps rows and an MCAP replay per world) adds B (1.2 + 0.12 N); both scale with
+        trial_steps / 3000 where the task has that parameter. Used for ordering and time-left
+        estimates only."""
         r = self.runs[0]
         b, n = len(self.runs), r.team_size
         steps = dict(r.params).get("trial_steps", 3000) / 3000
         start, stop = (0, r.trials) if segment is None else self.segments[segment]
         traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
-        untraced = (1 + 0.15 * b + 0.02 * b * n) * (stop - start)
-        return steps * (untraced + traced * b * (1.07 + 0.07 * n))
+        untraced = (0.55 + 0.1 * b + 0.01 * b * n) * (stop - start)
+        return steps * (untraced + traced * b * (1.2 + 0.12 * n))
 
     def to_json(self) -> dict[str, Any]:
         """Plain description for manifest.json."""

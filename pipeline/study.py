@@ -186,7 +186,10 @@ def load(ref: str, scale: float = 1.0, trace: str | None = None) -> Study:
                     f"file or one of the built-ins ({known}); `pipeline studies` lists them."
                 ]
             )
-        text = path.read_text()
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise StudyError([f"{ref}: cannot read it ({e}). Fix: give a TOML text file."]) from e
     errors: list[str] = []
     if not math.isfinite(scale) or scale <= 0:
         errors.append(f"--scale: must be a number above 0, got {scale}. Fix: e.g. --scale 0.1.")
@@ -195,11 +198,9 @@ def load(ref: str, scale: float = 1.0, trace: str | None = None) -> Study:
     try:
         study = parse(text, source, trace_override=trace)
     except StudyError as e:
-        errors = e.errors + errors
-        study = None
+        raise StudyError(e.errors + errors) from None
     if errors:
         raise StudyError(errors)
-    assert study is not None
     return study.scaled(scale) if scale != 1.0 else study
 
 
