@@ -22,14 +22,19 @@ import numpy as np
 @dataclass(frozen=True)
 class QParams:
     """Learner parameters. query: "change" (Clay's selector) or "every" (query every step).
-    q_init: "zero" or "uniform" (uniform in [-1, 1), thesis 7.4 and 8.4)."""
+
+    q_init: "uniform" (uniform in [-1, 1)) or "zero". Uniform is the default because the thesis
+    starts its foraging learners "with random Q-tables, thus random, poorly performing policies"
+    so that "the teams are initially maximally diverse" (6.4), and its RoboCup and movement
+    learners uniform in [-1, 1) (7.4, 8.4); simplified soccer starts at zero (SPEC.md 4).
+    """
 
     alpha: float = 0.2
     gamma: float = 0.8
     epsilon: float = 0.1
     epsilon_decay: float = 0.99
     query: str = "change"
-    q_init: str = "zero"
+    q_init: str = "uniform"
 
 
 @dataclass
