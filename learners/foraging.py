@@ -4,8 +4,8 @@ Hand-coded teams are FSAs over the perceptual features of Table 6.2 (perceptual 
 vectorised over (B, N): each robot has a role, each role a transition function from
 (current behaviour, features) to the next behaviour, applied once per control cycle.
 
-Reads the task's features and events by name only (`learners` does not import `sim`): behaviour
-indices follow the task's BEHAVIOURS order, passed in as `behaviours`.
+Reads the task's features and events by name only (`learners` does not import `sim`): the
+task's behaviour and feature names are passed in, and behaviour indices follow their order.
 
 Choice where the thesis is silent: every FSA returns to its search behaviour when the attractor
 it is acquiring is no longer visible (the thesis states this transition for the colour
@@ -23,24 +23,14 @@ import numpy as np
 
 from analysis.taxonomy import REWARDS
 
-FEATURE_ORDER = (
-    "red_visible",
-    "blue_visible",
-    "red_visible_outside_homezone",
-    "blue_visible_outside_homezone",
-    "red_in_gripper",
-    "blue_in_gripper",
-    "close_to_homezone",
-    "close_to_red_bin",
-    "close_to_blue_bin",
-)
-"""Table 6.2, first = most significant bit."""
 
+def features(state: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Unpack packed perceptual states (B, N) into named boolean arrays (B, N).
 
-def features(state: np.ndarray) -> dict[str, np.ndarray]:
-    """Unpack 9-bit perceptual states (B, N) into named boolean arrays (B, N)."""
-    top = len(FEATURE_ORDER) - 1
-    return {name: ((state >> (top - i)) & 1).astype(bool) for i, name in enumerate(FEATURE_ORDER)}
+    names: the task's features, first = most significant bit (Table 6.2 order for foraging).
+    """
+    top = len(names) - 1
+    return {name: ((state >> (top - i)) & 1).astype(bool) for i, name in enumerate(names)}
 
 
 @dataclass(frozen=True)
@@ -99,9 +89,16 @@ class HandCodedTeam:
     roles: caste label per robot (the team's social entropy comes from these, thesis 6.3.2).
     """
 
-    def __init__(self, name: str, n_robots: int, behaviour_names: tuple[str, ...]) -> None:
+    def __init__(
+        self,
+        name: str,
+        n_robots: int,
+        behaviour_names: tuple[str, ...],
+        feature_names: tuple[str, ...],
+    ) -> None:
         self.name = name
         self.b = Behaviours.from_names(behaviour_names)
+        self.feature_names = feature_names
         n = n_robots
         if name == "homogeneous":
             self.roles = np.zeros(n, dtype=np.int64)
@@ -122,7 +119,7 @@ class HandCodedTeam:
 
     def act(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Next behaviours (B, N) from the current ones and the perceptual states (B, N)."""
-        f = features(state)
+        f = features(state, self.feature_names)
         b = self.b
         rv, bv = f["red_visible"], f["blue_visible"]
         at_red, at_blue = f["close_to_red_bin"], f["close_to_blue_bin"]

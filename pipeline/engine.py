@@ -258,7 +258,7 @@ def run_batch(
     team = (
         None
         if first.learning
-        else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS)
+        else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS, foraging.FEATURES)
     )
     reward_fn = foraging_team.REWARD_FUNCTIONS[first.condition] if first.learning else None
     window_start = first.trials - visit_window(first.trials)

@@ -7,6 +7,7 @@ from sim.tasks import foraging
 from sim.tasks.foraging import StepEvents
 
 B = foraging.BEHAVIOURS
+F = foraging.FEATURES
 W, SNH, AR, AB, DR, DB = range(6)
 
 
@@ -21,7 +22,7 @@ def step(team, cur, **features):
 
 
 def test_homogeneous_sequence():
-    t = team_mod.HandCodedTeam("homogeneous", 1, B)
+    t = team_mod.HandCodedTeam("homogeneous", 1, B, F)
     assert t.initial(2).tolist() == [[W], [W]]
     assert step(t, [W], red_visible=True, blue_visible=True) == [AR]
     assert step(t, [W], blue_visible=True) == [AB]
@@ -33,7 +34,7 @@ def test_homogeneous_sequence():
 
 
 def test_colour_specialists_ignore_the_other_colour():
-    t = team_mod.HandCodedTeam("colour", 3, B)
+    t = team_mod.HandCodedTeam("colour", 3, B, F)
     assert t.roles.tolist() == [0, 0, 1]
     assert step(t, [W, W, W], blue_visible=True) == [W, W, AB]
     assert step(t, [W, W, W], red_visible=True) == [AR, AR, W]
@@ -41,7 +42,7 @@ def test_colour_specialists_ignore_the_other_colour():
 
 
 def test_territorial_sorter_and_roamers():
-    t = team_mod.HandCodedTeam("territorial", 3, B)
+    t = team_mod.HandCodedTeam("territorial", 3, B, F)
     assert t.roles.tolist() == [0, 1, 1]
     assert t.initial(1).tolist() == [[SNH, W, W]]
     # Inside the zone only the sorter goes for it.

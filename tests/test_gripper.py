@@ -96,7 +96,7 @@ def test_territorial_hand_off_at_the_home_zone_boundary():
     """A roamer drops a red attractor on the zone boundary and leaves it; the sorter delivers it."""
     home = complex(*P.home)
     roamer = home + 3.6j
-    team = HandCodedTeam("territorial", 2, foraging.BEHAVIOURS)
+    team = HandCodedTeam("territorial", 2, foraging.BEHAVIOURS, foraging.FEATURES)
     w = scene(
         [(home.real + 2.0, home.imag - 2.0), (roamer.real, roamer.imag)],
         [(roamer.real, roamer.imag - 0.36)],

@@ -65,7 +65,7 @@ def test_no_robot_sinks_into_anything_during_a_crowded_trial():
         p, seeding.world_rng(0, "foraging", 0), seeding.start_rng(0, "foraging", 0, 8), 8
     )
     w = foraging.ForagingWorlds(p, [layout], [np.random.default_rng(0)])
-    team = HandCodedTeam("homogeneous", 8, foraging.BEHAVIOURS)
+    team = HandCodedTeam("homogeneous", 8, foraging.BEHAVIOURS, foraging.FEATURES)
     behaviour = team.initial(1)
     worst_static, worst_robot, fine = np.inf, np.inf, 0
     for _ in range(p.trial_steps):
