@@ -119,9 +119,9 @@ class Store:
         if digest != study.digest():
             return (
                 f"{self.root} holds a different study (its {STUDY_FILE} differs from this "
-                "one, e.g. another --scale or --trace, or an edited study file). Fix: rerun "
-                "with the same study and options to resume it, choose another --out, or add "
-                "--fresh to wipe it and start over."
+                "one: another --scale or --trace, an edited study file, or changed task "
+                "defaults). Fix: rerun with the same study and options to resume it, choose "
+                "another --out, or add --fresh to wipe it and start over."
             )
         return None
 
