@@ -1,9 +1,11 @@
-"""Resume: a driver killed with SIGKILL part-way and run again, and a Ray worker killed in the
-middle of a segment, both end with exactly what an uninterrupted run writes: no trial missing
-or duplicated (ARCHITECTURE.md, "Randomness and determinism" and "Store")."""
+"""Resume: a driver killed with SIGKILL part-way and run again (on another number of workers,
+which keeps the study's first plan), a driver stopped with Ctrl-C, and a Ray worker killed in the
+middle of a segment all end with exactly what an uninterrupted run writes: no trial missing or
+duplicated (ARCHITECTURE.md, "Randomness and determinism" and "Store")."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import time
@@ -45,7 +47,7 @@ def _segment_workers(session: int) -> list[int]:
     return pids
 
 
-def test_driver_killed_then_rerun_gives_the_uninterrupted_result(
+def test_driver_killed_then_resumed_on_one_worker_gives_the_uninterrupted_result(
     resume_study: Path, reference: dict[str, Any], tmp_path: Path
 ) -> None:
     folder = tmp_path / "resume"
@@ -61,9 +63,12 @@ def test_driver_killed_then_rerun_gives_the_uninterrupted_result(
     assert '"state": "stopped"' in left.stdout, left.stdout
     assert not Store(folder).is_reduced("study")
 
-    again = run_pipeline(*command)
+    again = run_pipeline(*command[:-1], "1")
     assert again.returncode == 0, again.stdout
     assert "already done" in again.stdout
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert [start["workers"] for start in manifest["starts"]] == [2, 1]
+    assert manifest["plan"]["batch_size"] == 1
     assert study_content(folder) == reference
 
 
