@@ -463,6 +463,9 @@ class _Validator:
                     f"write a {_type_name(defaults[key])}",
                 )
                 continue
+            if any(isinstance(v, float) and not math.isfinite(v) for v in _flat(converted)):
+                self.error(f"{where}.{key}", f"must be finite, got {value!r}", "write a number")
+                continue
             resolved[key] = converted
         return tuple(sorted(resolved.items()))
 
@@ -487,6 +490,11 @@ def _coerce(value: Any, default: Any) -> tuple[bool, Any]:
         pairs = [_coerce(v, d) for v, d in zip(value, default, strict=True)]
         return all(ok for ok, _ in pairs), tuple(v for _, v in pairs)
     return type(value) is type(default), value
+
+
+def _flat(value: Any) -> tuple[Any, ...]:
+    """A parameter value's scalars (a list parameter's elements)."""
+    return tuple(value) if isinstance(value, tuple) else (value,)
 
 
 def _type_name(default: Any) -> str:

@@ -73,6 +73,10 @@ BROKEN = {
         GOOD.replace("trial_steps = 20", "trial_steps = 2.5"),
         ["experiment[0].params.trial_steps: must be of type whole number"],
     ),
+    "param-not-finite": (
+        GOOD.replace("trial_steps = 20", "trial_steps = 20\nspeed = nan"),
+        ["experiment[0].params.speed: must be finite, got nan"],
+    ),
     "toml-syntax": (GOOD.replace("worlds = 1", "worlds = "), ["not valid TOML"]),
     "no-experiments": (GOOD.split("[[experiment]]")[0], ["experiment: no [[experiment]] tables"]),
     "bad-name": (
