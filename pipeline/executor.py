@@ -13,6 +13,7 @@ done; the study's reduction runs last.
 from __future__ import annotations
 
 import os
+import socket
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -31,6 +32,7 @@ from pipeline.study import trace_selector
 OBJECT_STORE_BYTES = 256 * 1024**2
 """The embedded Ray's object store: tasks exchange only small summaries (ARCHITECTURE)."""
 TASK_RETRIES = 3
+CONNECT_TIMEOUT_S = 10
 
 
 @contextmanager
@@ -39,6 +41,7 @@ def ray_session(workers: int | None, address: str | None) -> Iterator[int]:
     RAY_ADDRESS); yields the number of CPUs to plan for, and shuts Ray down afterwards."""
     address = address or os.environ.get("RAY_ADDRESS") or None
     if address:
+        _check_reachable(address)
         ray.init(address=address, configure_logging=False)
         cpus = workers or int(ray.cluster_resources().get("CPU", 1))
     else:
@@ -54,6 +57,24 @@ def ray_session(workers: int | None, address: str | None) -> Iterator[int]:
         yield cpus
     finally:
         ray.shutdown()
+
+
+class ClusterUnreachable(ConnectionError):
+    """Nothing answers at the cluster address (ray.init would retry for minutes)."""
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast when nothing listens at a `host:port` cluster address."""
+    host, _, port = address.rpartition(":")
+    if "://" in address or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as e:
+        raise ClusterUnreachable(
+            f"no Ray cluster answers at {address} ({e}). Fix: check --address or RAY_ADDRESS, "
+            "and that `ray start --head` runs there."
+        ) from None
 
 
 @ray.remote(num_cpus=1, max_retries=TASK_RETRIES)

@@ -14,7 +14,7 @@ from types import FrameType
 
 import ray
 
-from pipeline.executor import Driver, ray_session
+from pipeline.executor import ClusterUnreachable, Driver, ray_session
 from pipeline.plan import Plan, batch_size_for, make_plan
 from pipeline.progress import Progress, format_duration
 from pipeline.store import Store
@@ -62,6 +62,9 @@ def run_study(
             flush=True,
         )
         return 130
+    except ClusterUnreachable as e:
+        print(e, file=sys.stderr)
+        return 1
     except ray.exceptions.RayError as e:
         print(
             f"\nA task failed; committed work is kept. After fixing the cause, resume with:\n"

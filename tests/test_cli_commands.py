@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 
 import pytest
@@ -58,3 +59,12 @@ def test_status_of_a_fresh_study(planned: Path) -> None:
 def test_bench_is_registered() -> None:
     code, output = _invoke("bench", "--help")
     assert code == 0 and "robot-steps" in output
+
+
+def test_an_unreachable_cluster_fails_fast(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code, output = _invoke("run", "smoke", "--out", str(tmp_path), "--address", f"127.0.0.1:{port}")
+    assert code == 1
+    assert f"no Ray cluster answers at 127.0.0.1:{port}" in output
