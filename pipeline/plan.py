@@ -35,10 +35,6 @@ class BatchPlan:
     def experiment(self) -> str:
         return self.runs[0].experiment
 
-    @property
-    def task(self) -> str:
-        return self.runs[0].task
-
     def trials(self, segment: int | None = None) -> int:
         """Trials (summed over the batch's runs) of one segment, or of the whole batch."""
         start, stop = (0, self.runs[0].trials) if segment is None else self.segments[segment]

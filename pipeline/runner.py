@@ -38,8 +38,9 @@ def run_study(
     try:
         plan = None
         if store.exists():
-            plan = make_plan(study, store.read_manifest()["plan"]["batch_size"])
-            if not plan.matches(store.read_manifest()["plan"]):
+            stored = store.read_manifest()["plan"]
+            plan = make_plan(study, stored["batch_size"])
+            if not plan.matches(stored):
                 print(
                     f"{store.root}: its manifest.json holds another plan of this study (made "
                     "by other code). Fix: rerun with --fresh to start over.",
