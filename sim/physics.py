@@ -7,9 +7,11 @@ body carries the commanded velocity, the joint pulls the robot along, and contac
 obstacles and other robots win over the bounded joint, so robots never pass through anything.
 `collision_slop` bounds the resting penetration (2 mm by default, under the 1 cm of the spec).
 
-Body state moves in and out through `pymunk.batch` only. Its rows are the dynamic bodies in
-insertion order (the N robots), then the kinematic ones (the N control bodies), then the static
-body when the space has static shapes; a set needs a row for every row a get returns.
+Body state moves in and out through `pymunk.batch` only (its request blocks are built once per
+world rather than on every call, through pymunk.batch's own ffi; pymunk is pinned exactly). Its
+rows are the dynamic bodies in insertion order (the N robots), then the kinematic ones (the N
+control bodies), then the static body when the space has static shapes; a set needs a row for
+every row a get returns.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import pymunk.batch as pb
 
 _POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 _VEL = pb.BodyFields.VELOCITY
+_GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
+_SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
 
 
 @dataclass(frozen=True)
@@ -67,16 +71,29 @@ class PhysicsBatch:
         self.n_worlds, self.n_robots = starts.shape[:2]
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
         self._get = [pb.Buffer() for _ in self.spaces]
+        self._get_data = [self._batched(buf, _POS_VEL) for buf in self._get]
         self._rows: np.ndarray | None = None
         self.read()
         # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
         # writes velocities in place instead of handing pymunk a new buffer.
         self._out = np.zeros_like(self._rows[:, :, 2:4])
         self._set = []
+        self._set_data = []
         for b in range(self.n_worlds):
             buf = pb.Buffer()
             buf.set_float_buf(self._out[b].reshape(-1))
             self._set.append(buf)
+            self._set_data.append(self._batched(buf, _VEL))
+
+    @staticmethod
+    def _batched(buf: pb.Buffer, fields: pb.BodyFields):
+        """The request block `pymunk.batch.get/set_space_bodies` build on every call, built
+        once per world and buffer (the same C structure through pymunk.batch's own ffi)."""
+        data = pb.ffi.new("pmBatchedData *")
+        data.fields = fields.value
+        data.floatArray = buf._float_arr
+        data.intArray = buf._int_arr
+        return data
 
     def _build(
         self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray
@@ -115,9 +132,9 @@ class PhysicsBatch:
     def read(self) -> np.ndarray:
         """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
         rows = []
-        for space, buf in zip(self.spaces, self._get, strict=True):
+        for space, buf, data in zip(self.spaces, self._get, self._get_data, strict=True):
             buf.clear()
-            pb.get_space_bodies(space, _POS_VEL, buf)
+            pb.lib.cpSpaceEachBody(space._space, _GET_ITERATOR, data)
             rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64))
         self._rows = np.stack(rows).reshape(self.n_worlds, -1, 4)
         xy = self._rows[:, : self.n_robots, :2]
@@ -137,8 +154,14 @@ class PhysicsBatch:
         out[:, n : 2 * n, 0] = velocity.real
         out[:, n : 2 * n, 1] = velocity.imag
         k = self.params.substeps
-        for b, (space, buf) in enumerate(zip(self.spaces, self._set, strict=True)):
-            pb.set_space_bodies(space, _VEL, buf)
+        for b, (space, buf, data) in enumerate(
+            zip(self.spaces, self._set, self._set_data, strict=True)
+        ):
+            # What pymunk.batch.set_space_bodies does: iterate from row 0, then restore num.
+            full = buf._float_arr.num
+            buf._float_arr.num = 0
+            pb.lib.cpSpaceEachBody(space._space, _SET_ITERATOR, data)
+            buf._float_arr.num = full
             if fine is None or fine[b]:
                 for _ in range(k):
                     space.step(dt / k)

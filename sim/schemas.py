@@ -55,7 +55,7 @@ def attract(towards: np.ndarray, controlled: float, dead: float) -> np.ndarray:
     """
     r = np.abs(towards)
     if controlled > dead:
-        mag = np.clip((r - dead) / (controlled - dead), 0.0, 1.0)
+        mag = np.minimum(np.maximum((r - dead) / (controlled - dead), 0.0), 1.0)
     else:
         mag = np.where(r > dead, 1.0, 0.0)
     return unit(towards, r) * mag
@@ -67,7 +67,7 @@ def repel_zone(away: np.ndarray, sphere: float) -> np.ndarray:
     away: (..., K) complex vectors from each zone centre to the robot; returns the sum over K.
     """
     r = np.abs(away)
-    mag = np.clip((sphere - r) / sphere, 0.0, None)
+    mag = np.maximum((sphere - r) / sphere, 0.0)
     return (unit(away, r) * mag).sum(axis=-1)
 
 

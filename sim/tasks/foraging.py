@@ -352,8 +352,10 @@ class ForagingWorlds:
         p = self.p
         x, y = self.pos.real[..., None], self.pos.imag[..., None]
         walls = np.concatenate((x + 0j, x - p.arena_width, 1j * y, 1j * (y - p.arena_height)), -1)
-        boxes = (x - np.clip(x, self._lo_x, self._hi_x)) + 1j * (
-            y - np.clip(y, self._lo_y, self._hi_y)
+        # Closest point of each box: the position clamped to it (np.minimum / np.maximum, as
+        # np.clip's dispatch costs more than the arithmetic on arrays this small).
+        boxes = (x - np.minimum(np.maximum(x, self._lo_x), self._hi_x)) + 1j * (
+            y - np.minimum(np.maximum(y, self._lo_y), self._hi_y)
         )
         away = np.concatenate((walls, boxes), axis=-1)
         gap = np.abs(away) - p.robot_radius
