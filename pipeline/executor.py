@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import socket
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -190,13 +190,18 @@ class Driver:
         if all_reduced and "study" not in pending and not self.store.is_reduced("study"):
             self.in_flight[run_reduction.remote(self.root, None)] = (None, "study")
 
-    def run(self, progress: Progress) -> None:
-        """Run everything that is not done yet; raises the first task failure."""
+    def run(self, progress: Progress, stop: Callable[[], bool]) -> bool:
+        """Run everything that is not done yet; raises the first task failure. Returns False
+        when `stop()` turned true first (checked about once a second); tasks in flight are then
+        cancelled and their segments simply run again next time."""
         while True:
+            if stop():
+                self.cancel()
+                return False
             self._submit_segments()
             self._submit_reductions()
             if not self.in_flight:
-                return
+                return True
             ready, _ = ray.wait(list(self.in_flight), num_returns=1, timeout=1.0)
             progress.tick()
             for ref in ready:

@@ -20,9 +20,20 @@ from pipeline.progress import Progress, format_duration
 from pipeline.store import Store
 from pipeline.study import Study
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
+
+class StopRequest:
+    """Ctrl-C or SIGTERM asks the driver to stop at its next turn (within a second), so that no
+    exception is thrown into Ray's own code at a random point; a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
 
 
 def run_study(
@@ -51,18 +62,18 @@ def run_study(
                 print(f"{study.name}: already complete in {store.root}.")
                 return 0
         with ray_session(workers, address) as slots:
-            previous = signal.signal(signal.SIGTERM, _interrupt)  # after Ray installs its own
+            stop = StopRequest()
+            previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}  # after Ray's own
             try:
                 plan = plan or make_plan(study, batch_size_for(study, slots))
-                _execute(store, study, plan, source, slots, address)
+                finished = _execute(store, study, plan, source, slots, address, stop)
             finally:
-                signal.signal(signal.SIGTERM, previous)
+                for s, handler in previous.items():
+                    signal.signal(s, handler)
+        if not finished:
+            return _interrupted(resume_command)
     except KeyboardInterrupt:
-        print(
-            f"\nInterrupted; everything committed so far is kept. Resume with:\n  {resume_command}",
-            flush=True,
-        )
-        return 130
+        return _interrupted(resume_command)
     except ClusterUnreachable as e:
         print(e, file=sys.stderr)
         return 1
@@ -81,10 +92,24 @@ def run_study(
     return 0
 
 
+def _interrupted(resume_command: str) -> int:
+    print(
+        f"\nInterrupted; everything committed so far is kept. Resume with:\n  {resume_command}",
+        flush=True,
+    )
+    return 130
+
+
 def _execute(
-    store: Store, study: Study, plan: Plan, source: str, slots: int, address: str | None
-) -> None:
-    """Record this start in the manifest and drive the plan to its end."""
+    store: Store,
+    study: Study,
+    plan: Plan,
+    source: str,
+    slots: int,
+    address: str | None,
+    stop: StopRequest,
+) -> bool:
+    """Record this start in the manifest and drive the plan to its end; False when stopped."""
     store.record_start(study, plan.to_json(), source, slots, address)
     driver = Driver(store, plan, study.trace, slots)
     done, done_cost = driver.done_trials_and_cost()
@@ -97,7 +122,7 @@ def _execute(
     total_cost = sum(b.cost() for b in plan.batches)
     with Progress(plan.trials(), total_cost, done, done_cost) as progress:
         try:
-            driver.run(progress)
+            return driver.run(progress, stop=lambda: stop.requested)
         except BaseException:
             driver.cancel()
             raise
