@@ -120,8 +120,10 @@ class Store:
             return (
                 f"{self.root} holds a different study (its {STUDY_FILE} differs from this "
                 "one: another --scale or --trace, an edited study file, or changed task "
-                "defaults). Fix: rerun with the same study and options to resume it, choose "
-                "another --out, or add --fresh to wipe it and start over."
+                f"defaults). Fix: to resume it, rerun with the same study and options, or run "
+                f"its own resolved study (pipeline run {self.root / STUDY_FILE} --out "
+                f"{self.root.parent}); else choose another --out, or add --fresh to wipe it and "
+                "start over."
             )
         return None
 
