@@ -37,6 +37,34 @@ class QParams:
     q_init: str = "uniform"
 
 
+_CHOICES = {"query": ("change", "every"), "q_init": ("uniform", "zero")}
+
+
+def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible learner parameter value."""
+    out = []
+    for name, choices in _CHOICES.items():
+        if values[name] not in choices:
+            out.append(
+                (
+                    name,
+                    f"must be one of {', '.join(choices)}, got {values[name]!r}",
+                    f"use {' or '.join(repr(c) for c in choices)}",
+                )
+            )
+    for name, low_open in (
+        ("alpha", True),
+        ("gamma", False),
+        ("epsilon", False),
+        ("epsilon_decay", True),
+    ):
+        v = values[name]
+        if not ((0 < v) if low_open else (0 <= v)) or v > 1:
+            interval = "(0, 1]" if low_open else "[0, 1]"
+            out.append((name, f"must lie in {interval}, got {v!r}", f"use a value in {interval}"))
+    return out
+
+
 @dataclass
 class PolicyChanges:
     """Greedy-action changes of one update round: robot coordinates and what changed.

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from learners import foraging as foraging_team
+from learners import qlearning
 from learners.qlearning import QLearners, QParams
 from pipeline import seeding
 from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
@@ -48,6 +49,16 @@ def task_defaults(task: str) -> dict[str, Any]:
     """Every parameter a study may override for this task, with its default value."""
     _check_task(task)
     return {**_defaults(foraging.ForagingParams), **_defaults(QParams), **ENGINE_PARAMS}
+
+
+def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible value among a task's resolved
+    parameters (every name of `task_defaults`), for study validation before anything runs."""
+    _check_task(task)
+    out = foraging.parameter_problems(params) + qlearning.parameter_problems(params)
+    if params["evaluation_trials"] < 0:
+        out.append(("evaluation_trials", "must not be negative", "use 0 or more"))
+    return out
 
 
 def conditions(task: str) -> dict[str, bool]:

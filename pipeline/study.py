@@ -467,6 +467,8 @@ class _Validator:
                 self.error(f"{where}.{key}", f"must be finite, got {value!r}", "write a number")
                 continue
             resolved[key] = converted
+        for key, problem, fix in engine.param_problems(task, resolved):
+            self.error(f"{where}.{key}", problem, fix)
         return tuple(sorted(resolved.items()))
 
 

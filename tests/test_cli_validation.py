@@ -77,6 +77,14 @@ BROKEN = {
         GOOD.replace("trial_steps = 20", "trial_steps = 20\nspeed = nan"),
         ["experiment[0].params.speed: must be finite, got nan"],
     ),
+    "param-impossible": (
+        GOOD.replace("trial_steps = 20", 'trial_steps = 20\nquery = "bogus"\nspeed = -0.1\nalpha = 0'),
+        [
+            "experiment[0].params.query: must be one of change, every, got 'bogus'",
+            "experiment[0].params.speed: must be positive, got -0.1",
+            "experiment[0].params.alpha: must lie in (0, 1], got 0.0",
+        ],
+    ),
     "toml-syntax": (GOOD.replace("worlds = 1", "worlds = "), ["not valid TOML"]),
     "no-experiments": (GOOD.split("[[experiment]]")[0], ["experiment: no [[experiment]] tables"]),
     "bad-name": (

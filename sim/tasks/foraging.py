@@ -148,6 +148,72 @@ class ForagingParams:
         return self.home + np.array([[-self.bin_offset, 0.0], [self.bin_offset, 0.0]])
 
 
+_POSITIVE = (
+    "arena_width",
+    "arena_height",
+    "obstacle_size",
+    "attractor_radius",
+    "robot_radius",
+    "speed",
+    "dt",
+    "vision_range",
+    "field_of_view",
+    "sonar_range",
+    "home_zone_radius",
+    "bin_radius",
+    "close_to_bin",
+    "noise_persistence",
+    "avoid_sphere",
+    "avoid_home_sphere",
+    "avoid_delivered_sphere",
+    "collision_slop",
+    "drive_force",
+)
+_NON_NEGATIVE = (
+    "obstacles",
+    "attractors_per_colour",
+    "obstacle_clear_of_home",
+    "bin_offset",
+    "grip_reach",
+    "avoid_margin",
+    "home_dead",
+    "attractor_dead",
+    "bin_dead",
+    "home_controlled",
+    "attractor_controlled",
+    "bin_controlled",
+)
+_AT_LEAST_ONE = ("trial_steps", "physics_substeps")
+
+
+def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible foraging parameter value."""
+    out = []
+    for name in _POSITIVE:
+        if values[name] <= 0:
+            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
+    for name in _NON_NEGATIVE:
+        if values[name] < 0:
+            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
+    for name in _AT_LEAST_ONE:
+        if values[name] < 1:
+            out.append((name, f"must be at least 1, got {values[name]!r}", "use 1 or more"))
+    if values["field_of_view"] > 2 * np.pi:
+        out.append(("field_of_view", "is more than a full turn (radians)", "use at most 6.2832"))
+    if values["avoid_margin"] >= values["avoid_sphere"]:
+        out.append(("avoid_margin", "must be smaller than avoid_sphere", "lower avoid_margin"))
+    for zone in ("home", "attractor", "bin"):
+        if values[f"{zone}_dead"] > values[f"{zone}_controlled"]:
+            out.append(
+                (
+                    f"{zone}_dead",
+                    f"must not exceed {zone}_controlled",
+                    f"make {zone}_dead <= {zone}_controlled",
+                )
+            )
+    return out
+
+
 @dataclass
 class Layout:
     """One world's fixed layout (thesis 3.7): drawn once from the world seed.
