@@ -78,7 +78,9 @@ BROKEN = {
         ["experiment[0].params.speed: must be finite, got nan"],
     ),
     "param-impossible": (
-        GOOD.replace("trial_steps = 20", 'trial_steps = 20\nquery = "bogus"\nspeed = -0.1\nalpha = 0'),
+        GOOD.replace(
+            "trial_steps = 20", 'trial_steps = 20\nquery = "bogus"\nspeed = -0.1\nalpha = 0'
+        ),
         [
             "experiment[0].params.query: must be one of change, every, got 'bogus'",
             "experiment[0].params.speed: must be positive, got -0.1",
