@@ -313,10 +313,6 @@ class ForagingWorlds:
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
     """
 
-    name = NAME
-    behaviours = BEHAVIOURS
-    n_states = N_STATES
-
     def __init__(
         self, p: ForagingParams, layouts: list[Layout], noise_rngs: list[np.random.Generator]
     ):
