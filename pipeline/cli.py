@@ -15,6 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from pipeline import integrity
 from pipeline import status as status_report
 from pipeline import study as studies
 from pipeline.bench import bench
@@ -45,7 +46,31 @@ def _study_folder(folder: Path) -> Store:
             "`pipeline run` wrote, e.g. results/quick-study.",
             2,
         )
+    try:
+        store.read_manifest()
+    except StoreError as e:
+        raise _fail(str(e), e.exit_code) from None
     return store
+
+
+def _readable_folder(folder: Path) -> Store:
+    """A study folder that its records say is intact (exit 2 naming the damage otherwise)."""
+    store = _study_folder(folder)
+    try:
+        integrity.check_readable(store)
+    except StoreError as e:
+        raise _fail(str(e), e.exit_code) from None
+    return store
+
+
+def _read_failure(store: Store, error: Exception) -> typer.Exit:
+    """A reader failed on the folder's files: check every hash; name the damage if any (exit 2),
+    else report the error itself (exit 1). Never a traceback."""
+    found = integrity.inspect(store, integrity.planned_batches(store), hashes=True,
+                              strays=not store.locked_by_other())
+    if not found.clean:
+        return _fail(integrity.damage_message(store, found), 2)
+    return _fail(f"{store.root}: reading the study failed: {type(error).__name__}: {error}", 1)
 
 
 @app.command()
@@ -87,6 +112,10 @@ def run(
         store.open_for_run(resolved, fresh=fresh)
     except StoreError as e:
         raise _fail(str(e), e.exit_code) from None
+    except OSError as e:
+        store.release()
+        raise _fail(f"{store.root}: cannot write the study folder: {e}. Fix: free space or "
+                    "choose another --out, then run the same command.", 1) from None
     from pipeline.runner import run_study
 
     resume = ["pipeline", "run", study, "--out", str(out)]
@@ -112,13 +141,19 @@ def run(
 def status(
     folder: Annotated[Path, typer.Argument(help="A study folder written by `pipeline run`.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    verify: Annotated[
+        bool, typer.Option("--verify", help="Also check every recorded file's sha256.")
+    ] = False,
 ) -> None:
-    """What is done, what is left, and an estimate of the time left."""
-    report = status_report.report(_study_folder(folder))
+    """What is done, what is left, an estimate of the time left, and any damaged files (exit 1
+    when some are found)."""
+    report = status_report.report(_study_folder(folder), verify=verify)
     if as_json:
         print(json.dumps(report, indent=2))
     else:
         print(status_report.render(report))
+    if report["state"] == "damaged":
+        raise typer.Exit(1)
 
 
 @app.command()
@@ -132,20 +167,33 @@ def query(
 
     if fmt not in FORMATS:
         raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
-    store = _study_folder(folder)
+    store = _readable_folder(folder)
     try:
         print(run_query(str(store.root), sql, fmt))
     except QueryError as e:
+        if isinstance(e.__cause__, duckdb_read_errors()):
+            raise _read_failure(store, e) from None
         raise _fail(f"query refused: {e}", 2) from None
 
 
 @app.command()
 def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
     """Print the study's final tables."""
-    store = _study_folder(folder)
+    store = _readable_folder(folder)
     from pipeline.reduce import render_tables
 
-    print(render_tables(str(store.root)))
+    try:
+        text = render_tables(str(store.root))
+    except Exception as e:  # a file that changed behind its record: name it, no traceback
+        raise _read_failure(store, e) from None
+    print(text)
+
+
+def duckdb_read_errors() -> tuple[type[Exception], ...]:
+    """DuckDB's errors for files it cannot read (a damaged Parquet file)."""
+    import duckdb
+
+    return (duckdb.IOException, duckdb.InvalidInputException, duckdb.InternalException)
 
 
 @app.command("studies")

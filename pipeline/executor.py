@@ -1,27 +1,38 @@
 """Executor: runs a plan on Ray, one task per (batch, segment), and reduces as it goes.
 
-ARCHITECTURE.md, "The pipeline": Executor. A worker loads the batch's state after the previous
-segment from the store, runs the segment's trials through `engine.run_batch` into a
-`ShardSink`, commits the shards, and writes the segment's checkpoint last: that file marks the
-segment done. Re-running a segment rewrites the same shard names, so Ray may retry a task whose
-worker died (`max_retries`). The driver chains segment k + 1 of a batch after segment k, keeps a
-bounded window of tasks in flight with `ray.wait` (`plan.next_batches` says which), and
-receives only small summaries. An experiment's reduction starts as soon as its batches are
-done; the study's reduction runs last.
+ARCHITECTURE.md, "The pipeline": Executor. The driver hands a worker the batch's state after the
+previous segment; the worker runs the segment's trials through `engine.run_batch` into a
+`ShardSink` in a scratch folder of its own and returns the files it wrote, with the new state,
+through Ray's object store. Only the driver writes the study folder (`Store.commit_segment`: files,
+state, and last the record that marks the segment done), so a cluster needs no shared file system
+and a worker that dies mid-segment leaves nothing behind; Ray simply runs the task again
+(`max_retries`). The driver chains segment k + 1 of a batch after segment k, keeps a bounded
+window of tasks in flight with `ray.wait` (`plan.next_batches` says which), and reduces each
+experiment in a thread of its own as soon as the experiment's batches are done; the study's
+reduction runs last.
+
+Repairs (`pipeline.integrity`): a segment that is not done is run again, from the nearest earlier
+segment whose state is still stored (`segments_to_run`); segments re-run only to rebuild a state
+rewrite their files with the same bits.
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 import socket
+import tempfile
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor
+from concurrent.futures import wait as wait_futures
 from contextlib import contextmanager
 from typing import Any
 
 import ray
 
 from pipeline import engine
+from pipeline.integrity import Inspection, SegmentHealth
 from pipeline.plan import BatchPlan, Plan, next_batches
 from pipeline.progress import Progress
 from pipeline.reduce import reduce_experiment, reduce_study
@@ -77,107 +88,149 @@ def _check_reachable(address: str) -> None:
         ) from None
 
 
+class ReductionFailed(RuntimeError):
+    """A reduction raised; the segments it would have reduced stay committed."""
+
+
 @ray.remote(num_cpus=1, max_retries=TASK_RETRIES)
 def run_segment(
-    root: str, batch: engine.Batch, batch_id: str, segment: int, bounds: tuple[int, int], trace: str
+    batch: engine.Batch,
+    batch_id: str,
+    segment: int,
+    bounds: tuple[int, int],
+    trace: str,
+    state: bytes | None,
 ) -> dict[str, Any]:
-    """Run one segment of one batch and commit it; returns its summary.
-
-    Idempotent: a segment whose checkpoint exists is not run again (its worker may have died
-    after committing), and a re-run overwrites the same shards.
-    """
-    store = Store(root)
-    if store.segments_done(batch_id) > segment:
-        return store.summaries(batch_id)[segment]
+    """Run one segment of one batch from `state` (the pickled state after the previous segment,
+    None for the first); returns its summary, its files as [(path relative to the store,
+    content, rows or None)] and the pickled new state. Touches no shared folder: a pure function
+    of its arguments, so Ray may run it again anywhere."""
     started = time.perf_counter()
-    state = store.load_state(batch_id, segment - 1) if segment > 0 else None
     runs = batch.runs
-    sink = ShardSink(root, batch_id, segment, runs[0].task)
-    try:
-        state = engine.run_batch(
-            batch,
-            sink,
-            start=bounds[0],
-            stop=bounds[1],
-            state=state,
-            trace=trace_selector(trace, runs[0].trials),
-        )
-        counts = sink.commit()
-    except BaseException:
-        sink.abort()
-        raise
-    trials = (bounds[1] - bounds[0]) * len(runs)
+    with tempfile.TemporaryDirectory(prefix="balch-segment-") as scratch:
+        sink = ShardSink(scratch, batch_id, segment, runs[0].task)
+        try:
+            new_state = engine.run_batch(
+                batch,
+                sink,
+                start=bounds[0],
+                stop=bounds[1],
+                state=pickle.loads(state) if state is not None else None,
+                trace=trace_selector(trace, runs[0].trials),
+            )
+            counts = sink.commit()
+        except BaseException:
+            sink.abort()
+            raise
+        files = sink.committed_files()
     summary = {
         "batch": batch_id,
         "segment": segment,
-        "trials": trials,
+        "trials": (bounds[1] - bounds[0]) * len(runs),
         "seconds": time.perf_counter() - started,
         "host": os.uname().nodename,
         "node": ray.get_runtime_context().get_node_id(),
         "rows": counts["rows"],
         "bytes": counts["bytes"],
     }
-    store.save_checkpoint(batch_id, segment, state, summary)
-    return summary
+    return {
+        "summary": summary,
+        "files": files,
+        "state": pickle.dumps(new_state, protocol=pickle.HIGHEST_PROTOCOL),
+    }
 
 
-@ray.remote(num_cpus=1, max_retries=TASK_RETRIES)
-def run_reduction(root: str, experiment: str | None) -> str:
-    """Reduce one experiment's shards into its tables, or (None) the whole study's."""
+def reduce_stage(store: Store, experiment: str | None) -> str:
+    """Reduce one experiment's shards into its tables, or (None) the whole study's, and record
+    the files written (`Store.mark_reduced`); returns the stage name."""
     if experiment is None:
-        reduce_study(root)
-        stage = "study"
+        files, stage = reduce_study(str(store.root)), "study"
     else:
-        reduce_experiment(root, experiment)
-        stage = f"experiment-{experiment}"
-    Store(root).mark_reduced(stage)
+        files, stage = reduce_experiment(str(store.root), experiment), f"experiment-{experiment}"
+    store.mark_reduced(stage, files)
     return stage
 
 
-class Driver:
-    """Submits segments and reductions, and follows them to the end of the study."""
+def segments_to_run(health: list[SegmentHealth]) -> list[int]:
+    """The segments of one batch to run, in order: every segment that is not done, each
+    preceded by the segments since the nearest stored state before it (a state is rebuilt by
+    running forward; those segments rewrite the same bits)."""
+    have_state = {-1} | {k for k, h in enumerate(health) if h.done and h.state_ok}
+    out: list[int] = []
+    for k, h in enumerate(health):
+        if h.done or (out and k <= out[-1]):
+            continue
+        start = max(j for j in have_state if j < k) + 1
+        out.extend(range(start, k + 1))
+        have_state.update(range(start, k + 1))
+    return out
 
-    def __init__(self, store: Store, plan: Plan, trace: str, slots: int) -> None:
+
+class Driver:
+    """Submits segments and reductions, commits what comes back, and follows the study to its
+    end. `found`: the folder's inspection (None for a new study: nothing is done)."""
+
+    def __init__(
+        self, store: Store, plan: Plan, trace: str, slots: int, found: Inspection | None = None
+    ) -> None:
         self.store, self.plan, self.trace = store, plan, trace
         self.window = max(1, slots)
-        self.root = str(store.root)
-        self.next = {b.batch_id: store.segments_done(b.batch_id) for b in plan.batches}
-        self.in_flight: dict[ray.ObjectRef, tuple[BatchPlan | None, str | None]] = {}
+        self.queue: dict[str, list[int]] = {}
+        self.health: dict[str, list[SegmentHealth]] = {}
+        for b in plan.batches:
+            health = found.segments[b.batch_id] if found else [
+                SegmentHealth() for _ in b.segments]
+            self.health[b.batch_id] = health
+            self.queue[b.batch_id] = segments_to_run(health)
+        self.in_flight: dict[ray.ObjectRef, BatchPlan] = {}
+        self.reductions: dict[Future[str], str] = {}
+        self._reducer: ThreadPoolExecutor | None = None
 
     def done_trials_and_cost(self) -> tuple[int, float]:
-        """Trials and work already committed (by earlier sessions)."""
+        """Trials and work that need not run again (committed by earlier sessions)."""
         trials = cost = 0.0
         for b in self.plan.batches:
-            for k in range(self.next[b.batch_id]):
-                trials += b.trials(k)
-                cost += b.cost(k)
+            queued = set(self.queue[b.batch_id])
+            for k in range(len(b.segments)):
+                if k not in queued:
+                    trials += b.trials(k)
+                    cost += b.cost(k)
         return int(trials), cost
+
+    def rerun_segments(self) -> int:
+        """Segments already committed once that will run again (repairs)."""
+        return sum(self.health[b][k].record is not None for b, q in self.queue.items() for k in q)
 
     def pending(self) -> bool:
         """Whether any segment or reduction is left to run."""
         stages = [f"experiment-{name}" for name in self.plan.experiments()] + ["study"]
-        unfinished = any(not self._finished(b) for b in self.plan.batches)
+        unfinished = any(self.queue.values())
         return unfinished or not all(self.store.is_reduced(s) for s in stages)
 
-    def _finished(self, b: BatchPlan) -> bool:
-        return self.next[b.batch_id] >= len(b.segments)
+    def _next(self) -> dict[str, int]:
+        """The next segment to run per batch (its segment count when nothing is left)."""
+        return {b.batch_id: (self.queue[b.batch_id] or [len(b.segments)])[0]
+                for b in self.plan.batches}
 
     def _submit_segments(self) -> None:
-        busy = {b.batch_id for b, _ in self.in_flight.values() if b is not None}
-        for b in next_batches(self.plan, self.next, busy, self.window - len(busy)):
-            k = self.next[b.batch_id]
+        busy = {b.batch_id for b in self.in_flight.values()}
+        for b in next_batches(self.plan, self._next(), busy, self.window - len(busy)):
+            k = self.queue[b.batch_id][0]
+            state = self.store.state_bytes(b.batch_id, k - 1) if k > 0 else None
             ref = run_segment.remote(
-                self.root,
                 engine.Batch(runs=b.runs, study_seed=self.plan.seed),
                 b.batch_id,
                 k,
                 b.segments[k],
                 self.trace,
+                state,
             )
-            self.in_flight[ref] = (b, None)
+            self.in_flight[ref] = b
 
     def _submit_reductions(self) -> None:
-        pending = {stage for _, stage in self.in_flight.values() if stage is not None}
+        if self._reducer is None:
+            self._reducer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reduce")
+        pending = set(self.reductions.values())
         experiments = self.plan.experiments()
         all_reduced = True
         for name, batches in experiments.items():
@@ -185,36 +238,69 @@ class Driver:
             if self.store.is_reduced(stage):
                 continue
             all_reduced = False
-            if stage not in pending and all(self._finished(b) for b in batches):
-                self.in_flight[run_reduction.remote(self.root, name)] = (None, stage)
+            if stage not in pending and not any(self.queue[b.batch_id] for b in batches):
+                self.reductions[self._reducer.submit(reduce_stage, self.store, name)] = stage
         if all_reduced and "study" not in pending and not self.store.is_reduced("study"):
-            self.in_flight[run_reduction.remote(self.root, None)] = (None, "study")
+            self.reductions[self._reducer.submit(reduce_stage, self.store, None)] = "study"
+
+    def _commit(self, b: BatchPlan, result: dict[str, Any], progress: Progress) -> None:
+        """Write a finished segment into the store (driver only) and move its batch on."""
+        summary = result["summary"]
+        k = summary["segment"]
+        before = self.health[b.batch_id][k].record
+        record = self.store.commit_segment(
+            b.batch_id, k, result["files"], result["state"], summary)
+        self.health[b.batch_id][k] = SegmentHealth(done=True, state_ok=True, record=record)
+        self.queue[b.batch_id].remove(k)
+        if before is not None and _hashes(before) != _hashes(record):
+            progress.log(f"warning: segment {k} of {b.batch_id} came back with other bits "
+                         "than its earlier commit (determinism broken?)")
+        progress.advance(summary["trials"], b.cost(k))
 
     def run(self, progress: Progress, stop: Callable[[], bool]) -> bool:
         """Run everything that is not done yet; raises the first task failure. Returns False
         when `stop()` turned true first (checked about once a second); tasks in flight are then
         cancelled and their segments simply run again next time."""
-        while True:
-            if stop():
-                self.cancel()
-                return False
-            self._submit_segments()
-            self._submit_reductions()
-            if not self.in_flight:
-                return True
-            ready, _ = ray.wait(list(self.in_flight), num_returns=1, timeout=1.0)
-            progress.tick()
-            for ref in ready:
-                batch, stage = self.in_flight.pop(ref)
-                result = ray.get(ref)
-                if batch is not None:
-                    self.next[batch.batch_id] += 1
-                    progress.advance(result["trials"], batch.cost(result["segment"]))
+        try:
+            while True:
+                if stop():
+                    self.cancel()
+                    return False
+                self._submit_segments()
+                self._submit_reductions()
+                if not self.in_flight and not self.reductions:
+                    return True
+                if self.in_flight:
+                    timeout = 0.1 if self.reductions else 1.0
+                    ready, _ = ray.wait(list(self.in_flight), num_returns=1, timeout=timeout)
                 else:
+                    ready = []
+                    wait_futures(list(self.reductions), timeout=1.0,
+                                 return_when=FIRST_COMPLETED)
+                progress.tick()
+                for ref in ready:
+                    self._commit(self.in_flight.pop(ref), ray.get(ref), progress)
+                for future in [f for f in self.reductions if f.done()]:
+                    stage = self.reductions.pop(future)
+                    try:
+                        future.result()
+                    except OSError:
+                        raise
+                    except Exception as e:
+                        raise ReductionFailed(f"reducing {stage} failed: {e!r}") from e
                     progress.log(f"reduced {stage.removeprefix('experiment-')}")
+        finally:
+            if self._reducer is not None:
+                self._reducer.shutdown(wait=True, cancel_futures=True)
+                self._reducer = None
+                self.reductions.clear()
 
     def cancel(self) -> None:
         """Stop every task in flight (on Ctrl-C or a failure)."""
         for ref in self.in_flight:
             ray.cancel(ref, force=True)
         self.in_flight.clear()
+
+
+def _hashes(record: dict[str, Any]) -> list[tuple[str, str]]:
+    return sorted((f["path"], f["sha256"]) for f in record["files"])

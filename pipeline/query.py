@@ -2,9 +2,10 @@
 `pipeline query DIR "SQL"`).
 
 `connect` opens an in-memory DuckDB with one view per table that exists in the store: the shard
-tables `runs`, `trials`, `events`, `steps`, `policies` (their committed shards, hive-partitioned
-by task, so every view has a `task` column) and the reductions `performance`, `learning_curve`,
-`convergence`, `diversity`, `ranking`, `correlation`, `summary` from `tables/*.parquet`.
+tables `runs`, `trials`, `events`, `steps`, `policies` (the shards that committed segments
+recorded, `pipeline.integrity`; hive-partitioned by task, so every view has a `task` column)
+and the reductions `performance`, `learning_curve`, `convergence`, `diversity`, `ranking`,
+`correlation`, `summary` from `tables/*.parquet`.
 
 Read-only twice over: `run_query` accepts exactly one statement and only a query (SELECT, WITH,
 VALUES, FROM-first, DESCRIBE, SHOW, SUMMARIZE, EXPLAIN); and the connection is sandboxed: no file
@@ -23,7 +24,8 @@ from typing import Any
 
 import duckdb
 
-from pipeline import schemas
+from pipeline import integrity, schemas
+from pipeline.store import Store
 
 FORMATS = ("table", "csv", "json")
 """Output formats of `run_query`."""
@@ -47,9 +49,10 @@ def connect(store_root: str) -> duckdb.DuckDBPyConnection:
     fs, base = schemas.resolve_store(store_root)
     if not os.path.isdir(base):
         raise QueryError(f"no study folder at {store_root}")
+    found = integrity.inspect(Store(base), hashes=False, strays=False)
     con = duckdb.connect(":memory:")
     for table in schemas.SHARD_TABLES:
-        files = [info.path for info in schemas.committed_shards(fs, base, table)]
+        files = [f"{base}/{entry['path']}" for entry in found.recorded_files(table)]
         if files:
             listed = ", ".join(_quote(path) for path in files)
             con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet([{listed}], "

@@ -5,7 +5,7 @@ Two stages, so that reduction overlaps simulation:
 
 - `reduce_experiment(store, experiment)`, as soon as an experiment's batches are done: its
   per-experiment tables `performance`, `learning_curve`, `convergence` and `diversity`, written to
-  `tables/parts/<experiment>/` with a `sources.json` naming (path, size, mtime) of every shard
+  `tables/parts/<experiment>/` with a `sources.json` naming (path, size, sha256) of every shard
   they were computed from, written last.
 - `reduce_study(store)`, at the end: re-reduces only the experiments whose shards differ from
   their `sources.json`, concatenates the parts and adds the cross-experiment tables `ranking`,
@@ -54,7 +54,8 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 from analysis import convergence, diversity, stats, taxonomy
-from pipeline import schemas
+from pipeline import integrity, schemas
+from pipeline.store import Store
 
 FAMILY = {False: "hand-coded", True: "learning"}
 """Family of a condition by RunSpec.learning."""
@@ -94,8 +95,9 @@ _SORT = {
 }
 
 
-def reduce_experiment(store_root: str, experiment: str) -> None:
-    """Write the per-experiment tables of `experiment` to `tables/parts/<experiment>/`.
+def reduce_experiment(store_root: str, experiment: str) -> list[str]:
+    """Write the per-experiment tables of `experiment` to `tables/parts/<experiment>/`; returns
+    the files written, relative to the store.
 
     Safe to call while other experiments are still running, and concurrently for different
     experiments. Raises ValueError when the experiment has no finished runs.
@@ -104,23 +106,27 @@ def reduce_experiment(store_root: str, experiment: str) -> None:
     sources = _sources(fs, base)
     if experiment not in sources:
         raise ValueError(f"experiment {experiment!r} has no finished runs in {store_root}")
-    _reduce_part(fs, base, experiment, sources[experiment])
+    return _reduce_part(fs, base, experiment, sources[experiment])
 
 
-def reduce_study(store_root: str) -> None:
-    """Bring every experiment's part up to date, then write the final tables and `index.md`."""
+def reduce_study(store_root: str) -> list[str]:
+    """Bring every experiment's part up to date, then write the final tables and `index.md`;
+    returns the final tables' files, relative to the store."""
     fs, base = schemas.resolve_store(store_root)
     sources = _sources(fs, base)
     for experiment, source in sorted(sources.items()):
         if _stored_fingerprint(fs, base, experiment) != source["fingerprint"]:
             _reduce_part(fs, base, experiment, source)
     tables = _study_tables(fs, base, sorted(sources))
+    written = []
     for name, table in tables.items():
-        stem = f"{base}/tables/{name}"
-        _write_file(fs, f"{stem}.parquet", _parquet_bytes(table))
-        _write_file(fs, f"{stem}.csv", _csv_bytes(table))
-        _write_file(fs, f"{stem}.md", to_markdown(name, table).encode())
+        for suffix, data in (("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
+                             ("md", to_markdown(name, table).encode())):
+            written.append(f"tables/{name}.{suffix}")
+            _write_file(fs, f"{base}/{written[-1]}", data)
+    written.append("tables/index.md")
     _write_file(fs, f"{base}/tables/index.md", _index(tables).encode())
+    return written
 
 
 def render_tables(store_root: str) -> str:
@@ -152,24 +158,29 @@ def domain_of(task: str, experiment: str) -> str:
 def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
     """Per experiment with finished runs: its shard files per table and their fingerprint.
 
-    A batch's shards share its batch id; the batches of an experiment are those whose `runs`
-    shards hold a run of it. fingerprint: sorted [path relative to the store, size, mtime_ns].
+    Only the shards that committed segments recorded count (`pipeline.integrity`), so a stray
+    file never enters a table. A batch's shards share its batch id; the batches of an experiment
+    are those whose `runs` shards hold a run of it. fingerprint: sorted [path relative to the
+    store, size, sha256].
     """
+    found = integrity.inspect(Store(base), hashes=False, strays=False)
     batches: dict[str, set[str]] = defaultdict(set)
-    for info in schemas.committed_shards(fs, base, "runs"):
-        column = pq.read_table(info.path, filesystem=fs, columns=["experiment"])["experiment"]
-        batches[schemas.SHARD_FILE.match(info.base_name)["batch"]].update(column.to_pylist())
+    for entry in found.recorded_files("runs"):
+        path = f"{base}/{entry['path']}"
+        column = pq.read_table(path, filesystem=fs, columns=["experiment"])["experiment"]
+        batch = schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
+        batches[batch].update(column.to_pylist())
     sources: dict[str, dict[str, Any]] = {}
     for table in ("runs", "trials", "policies"):
-        for info in schemas.committed_shards(fs, base, table):
-            batch = schemas.SHARD_FILE.match(info.base_name)["batch"]
+        for entry in found.recorded_files(table):
+            path = f"{base}/{entry['path']}"
+            batch = schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
             for experiment in sorted(batches.get(batch, ())):
                 source = sources.setdefault(
                     experiment, {"files": {"runs": [], "trials": [], "policies": []},
                                  "fingerprint": []})
-                source["files"][table].append(info.path)
-                source["fingerprint"].append([info.path[len(base) + 1:], info.size,
-                                              info.mtime_ns])
+                source["files"][table].append(path)
+                source["fingerprint"].append([entry["path"], entry["size"], entry["sha256"]])
     for source in sources.values():
         source["fingerprint"].sort()
     return sources
@@ -202,8 +213,9 @@ def _part_dir(base: str, experiment: str) -> str:
 # --- per-experiment tables ------------------------------------------------------------------
 
 def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
-                 source: dict[str, Any]) -> None:
-    """Compute an experiment's part tables from its shards and write them, sources.json last."""
+                 source: dict[str, Any]) -> list[str]:
+    """Compute an experiment's part tables from its shards and write them, sources.json last;
+    returns the files written, relative to the store."""
     files = source["files"]
     runs = _read(fs, files["runs"], "runs", ds.field("experiment") == experiment)
     runs = runs.sort_by("run_id")
@@ -213,10 +225,14 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
     policies = _read(fs, files["policies"], "policies", ds.field("run_id").isin(run_ids))
     tables = experiment_tables(runs, trials, policies)
     directory = _part_dir(base, experiment)
+    written = []
     for name, table in tables.items():
         _write_file(fs, f"{directory}/{name}.parquet", _parquet_bytes(table))
+        written.append(f"{directory}/{name}.parquet")
     _write_file(fs, f"{directory}/sources.json",
                 json.dumps({"fingerprint": source["fingerprint"]}, indent=1).encode())
+    written.append(f"{directory}/sources.json")
+    return [path[len(base) + 1:] for path in written]
 
 
 def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
@@ -543,9 +559,14 @@ def _write_file(fs: pafs.FileSystem, path: str, data: bytes) -> None:
     directory, _, name = path.rpartition("/")
     fs.create_dir(directory, recursive=True)
     temporary = f"{directory}/.{name}.tmp"
-    with fs.open_output_stream(temporary) as stream:
-        stream.write(data)
-    fs.move(temporary, path)
+    try:
+        with fs.open_output_stream(temporary) as stream:
+            stream.write(data)
+        fs.move(temporary, path)
+    except BaseException:
+        if fs.get_file_info(temporary).type == pafs.FileType.File:
+            fs.delete_file(temporary)
+        raise
 
 
 def _parquet_bytes(table: pa.Table) -> bytes:

@@ -1,8 +1,11 @@
-"""One `pipeline run` session: plan (or re-plan) the study, start Ray, execute, report.
+"""One `pipeline run` session: plan (or re-plan) the study, check the folder, start Ray,
+execute, report.
 
 ARCHITECTURE.md, "The pipeline". The store is already open and locked (`Store.open_for_run`).
 A study keeps the plan of its first start (manifest.json), so resuming with another number of
-workers finds the same batches and checkpoints.
+workers finds the same batches and checkpoints. Before anything runs, a resumed folder is checked
+against its records, hashes included (`pipeline.integrity`): stray files are removed, damaged
+segments and reductions are forgotten, and the driver rebuilds them.
 """
 
 from __future__ import annotations
@@ -14,10 +17,12 @@ from types import FrameType
 
 import ray
 
-from pipeline.executor import ClusterUnreachable, Driver, ray_session
+from pipeline import integrity
+from pipeline.executor import ClusterUnreachable, Driver, ReductionFailed, ray_session
+from pipeline.integrity import Inspection
 from pipeline.plan import Plan, batch_size_for, make_plan
 from pipeline.progress import Progress, format_duration
-from pipeline.store import Store
+from pipeline.store import Store, StoreError
 from pipeline.study import Study
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -47,9 +52,13 @@ def run_study(
     """Run what is left of `study` into `store`; returns the exit status (0, 1, 2 or 130)."""
     started = time.monotonic()
     try:
-        plan = None
+        plan, found = None, None
         if store.exists():
-            stored = store.read_manifest()["plan"]
+            try:
+                stored = store.read_manifest()["plan"]
+            except StoreError as e:
+                print(e, file=sys.stderr)
+                return e.exit_code
             plan = make_plan(study, stored["batch_size"])
             if not plan.matches(stored):
                 print(
@@ -58,7 +67,8 @@ def run_study(
                     file=sys.stderr,
                 )
                 return 2
-            if not Driver(store, plan, study.trace, 1).pending():
+            found = _check_and_prepare(store, plan)
+            if not Driver(store, plan, study.trace, 1, found).pending():
                 print(f"{study.name}: already complete in {store.root}.")
                 return 0
         with ray_session(workers, address) as slots:
@@ -66,7 +76,7 @@ def run_study(
             previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}  # after Ray's own
             try:
                 plan = plan or make_plan(study, batch_size_for(study, slots))
-                finished = _execute(store, study, plan, source, slots, address, stop)
+                finished = _execute(store, study, plan, source, slots, address, stop, found)
             finally:
                 for s, handler in previous.items():
                     signal.signal(s, handler)
@@ -76,6 +86,19 @@ def run_study(
         return _interrupted(resume_command)
     except ClusterUnreachable as e:
         print(e, file=sys.stderr)
+        return 1
+    except OSError as e:
+        print(
+            f"\nCould not write the study folder: {e}. The segment being written was not "
+            "committed (its files were removed); everything committed before is kept. After "
+            f"freeing space (or fixing the cause), resume with:\n  {resume_command}",
+            file=sys.stderr,
+            flush=True,
+        )
+        return 1
+    except ReductionFailed as e:
+        print(f"\n{e}\nCommitted segments are kept; resume with:\n  {resume_command}",
+              file=sys.stderr, flush=True)
         return 1
     except ray.exceptions.RayError as e:
         print(
@@ -100,6 +123,22 @@ def _interrupted(resume_command: str) -> int:
     return 130
 
 
+def _check_and_prepare(store: Store, plan: Plan) -> Inspection:
+    """Check a resumed folder against its records (sizes and hashes), say what was found, remove
+    the strays and forget the reductions whose inputs or outputs are damaged."""
+    started = time.monotonic()
+    batches = [(b.batch_id, len(b.segments)) for b in plan.batches]
+    found = integrity.inspect(store, batches, hashes=True)
+    took = time.monotonic() - started
+    experiments = {name: [b.batch_id for b in bs] for name, bs in plan.experiments().items()}
+    for line in integrity.prepare_repair(store, found, experiments):
+        print(line, flush=True)
+    if not found.clean:
+        print(f"  (checked {found.files_checked:,} files, {found.bytes_checked / 1e6:,.1f} MB, "
+              f"sha256, in {took:.1f} s)", flush=True)
+    return found
+
+
 def _execute(
     store: Store,
     study: Study,
@@ -108,12 +147,15 @@ def _execute(
     slots: int,
     address: str | None,
     stop: StopRequest,
+    found: Inspection | None,
 ) -> bool:
     """Record this start in the manifest and drive the plan to its end; False when stopped."""
     store.record_start(study, plan.to_json(), source, slots, address)
-    driver = Driver(store, plan, study.trace, slots)
+    driver = Driver(store, plan, study.trace, slots, found)
     done, done_cost = driver.done_trials_and_cost()
     already = f", {done:,} already done" if done else ""
+    rerun = driver.rerun_segments()
+    already += f", {rerun} committed segments to rebuild" if rerun else ""
     print(
         f"{study.name}: {plan.trials():,} trials in {len(plan.batches)} batches on {slots} "
         f"CPUs{already}; results in {store.root}",

@@ -275,16 +275,7 @@ def resolve_store(store_root: str) -> tuple[pafs.FileSystem, str]:
 
 
 SHARD_FILE = re.compile(r"^(?P<batch>[^./_][^/]*)-s(?P<segment>\d{5})\.parquet$")
-"""A committed shard's file name; temporaries (`.<name>.tmp`) and `_`-files never match."""
-
-
-def committed_shards(fs: pafs.FileSystem, base: str, table: str) -> list[pafs.FileInfo]:
-    """The committed shard files of a shard table, every task partition, sorted by path."""
-    infos = fs.get_file_info(pafs.FileSelector(f"{base}/{table}", allow_not_found=True,
-                                               recursive=True))
-    return sorted((i for i in infos
-                   if i.type == pafs.FileType.File and SHARD_FILE.match(i.base_name)),
-                  key=lambda i: i.path)
+"""A shard's file name; temporaries (`.<name>.tmp`) and `_`-files never match."""
 
 
 def shard_name(batch_id: str, segment: int) -> str:

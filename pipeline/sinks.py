@@ -74,7 +74,13 @@ class ShardSink:
         self._buffered = dict.fromkeys(schemas.SHARD_TABLES, 0)
         self._rows = dict.fromkeys(schemas.SHARD_TABLES, 0)
         self._mcaps: list[str] = []
+        self._committed: list[str] = []
         self._closed = False
+
+    @property
+    def store_root(self) -> str:
+        """The folder (or URI path) the sink writes under."""
+        return self._base
 
     def __enter__(self) -> ShardSink:
         return self
@@ -127,6 +133,7 @@ class ShardSink:
             self._fs.move(_temporary(final), final)
             files.append(final)
         self._closed = True
+        self._committed = files
         return {
             "batch_id": self._batch_id,
             "segment": self._segment,
@@ -135,6 +142,18 @@ class ShardSink:
             "files": [path[len(self._base) + 1:] for path in files],
             "bytes": sum(info.size for info in self._fs.get_file_info(files)),
         }
+
+    def committed_files(self) -> list[tuple[str, bytes, int | None]]:
+        """After `commit`: every file written, as (path relative to the store, content, rows of
+        a Parquet shard or None for a replay), for `Store.commit_segment`."""
+        out = []
+        for path in self._committed:
+            table = path[len(self._base) + 1:].split("/", 1)[0]
+            with self._fs.open_input_stream(path) as stream:
+                data = stream.read()
+            rows = self._rows[table] if table in schemas.SHARD_TABLES else None
+            out.append((path[len(self._base) + 1:], data, rows))
+        return out
 
     def abort(self) -> None:
         """Close the writers and delete every temporary; the store is as before the segment."""

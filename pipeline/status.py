@@ -1,21 +1,26 @@
-"""`pipeline status`: what a study folder holds, what is left, and the time left.
+"""`pipeline status`: what a study folder holds, what is left, the time left, and what is damaged.
 
-Reads only manifest.json and the checkpoint summaries (ARCHITECTURE.md, "Store"); takes no lock,
-so it can watch a running driver.
+Reads manifest.json and the checkpoint records (ARCHITECTURE.md, "Store") and checks every
+recorded file's presence and size, or with `verify` its sha256 too (`pipeline.integrity`); takes
+no lock, so it can watch a running driver (whose files in the making are then not strays).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from pipeline import integrity
 from pipeline.progress import format_duration
 from pipeline.store import Store
 
 
-def report(store: Store) -> dict[str, Any]:
-    """Progress of the study in `store`, per experiment and overall, as plain data."""
+def report(store: Store, verify: bool = False) -> dict[str, Any]:
+    """Progress and health of the study in `store`, per experiment and overall, as plain data."""
     manifest = store.read_manifest()
     plan = manifest["plan"]
+    running = store.locked_by_other()
+    found = integrity.inspect(store, integrity.planned_batches(store), hashes=verify,
+                              strays=not running)
     experiments: dict[str, dict[str, Any]] = {}
     seconds = cost_done = cost_left = 0.0
     for b in plan["batches"]:
@@ -30,31 +35,40 @@ def report(store: Store) -> dict[str, Any]:
                 "trials_done": 0,
             },
         )
-        summaries = store.summaries(b["id"])
+        health = found.segments[b["id"]]
         trials = [(stop - start) * len(b["worlds"]) for start, stop in b["segments"]]
-        costs, done = b["segment_costs"], len(summaries)
+        costs = b["segment_costs"]
+        done = [h.done for h in health]
         e["batches"] += 1
-        e["batches_done"] += done == len(trials)
+        e["batches_done"] += all(done)
         e["trials"] += sum(trials)
-        e["trials_done"] += sum(trials[:done])
-        seconds += sum(s["seconds"] for s in summaries)
-        cost_done += sum(costs[:done])
-        cost_left += sum(costs[done:])
+        e["trials_done"] += sum(t for t, d in zip(trials, done, strict=True) if d)
+        seconds += sum(h.record.get("seconds", 0.0) for h in health if h.done and h.record)
+        cost_done += sum(c for c, d in zip(costs, done, strict=True) if d)
+        cost_left += sum(c for c, d in zip(costs, done, strict=True) if not d)
     for e in experiments.values():
         e["reduced"] = store.is_reduced(f"experiment-{e['name']}")
     workers = manifest["starts"][-1]["workers"]
-    complete = store.is_reduced("study")
+    complete = store.is_reduced("study") and found.clean
     left = None if not cost_done else cost_left * seconds / cost_done / max(workers, 1)
+    if running:
+        state = "running"
+    elif not found.clean:
+        state = "damaged"
+    else:
+        state = "complete" if complete else "stopped"
     return {
         "study": manifest["study"],
         "folder": str(store.root),
-        "state": "running" if store.locked_by_other() else ("complete" if complete else "stopped"),
+        "state": state,
         "trials": sum(e["trials"] for e in experiments.values()),
         "trials_done": sum(e["trials_done"] for e in experiments.values()),
         "compute_seconds": round(seconds, 3),
         "workers": workers,
         "time_left_s": None if left is None else round(left, 1),
         "experiments": list(experiments.values()),
+        "integrity": found.to_json(),
+        "repair": integrity.repair_command(store) if not found.clean else None,
     }
 
 
@@ -73,4 +87,18 @@ def render(r: dict[str, Any]) -> str:
         lines.append(
             f"  {e['name']:<16} {e['task']:<10} trials {e['trials_done']:,}/{e['trials']:,}  {tag}"
         )
+    check = r["integrity"]
+    how = ("sizes and sha256" if check["verified_hashes"]
+           else "presence and sizes; --verify adds sha256")
+    findings = check["damaged"] + check["stray"]
+    if not findings:
+        lines.append(f"  files: {check['files_checked']:,} recorded, all intact ({how})")
+        return "\n".join(lines)
+    lines.append(f"  DAMAGED: {len(check['damaged'])} damaged and {len(check['stray'])} stray "
+                 f"file(s) ({how}):")
+    lines += [f"    {f['path']}: {f['problem']} ({f['owner']})"
+              for f in findings[: integrity.LISTED]]
+    if len(findings) > integrity.LISTED:
+        lines.append(f"    ... and {len(findings) - integrity.LISTED} more (--json lists all)")
+    lines.append(f"  Fix: {r['repair']}   (rebuilds them with the same bits)")
     return "\n".join(lines)

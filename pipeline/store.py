@@ -5,20 +5,26 @@ ARCHITECTURE.md, "The pipeline": Store. Layout of ``DIR/<study name>/``:
     study.toml        the resolved study, headed by its sha256 (its identity)
     manifest.json     code version, plan, one entry per driver start
     .lock             held (fcntl.flock) by the driver writing here; freed by the kernel on death
-    checkpoints/<batch>/segment-<k>.pkl   batch state after segment k: written last, marks it done
-    checkpoints/<batch>/segment-<k>.json  that segment's summary (timings, counts)
-    checkpoints/reduced/experiment-<name>, checkpoints/reduced/study   reductions finished
-    runs/ trials/ events/ steps/ policies/ mcap/ tables/   written by the sinks and reductions
+    checkpoints/<batch>/segment-<k>.pkl   batch state after segment k (to run segment k + 1)
+    checkpoints/<batch>/segment-<k>.json  segment k's record: summary, and every file it
+                      committed (path, size, rows, sha256) and its state's sha256; written last,
+                      it marks the segment done
+    checkpoints/reduced/experiment-<name>, checkpoints/reduced/study   a finished reduction's
+                      record of the files it wrote
+    runs/ trials/ events/ steps/ policies/ mcap/ tables/   the data the records name
 
-Every file is written under a dot-prefixed temporary name and renamed into place.
+Only the driver writes here (workers hand a segment's files back through Ray's object store), so
+the lock and the renames stay on one local disk. Every file is written under a dot-prefixed
+temporary name, fsynced and renamed into place; a write that fails (a full disk) removes its
+temporary. `pipeline.integrity` checks the folder against the records.
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import os
-import pickle
 import shutil
 import socket
 import subprocess
@@ -43,14 +49,60 @@ class StoreError(Exception):
         self.exit_code = exit_code
 
 
+TEMPORARY_SUFFIX = ".tmp"
+"""Temporaries are `.<name>.<pid>.tmp` (store) or `.<name>.tmp` (sinks, reductions)."""
+
+
+def sha256_hex(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to a dot-prefixed temporary name beside `path`, then rename it into place."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """Write `data` to a dot-prefixed temporary name beside `path`, fsync it, then rename it into
+    place. On failure (e.g. ENOSPC) the temporary is removed and the error re-raised."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}{TEMPORARY_SUFFIX}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def file_record(rel: str, data: bytes, rows: int | None) -> dict[str, Any]:
+    """What a record says of one committed file: path relative to the store, size, rows (Parquet
+    shards) and sha256 of its content."""
+    return {"path": rel, "size": len(data), "rows": rows, "sha256": sha256_hex(data)}
+
+
+def sealed(record: dict[str, Any]) -> bytes:
+    """A record as JSON bytes carrying the sha256 of its own canonical body (`record_sha256`),
+    so that a changed byte in a checkpoint is noticed too (`unseal`)."""
+    body = {k: v for k, v in record.items() if k != "record_sha256"}
+    canonical = json.dumps(body, sort_keys=True).encode()
+    return json.dumps({**body, "record_sha256": sha256_hex(canonical)}, sort_keys=True,
+                      indent=1).encode()
+
+
+class CorruptRecord(ValueError):
+    """A checkpoint or reduction record that cannot be read or whose seal does not match."""
+
+
+def unseal(data: bytes) -> dict[str, Any]:
+    """The record sealed in `data`; raises CorruptRecord when it is not intact."""
+    try:
+        record = json.loads(data)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise CorruptRecord(f"not valid JSON ({e})") from None
+    if not isinstance(record, dict) or "record_sha256" not in record:
+        raise CorruptRecord("no record_sha256 seal (written by an older version?)")
+    body = {k: v for k, v in record.items() if k != "record_sha256"}
+    if sha256_hex(json.dumps(body, sort_keys=True).encode()) != record["record_sha256"]:
+        raise CorruptRecord("its content does not match its record_sha256 seal")
+    return body
 
 
 def study_text(study: Study) -> str:
@@ -190,7 +242,19 @@ class Store:
                 p.unlink()
 
     def read_manifest(self) -> dict[str, Any]:
-        return json.loads((self.root / MANIFEST_FILE).read_text())
+        """manifest.json; StoreError (exit 2) when it is unreadable."""
+        path = self.root / MANIFEST_FILE
+        try:
+            manifest = json.loads(path.read_text())
+            manifest["plan"]["batches"]
+            manifest["starts"]
+        except (OSError, ValueError, UnicodeDecodeError, KeyError, TypeError) as e:
+            raise StoreError(
+                f"{path} is damaged or unreadable ({type(e).__name__}: {e}), so the study's "
+                "plan is unknown. Fix: restore it from a copy, or rerun with --fresh to start "
+                "over."
+            ) from None
+        return manifest
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         write_atomic(self.root / MANIFEST_FILE, json.dumps(manifest, indent=2).encode())
@@ -226,45 +290,78 @@ class Store:
     def checkpoint_path(self, batch_id: str, segment: int, suffix: str = "pkl") -> Path:
         return self.checkpoints / batch_id / f"segment-{segment:04d}.{suffix}"
 
-    def save_checkpoint(
-        self, batch_id: str, segment: int, state: Any, summary: dict[str, Any]
-    ) -> None:
-        """Record segment `segment` of a batch as done: its summary, then (last) its state.
-        The previous segment's state is then no longer needed and is removed."""
-        folder = self.checkpoints / batch_id
-        folder.mkdir(parents=True, exist_ok=True)
-        write_atomic(self.checkpoint_path(batch_id, segment, "json"), json.dumps(summary).encode())
-        write_atomic(
-            self.checkpoint_path(batch_id, segment),
-            pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL),
-        )
+    def commit_segment(
+        self,
+        batch_id: str,
+        segment: int,
+        files: list[tuple[str, bytes, int | None]],
+        state: bytes,
+        summary: dict[str, Any],
+    ) -> dict[str, Any]:
+        """Commit segment `segment` of a batch: its files (path relative to the store, content,
+        rows or None), then its state, then (last) its record; returns the record.
+
+        A segment committed before (a repair) loses its record first, so that it never counts
+        as done while its files are being replaced. If anything fails (a full disk), the files
+        written so far are removed again and the error re-raised: no half-committed segment is
+        left. Once the record is in place the previous segment's state is no longer needed for
+        running forward and is removed.
+        """
+        record_path = self.checkpoint_path(batch_id, segment, "json")
+        record_path.unlink(missing_ok=True)
+        written: list[Path] = []
+        try:
+            for rel, data, _ in files:
+                path = self.root / rel
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_atomic(path, data)
+                written.append(path)
+            state_path = self.checkpoint_path(batch_id, segment)
+            state_path.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(state_path, state)
+            written.append(state_path)
+            record = {
+                **summary,
+                "files": [file_record(rel, data, rows) for rel, data, rows in files],
+                "state": {"size": len(state), "sha256": sha256_hex(state)},
+            }
+            write_atomic(record_path, sealed(record))
+        except BaseException:
+            for path in written:
+                path.unlink(missing_ok=True)
+            raise
         if segment > 0:
             self.checkpoint_path(batch_id, segment - 1).unlink(missing_ok=True)
+        return record
 
-    def load_state(self, batch_id: str, segment: int) -> Any:
-        """The batch state after segment `segment` (to run segment + 1)."""
-        return pickle.loads(self.checkpoint_path(batch_id, segment).read_bytes())
+    def segment_record(self, batch_id: str, segment: int) -> dict[str, Any] | None:
+        """Segment `segment`'s record, None when it has none (not done); CorruptRecord when the
+        record is damaged."""
+        path = self.checkpoint_path(batch_id, segment, "json")
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        return unseal(data)
 
-    def segments_done(self, batch_id: str) -> int:
-        """How many leading segments of the batch are committed."""
-        folder = self.checkpoints / batch_id
-        if not folder.is_dir():
-            return 0
-        done = [int(p.stem.split("-")[1]) for p in folder.glob("segment-*.pkl")]
-        return max(done) + 1 if done else 0
+    def state_bytes(self, batch_id: str, segment: int) -> bytes:
+        """The pickled batch state after segment `segment` (to run segment + 1)."""
+        return self.checkpoint_path(batch_id, segment).read_bytes()
 
-    def summaries(self, batch_id: str) -> list[dict[str, Any]]:
-        """Summaries of the batch's committed segments, in order."""
-        return [
-            json.loads(self.checkpoint_path(batch_id, k, "json").read_text())
-            for k in range(self.segments_done(batch_id))
-        ]
-
-    def mark_reduced(self, stage: str) -> None:
-        """Record that a reduction stage (`experiment-<name>` or `study`) finished."""
+    def mark_reduced(self, stage: str, files: list[str]) -> None:
+        """Record that a reduction stage (`experiment-<name>` or `study`) finished, with the
+        files it wrote (paths relative to the store), read back for size and hash."""
         folder = self.checkpoints / "reduced"
         folder.mkdir(parents=True, exist_ok=True)
-        write_atomic(folder / stage, b"")
+        records = [file_record(rel, (self.root / rel).read_bytes(), None) for rel in files]
+        write_atomic(folder / stage, sealed({"stage": stage, "files": records}))
+
+    def reduced_path(self, stage: str) -> Path:
+        return self.checkpoints / "reduced" / stage
 
     def is_reduced(self, stage: str) -> bool:
-        return (self.checkpoints / "reduced" / stage).is_file()
+        return self.reduced_path(stage).is_file()
+
+    def unmark_reduced(self, stage: str) -> None:
+        """Forget a reduction (its inputs are being rebuilt, or its record is damaged)."""
+        self.reduced_path(stage).unlink(missing_ok=True)

@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, TrialRecord, TrialTrace
+from pipeline.sinks import ShardSink
+from pipeline.store import Store
 
 BEHAVIOURS = ["wander", "stay_near_home", "acquire_red", "acquire_blue", "deliver_red",
               "deliver_blue"]
@@ -90,3 +92,13 @@ def run_end(run: RunSpec, roles: list[int] | None = None, policy: np.ndarray | N
         behaviour_names=list(BEHAVIOURS),
         scene=scene(),
     )
+
+
+def commit(sink: ShardSink) -> dict:
+    """Commit a sink written straight into a store, and record the segment there as the driver
+    does (`Store.commit_segment`), so that readers and reductions see it."""
+    summary = sink.commit()
+    Store(sink.store_root).commit_segment(summary["batch_id"], summary["segment"],
+                                          sink.committed_files(), b"",
+                                          {"segment": summary["segment"]})
+    return summary

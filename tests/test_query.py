@@ -39,7 +39,7 @@ def store(tmp_path_factory):
             else:
                 sink.run_end(f.run_end(run, roles=[0] * n if condition == "homogeneous"
                                        else [0] + [1] * (n - 1), states=8))
-        sink.commit()
+        f.commit(sink)
     (root / "trials" / "task=foraging" / ".stale-s00000.parquet.tmp").write_bytes(b"junk")
     reduce.reduce_study(str(root))
     return root

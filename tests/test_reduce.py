@@ -55,7 +55,7 @@ def _hand_batch(root, condition: str, n: int, segment_trials: int = 3) -> None:
         if start + segment_trials >= 3:
             for run in runs:
                 sink.run_end(f.run_end(run, roles=_roles(condition, n), states=STATES))
-        sink.commit()
+        f.commit(sink)
 
 
 def _learn_batch(root, condition: str, n: int) -> None:
@@ -69,7 +69,7 @@ def _learn_batch(root, condition: str, n: int) -> None:
     for run in runs:
         sink.run_end(f.run_end(run, policy=_policy(condition, n),
                                visits=np.ones((n, STATES), dtype=np.int64), states=STATES))
-    sink.commit()
+    f.commit(sink)
 
 
 def _populate(root) -> None:
@@ -247,7 +247,7 @@ def test_temporaries_and_unfinished_runs_are_ignored(store, tmp_path):
     shutil.copy(next(trials.glob("*.parquet")), trials / "_ignored.parquet")
     sink = ShardSink(str(root), "learning-local-n5", 0, "foraging")
     sink.trial(f.trial(f.spec("local", True, 5, trials=4), 0, 1.0, policy_changes=1, steps=10))
-    sink.commit()
+    f.commit(sink)
     before = (store / "tables" / "performance.parquet").read_bytes()
     reduce.reduce_study(str(root))
     assert (root / "tables" / "performance.parquet").read_bytes() == before
@@ -273,7 +273,7 @@ def test_performance_windows(tmp_path):
                                steps=5))
         sink.run_end(f.run_end(run, roles=roles, states=STATES,
                                policy=np.zeros((1, STATES), int) if run.learning else None))
-        sink.commit()
+        f.commit(sink)
     reduce.reduce_study(str(tmp_path))
     rows = {r["experiment"]: r for r in _table(tmp_path, "performance")}
     assert rows["lab"]["window"] == "evaluation: last 2 trials"

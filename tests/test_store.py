@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -15,7 +16,7 @@ from typer.testing import CliRunner
 from pipeline import study as studies
 from pipeline.cli import app
 from pipeline.plan import make_plan
-from pipeline.store import STUDY_FILE, Store, StoreError
+from pipeline.store import STUDY_FILE, CorruptRecord, Store, StoreError
 
 HOLD_LOCK = """
 import sys, time
@@ -116,16 +117,50 @@ def test_study_file_holds_the_resolved_study_and_its_hash(tmp_path: Path) -> Non
     assert studies.load(str(store.root / STUDY_FILE)).digest() == s.digest()
 
 
-def test_checkpoints_mark_segments_done_and_keep_only_the_last_state(tmp_path: Path) -> None:
+def test_a_committed_segment_records_every_file_and_keeps_only_the_last_state(
+    tmp_path: Path,
+) -> None:
     store = Store(tmp_path)
-    assert store.segments_done("b") == 0
-    store.save_checkpoint("b", 0, {"state": 0}, {"segment": 0, "seconds": 1.0})
-    store.save_checkpoint("b", 1, {"state": 1}, {"segment": 1, "seconds": 2.0})
-    assert store.segments_done("b") == 2
-    assert store.load_state("b", 1) == {"state": 1}
+    assert store.segment_record("b", 0) is None
+    files = [("trials/task=foraging/b-s00000.parquet", b"rows", 3),
+             ("mcap/r/trial-0.mcap", b"m", None)]
+    store.commit_segment("b", 0, files, b"state0", {"segment": 0, "seconds": 1.0})
+    record = store.commit_segment("b", 1, files[:1], b"state1", {"segment": 1, "seconds": 2.0})
+    assert store.segment_record("b", 1) == record
+    assert record["files"] == [{"path": "trials/task=foraging/b-s00000.parquet", "size": 4,
+                                "rows": 3, "sha256": hashlib.sha256(b"rows").hexdigest()}]
+    assert record["state"] == {"size": 6, "sha256": hashlib.sha256(b"state1").hexdigest()}
+    assert (tmp_path / "mcap/r/trial-0.mcap").read_bytes() == b"m"
+    assert store.state_bytes("b", 1) == b"state1"
     assert not store.checkpoint_path("b", 0).exists()
-    assert [s["segment"] for s in store.summaries("b")] == [0, 1]
-    assert not [p for p in (tmp_path / "checkpoints" / "b").iterdir() if p.name.startswith(".")]
+    assert store.checkpoint_path("b", 0, "json").exists()
+    leftovers = [p for p in tmp_path.rglob(".*") if p.is_file()]
+    assert not leftovers
+
+
+def test_a_segment_that_cannot_be_written_leaves_nothing_half_committed(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    (tmp_path / "events").mkdir()
+    (tmp_path / "events" / "blocked").mkdir()  # a folder where a file must go: the write fails
+    files = [("trials/t.parquet", b"rows", 1), ("events/blocked", b"x", 1)]
+    with pytest.raises(OSError):
+        store.commit_segment("b", 0, files, b"state", {"segment": 0})
+    assert not (tmp_path / "trials/t.parquet").exists()
+    assert store.segment_record("b", 0) is None
+    assert not store.checkpoint_path("b", 0).exists()
+    assert not [p for p in tmp_path.rglob(".*") if p.is_file()]
+
+
+def test_a_changed_byte_in_a_record_is_noticed(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.commit_segment("b", 0, [("trials/t.parquet", b"rows", 1)], b"s", {"segment": 0})
+    path = store.checkpoint_path("b", 0, "json")
+    path.write_text(path.read_text().replace('"size": 4', '"size": 5'))
+    with pytest.raises(CorruptRecord, match="seal"):
+        store.segment_record("b", 0)
+    path.write_bytes(b"{not json")
+    with pytest.raises(CorruptRecord, match="JSON"):
+        store.segment_record("b", 0)
 
 
 def test_manifest_keeps_the_first_plan_and_records_every_start(tmp_path: Path) -> None:
@@ -148,7 +183,7 @@ def test_status_of_a_planned_study(tmp_path: Path) -> None:
     plan = make_plan(s, 2)
     store.record_start(s, plan.to_json(), "smoke", workers=2, address=None)
     b = plan.batches[0]
-    store.save_checkpoint(b.batch_id, 0, None, {"segment": 0, "seconds": 4.0})
+    store.commit_segment(b.batch_id, 0, [], b"", {"segment": 0, "seconds": 4.0})
     assert (
         json.loads(CliRunner().invoke(app, ["status", str(store.root), "--json"]).output)["state"]
         == "running"
