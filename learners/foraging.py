@@ -12,6 +12,16 @@ it is acquiring is no longer visible (the thesis states this transition for the 
 specialists, Fig. 6.5; without it a homogeneous or territorial robot whose target was taken by a
 teammate drifts at the noise gain of 0.2 until another attractor of that colour comes into view).
 Where a robot in its search behaviour sees both colours it goes for red.
+
+Territorial team (6.2, Fig. 6.6): the sorter is "responsible for collecting attractors within a
+three meter circle centered on the homebase", so it triggers acquire on an attractor visible
+inside the zone: a colour visible and none of it visible outside the zone (Table 6.2 has no
+inside-zone feature; the two together say every one in view is inside), and the task steers it
+to and lets it capture only attractors inside the zone (`inside_only`). Alone it "starves"
+(6.3.2). The roamers trigger on the outside-zone features, and the task steers them to and lets
+them capture only attractors outside the zone (`outside_only`), so each attractor a roamer hands
+off on the boundary stays there for the sorter (6.2.2: the features "allow territorial agents to
+search for attractors inside or outside the zone while ignoring the others").
 """
 
 from __future__ import annotations
@@ -87,6 +97,9 @@ class HandCodedTeam:
     """A hand-coded foraging team: roles (N,) and their FSAs, vectorised over (B, N).
 
     roles: caste label per robot (the team's social entropy comes from these, thesis 6.3.2).
+    outside_only, inside_only: (N,) bool, the robots the task must let steer to and capture only
+    attractors outside / inside the home zone (the territorial roamers / sorter;
+    `ForagingWorlds(..., outside_only=..., inside_only=...)`).
     """
 
     def __init__(
@@ -108,6 +121,9 @@ class HandCodedTeam:
             self.roles = np.where(np.arange(n) < (n + 1) // 2, 0, 1)
         else:
             raise ValueError(f"unknown hand-coded foraging team {name!r}")
+        territorial = name == "territorial"
+        self.outside_only = territorial & (self.roles == 1)
+        self.inside_only = territorial & (self.roles == 0)
 
     def initial(self, n_worlds: int) -> np.ndarray:
         """Starting behaviours (B, N): every robot searches (the sorter near home)."""
@@ -129,7 +145,9 @@ class HandCodedTeam:
             reds = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, blue=False)
             blues = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, red=False)
             return np.where(self.roles == 0, reds, blues)
-        sorter = _forager(cur, f, b, b.stay_near_home, rv, bv, at_red, at_blue)
+        red_inside = rv & ~f["red_visible_outside_homezone"]
+        blue_inside = bv & ~f["blue_visible_outside_homezone"]
+        sorter = _forager(cur, f, b, b.stay_near_home, red_inside, blue_inside, at_red, at_blue)
         zone = f["close_to_homezone"]
         roamer = _forager(
             cur,

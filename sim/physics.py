@@ -56,7 +56,8 @@ class PhysicsBatch:
     """B independent worlds with N robots each.
 
     arena: (width, height) of the walled arena (same for all worlds);
-    obstacles: per world a (K, 4) array of axis-aligned rectangles x0, y0, x1, y1;
+    obstacles: per world a (K, 3) array of discs (centre x, y, radius), as foraging's obstacles
+    are (thesis Figure 6.1), or a (K, 4) array of axis-aligned rectangles x0, y0, x1, y1;
     starts: (B, N, 2) robot start positions.
     """
 
@@ -106,9 +107,14 @@ class PhysicsBatch:
         sb = space.static_body
         corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
         walls = [pymunk.Segment(sb, corners[i], corners[(i + 1) % 4], 0.0) for i in range(4)]
-        boxes = [
-            pymunk.Poly(sb, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]) for x0, y0, x1, y1 in rects
-        ]
+        rects = np.asarray(rects, dtype=float)
+        if rects.ndim == 2 and rects.shape[1] == 3:
+            boxes = [pymunk.Circle(sb, float(r), (float(x), float(y))) for x, y, r in rects]
+        else:
+            boxes = [
+                pymunk.Poly(sb, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+                for x0, y0, x1, y1 in rects.reshape(-1, 4)
+            ]
         for shape in walls + boxes:
             shape.friction = 0.0
         space.add(*walls, *boxes)

@@ -5,19 +5,33 @@ import numpy as np
 from sim.tasks import foraging
 
 
-def scene(starts, attractors=(), colours=(), obstacles=(), headings=None, **params):
+def scene(
+    starts,
+    attractors=(),
+    colours=(),
+    obstacles=(),
+    headings=None,
+    outside_only=None,
+    inside_only=None,
+    **params,
+):
     """A one-world ForagingWorlds with robots at `starts` and attractors where given.
 
-    headings: optional robot headings in radians (default: all facing +x).
+    obstacles: disc obstacles as (x, y, radius) rows; headings: optional robot headings in
+    radians (default: all facing +x); outside_only, inside_only: optional (N,) bool, the robots
+    that steer to and capture only attractors outside / inside the home zone (territorial roamers
+    / sorter).
     """
     p = foraging.ForagingParams(**params)
     layout = foraging.Layout(
-        np.array(obstacles, dtype=float).reshape(-1, 4),
+        np.array(obstacles, dtype=float).reshape(-1, 3),
         np.array(attractors, dtype=float).reshape(-1, 2),
         np.array(colours, dtype=np.int64),
         np.array(starts, dtype=float).reshape(-1, 2),
     )
-    worlds = foraging.ForagingWorlds(p, [layout], [np.random.default_rng(0)])
+    worlds = foraging.ForagingWorlds(
+        p, [layout], [np.random.default_rng(0)], outside_only, inside_only
+    )
     if headings is not None:
         worlds.heading = np.exp(1j * np.array(headings, dtype=float))[None, :]
     return worlds

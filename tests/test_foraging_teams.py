@@ -35,6 +35,7 @@ def test_homogeneous_sequence():
 
 def test_colour_specialists_ignore_the_other_colour():
     t = team_mod.HandCodedTeam("colour", 3, B, F)
+    assert not t.outside_only.any()
     assert t.roles.tolist() == [0, 0, 1]
     assert step(t, [W, W, W], blue_visible=True) == [W, W, AB]
     assert step(t, [W, W, W], red_visible=True) == [AR, AR, W]
@@ -45,9 +46,15 @@ def test_territorial_sorter_and_roamers():
     t = team_mod.HandCodedTeam("territorial", 3, B, F)
     assert t.roles.tolist() == [0, 1, 1]
     assert t.initial(1).tolist() == [[SNH, W, W]]
+    assert t.outside_only.tolist() == [False, True, True]
     # Inside the zone only the sorter goes for it.
     assert step(t, [SNH, W, W], red_visible=True) == [AR, W, W]
-    assert step(t, [SNH, W, W], red_visible=True, red_visible_outside_homezone=True) == [AR, AR, AR]
+    # Outside it only the roamers do (thesis 6.2: the sorter collects "within a three meter
+    # circle"; with red outside in view Table 6.2 cannot say whether one is also inside).
+    outside = dict(red_visible=True, red_visible_outside_homezone=True)
+    assert step(t, [SNH, W, W], **outside) == [SNH, AR, AR]
+    assert step(t, [SNH, W, W], blue_visible=True) == [AB, W, W]
+    assert step(t, [AR, AR, AR], **outside) == [SNH, AR, AR]
     # Roamers drop at the zone boundary; the sorter delivers to the bin.
     carrying = dict(red_in_gripper=True, close_to_homezone=True)
     assert step(t, [DR, DR, DR], **carrying) == [DR, W, W]

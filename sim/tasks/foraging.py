@@ -10,11 +10,23 @@ Choices where the thesis and the spec are silent (each a parameter):
 - The gripper opens at the moment wander or stay_near_home becomes active, before the robot moves
   that cycle; captures are checked after the move. Two robots reaching one attractor in the same
   cycle: the lower-numbered robot gets it.
-- Distances of the avoid schemas are surface to surface (robot edge to obstacle or wall, robot
-  edge to robot edge), so the safety margin M = 0.1 m means 0.1 m of clearance. Walls count as
-  static obstacles. Vision is not occluded by obstacles.
-- Obstacles are placed uniformly without overlapping each other or the 1.5 m disc around the
-  homebase (the bins must stay reachable); attractors and robot starts uniformly where free.
+- Distances of the avoid schemas are as Appendix A defines them: "r is the distance from the
+  center of the robot to closest point on the obstacle" (avoid_static_obstacles; avoid_robots is
+  "the same", the closest point being on the other robot's body). With a robot radius of 0.247 m
+  the infinite zone (r <= M = 0.1 m) is never reached, as a robot's centre cannot come that close
+  to anything; repulsion starts 1.5 m from the robot's centre, so 1.75 m between two robots'
+  centres. Walls count as static obstacles. Vision is not occluded by obstacles.
+- Shapes of Figure 6.1: "obstacles are drawn as gray circles", the "color-coded squares
+  representing delivery areas". Obstacles are discs of 1 m^2 (6.3: "five randomly placed 1 m^2
+  obstacles for 5% obstacle coverage"), delivery areas squares of side `bin_side`. Obstacles are
+  placed uniformly without overlapping each other or the 1.5 m disc around the homebase (the
+  bins must stay reachable); attractors and robot starts uniformly where free.
+- Territorial robots (6.2.2: the outside-zone features "allow territorial agents to search for
+  attractors inside or outside the zone while ignoring the others"): a robot flagged
+  `outside_only` (a roamer) steers to and captures only attractors outside the home zone, so it
+  does not re-grab what it has just handed off on the zone's boundary; one flagged
+  `inside_only` (the sorter, "responsible for collecting attractors within a three meter
+  circle", 6.2) only attractors inside it. The perceptual features stay those of Table 6.2.
 
 Array shapes: B worlds, N robots, M attractors, K obstacles (plus 4 walls).
 """
@@ -97,7 +109,9 @@ class ForagingParams:
     arena_width: float = 10.0
     arena_height: float = 10.0
     obstacles: int = 5
-    obstacle_size: float = 1.0
+    obstacle_radius: float = 0.564
+    """Radius (m) of the disc obstacles: 1 m^2 each (pi 0.564^2 = 0.9993), five of them 5 % of
+    the 10 x 10 m arena (thesis 6.3); discs because Figure 6.1 draws them as gray circles."""
     obstacle_clear_of_home: float = 1.5
     attractors_per_colour: int = 20
     attractor_radius: float = 0.076
@@ -110,7 +124,13 @@ class ForagingParams:
     sonar_range: float = 9.0
     home_zone_radius: float = 3.0
     bin_offset: float = 0.75
-    bin_radius: float = 0.5
+    bin_side: float = 1.0
+    """Side (m) of the square delivery areas (Figure 6.1's "color-coded squares"; the thesis
+    gives no size). An attractor is delivered when its centre lies in the square. 1 m keeps the
+    two squares, centred bin_offset either side of the homebase, 0.5 m apart, and holds every
+    drop of a robot that opens its gripper at close_to_bin driving at the centre: the attractor
+    then lies at most close_to_bin - (robot_radius + attractor_radius) = 0.43 m from the centre,
+    inside the half side of 0.5 m."""
     close_to_bin: float = 0.75
     grip_reach: float = 0.1
     noise_persistence: float = 5.0
@@ -147,11 +167,17 @@ class ForagingParams:
         """Centres of the red and blue delivery areas, (2, 2): left and right of the homebase."""
         return self.home + np.array([[-self.bin_offset, 0.0], [self.bin_offset, 0.0]])
 
+    @property
+    def bin_radius(self) -> float:
+        """Half the side of a delivery area: the radius `pipeline.engine.scene_of` still draws
+        the replay's bins with (as discs) until it draws them as squares of side bin_side."""
+        return self.bin_side / 2
+
 
 _POSITIVE = (
     "arena_width",
     "arena_height",
-    "obstacle_size",
+    "obstacle_radius",
     "attractor_radius",
     "robot_radius",
     "speed",
@@ -160,7 +186,7 @@ _POSITIVE = (
     "field_of_view",
     "sonar_range",
     "home_zone_radius",
-    "bin_radius",
+    "bin_side",
     "close_to_bin",
     "noise_persistence",
     "avoid_sphere",
@@ -218,20 +244,28 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
 class Layout:
     """One world's fixed layout (thesis 3.7): drawn once from the world seed.
 
-    obstacles: (K, 4) rectangles; attractors: (M, 2) positions; colours: (M,) RED or BLUE;
-    starts: (N, 2) robot start positions.
+    discs: (K, 3) disc obstacles, centre x, y and radius (Figure 6.1's gray circles);
+    attractors: (M, 2) positions; colours: (M,) RED or BLUE; starts: (N, 2) robot start positions.
     """
 
-    obstacles: np.ndarray
+    discs: np.ndarray
     attractors: np.ndarray
     colours: np.ndarray
     starts: np.ndarray
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """The square around each disc, (K, 4) x0, y0, x1, y1: what the replay scene
+        (`pipeline.engine.scene_of`, `pipeline.records.Scene`) takes until it takes discs."""
+        d = np.asarray(self.discs, dtype=np.float64).reshape(-1, 3)
+        r = d[:, 2:]
+        return np.concatenate((d[:, :2] - r, d[:, :2] + r), axis=1)
 
 
 def _free_point(
     rng: np.random.Generator,
     p: ForagingParams,
-    rects: np.ndarray,
+    discs: np.ndarray,
     clearance: float,
     taken: list[np.ndarray],
     spacing: float,
@@ -241,10 +275,8 @@ def _free_point(
         pt = rng.uniform(
             (clearance, clearance), (p.arena_width - clearance, p.arena_height - clearance)
         )
-        if len(rects):
-            near = np.clip(pt, rects[:, :2], rects[:, 2:])
-            if (np.hypot(*(near - pt).T) < clearance).any():
-                continue
+        if len(discs) and (np.hypot(*(discs[:, :2] - pt).T) - discs[:, 2] < clearance).any():
+            continue
         if taken and (np.hypot(*(np.array(taken) - pt).T) < spacing).any():
             continue
         return pt
@@ -254,37 +286,38 @@ def _free_point(
 def make_layout(
     p: ForagingParams, world_rng: np.random.Generator, start_rng: np.random.Generator, n_robots: int
 ) -> Layout:
-    """Draw a world: obstacles and attractors from `world_rng`, robot starts from `start_rng`."""
-    rects: list[np.ndarray] = []
-    s = p.obstacle_size
+    """Draw a world: obstacles and attractors from `world_rng`, robot starts from `start_rng`.
+
+    Obstacles: discs of radius obstacle_radius, wholly inside the arena, not overlapping one
+    another, their closest point at least obstacle_clear_of_home from the homebase.
+    """
+    placed: list[np.ndarray] = []
+    r = p.obstacle_radius
     for _ in range(p.obstacles):
         for _attempt in range(100_000):
-            x0, y0 = world_rng.uniform((0.0, 0.0), (p.arena_width - s, p.arena_height - s))
-            box = np.array([x0, y0, x0 + s, y0 + s])
-            centre_gap = np.hypot(*(np.clip(p.home, box[:2], box[2:]) - p.home))
-            overlaps = any(
-                box[0] < r[2] and r[0] < box[2] and box[1] < r[3] and r[1] < box[3] for r in rects
-            )
-            if centre_gap >= p.obstacle_clear_of_home and not overlaps:
-                rects.append(box)
+            c = world_rng.uniform((r, r), (p.arena_width - r, p.arena_height - r))
+            clear_of_home = np.hypot(*(c - p.home)) - r >= p.obstacle_clear_of_home
+            overlaps = any(np.hypot(*(c - o)) < 2 * r for o in placed)
+            if clear_of_home and not overlaps:
+                placed.append(c)
                 break
         else:
             raise ValueError("could not place the obstacles: the arena is too small")
-    obstacles = np.array(rects, dtype=np.float64).reshape(-1, 4)
+    discs = np.array([(x, y, r) for x, y in placed], dtype=np.float64).reshape(-1, 3)
     m = 2 * p.attractors_per_colour
     taken: list[np.ndarray] = []
     for _ in range(m):
-        taken.append(_free_point(world_rng, p, obstacles, p.attractor_radius + 0.05, taken, 0.0))
+        taken.append(_free_point(world_rng, p, discs, p.attractor_radius + 0.05, taken, 0.0))
     attractors = np.array(taken).reshape(m, 2)
     colours = np.repeat(np.array([RED, BLUE]), p.attractors_per_colour)
     starts: list[np.ndarray] = []
     for _ in range(n_robots):
         starts.append(
             _free_point(
-                start_rng, p, obstacles, p.robot_radius + 0.05, starts, 2 * p.robot_radius + 0.1
+                start_rng, p, discs, p.robot_radius + 0.05, starts, 2 * p.robot_radius + 0.1
             )
         )
-    return Layout(obstacles, attractors, colours, np.array(starts).reshape(n_robots, 2))
+    return Layout(discs, attractors, colours, np.array(starts).reshape(n_robots, 2))
 
 
 @dataclass
@@ -311,18 +344,30 @@ class ForagingWorlds:
     ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1;
     held_colour (B, N) its colour or -1.
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
+    outside_only, inside_only: optional (N,) bool, the robots that steer to and capture only
+    attractors outside (territorial roamers) or inside (the sorter) the home zone, thesis 6.2.2;
+    None: none of them.
     """
 
     def __init__(
-        self, p: ForagingParams, layouts: list[Layout], noise_rngs: list[np.random.Generator]
+        self,
+        p: ForagingParams,
+        layouts: list[Layout],
+        noise_rngs: list[np.random.Generator],
+        outside_only: np.ndarray | None = None,
+        inside_only: np.ndarray | None = None,
     ):
         self.p = p
         self.B = B = len(layouts)
         self.N = N = len(layouts[0].starts)
         self.M = len(layouts[0].attractors)
-        rects = np.stack([lay.obstacles for lay in layouts])  # (B, K, 4)
-        self._lo_x, self._lo_y = rects[:, None, :, 0], rects[:, None, :, 1]
-        self._hi_x, self._hi_y = rects[:, None, :, 2], rects[:, None, :, 3]
+        discs = np.stack([np.asarray(lay.discs, float).reshape(-1, 3) for lay in layouts])
+        self._disc_centre = (discs[..., 0] + 1j * discs[..., 1])[:, None, :]  # (B, 1, K)
+        self._disc_radius = discs[:, None, :, 2]  # (B, 1, K)
+        none = np.zeros(N, dtype=bool)
+        self.outside_only = np.asarray(none if outside_only is None else outside_only, bool)
+        self.inside_only = np.asarray(none if inside_only is None else inside_only, bool)
+        self._scoped = bool((self.outside_only | self.inside_only).any())
         xy = np.stack([lay.attractors for lay in layouts])  # (B, M, 2)
         self.attractors = xy[..., 0] + 1j * xy[..., 1]
         self.colours = np.stack([lay.colours for lay in layouts])  # (B, M)
@@ -331,7 +376,7 @@ class ForagingWorlds:
         self.held_colour = np.full((B, N), -1, dtype=np.int64)
         self.physics = PhysicsBatch(
             (p.arena_width, p.arena_height),
-            [lay.obstacles for lay in layouts],
+            [lay.discs for lay in layouts],
             np.stack([lay.starts for lay in layouts]),
             PhysicsParams(
                 radius=p.robot_radius,
@@ -380,8 +425,10 @@ class ForagingWorlds:
         )
         outside = (np.abs(self.attractors - self._home) > p.home_zone_radius)[:, None, :]
         seen_red, seen_blue = seen & self._red, seen & ~self._red
-        self._to_red = self._nearest(rel, dist, seen_red)
-        self._to_blue = self._nearest(rel, dist, seen_blue)
+        # Territorial robots steer only to attractors on their side of the zone's boundary.
+        targets = self._in_scope(outside) if self._scoped else seen
+        self._to_red = self._nearest(rel, dist, seen_red & targets)
+        self._to_blue = self._nearest(rel, dist, seen_blue & targets)
         held = self.held_colour
         d_bins = np.abs(self.pos[..., None] - self._bins)  # (B, N, 2)
         bits = np.stack(
@@ -400,6 +447,14 @@ class ForagingWorlds:
         )
         return bits @ _BIT_WEIGHTS
 
+    def _in_scope(self, outside: np.ndarray, robots=slice(None)) -> np.ndarray:
+        """Which attractors robots may go for. outside: (B, 1, M) with every robot, or (G, M)
+        with robots (G,) indices, True for attractors outside the zone. Returns (B, N, M) or
+        (G, M): False where a roamer meets an inside one or the sorter an outside one."""
+        return ~(self.outside_only[robots][:, None] & ~outside) & ~(
+            self.inside_only[robots][:, None] & outside
+        )
+
     def _nearest(self, rel: np.ndarray, dist: np.ndarray, seen: np.ndarray) -> np.ndarray:
         """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N)."""
         if self.M == 0:
@@ -410,33 +465,41 @@ class ForagingWorlds:
 
     def _static_away(self) -> tuple[np.ndarray, np.ndarray]:
         """Vectors from the closest point of each wall and obstacle to each robot, and the
-        surface gaps (np.inf beyond sonar range): (B, N, 4 + K) complex, (B, N, 4 + K)."""
+        surface gaps (robot edge to wall or obstacle; np.inf beyond sonar range):
+        (B, N, 4 + K) complex, (B, N, 4 + K)."""
         p = self.p
         x, y = self.pos.real[..., None], self.pos.imag[..., None]
         walls = np.concatenate((x + 0j, x - p.arena_width, 1j * y, 1j * (y - p.arena_height)), -1)
-        # Closest point of each box: the position clamped to it (np.minimum / np.maximum, as
-        # np.clip's dispatch costs more than the arithmetic on arrays this small).
-        boxes = (x - np.minimum(np.maximum(x, self._lo_x), self._hi_x)) + 1j * (
-            y - np.minimum(np.maximum(y, self._lo_y), self._hi_y)
-        )
-        away = np.concatenate((walls, boxes), axis=-1)
+        # Closest point of each disc: on the line from its centre to the robot, one radius out.
+        from_centre = self.pos[..., None] - self._disc_centre  # (B, N, K)
+        d = np.abs(from_centre)
+        discs = from_centre * ((d - self._disc_radius) / np.where(d > 0.0, d, 1.0))
+        away = np.concatenate((walls, discs), axis=-1)
         gap = np.abs(away) - p.robot_radius
         return away, np.where(gap <= p.sonar_range, gap, np.inf)
 
     def schema_vectors(self) -> np.ndarray:
-        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10) complex."""
+        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10) complex.
+
+        The avoid schemas take r from the robot's centre to the closest point of the wall,
+        obstacle or other robot (Appendix A); contact detection takes the surface gaps.
+        """
         p = self.p
         away, gap = self._static_away()
         between = self.pos[:, :, None] - self.pos[:, None, :]  # (B, N, N) from robot j to i
-        r_rob = np.where(self._eye, np.inf, np.abs(between) - 2 * p.robot_radius)
+        centres = np.where(self._eye, np.inf, np.abs(between))
+        r_static = gap + p.robot_radius  # centre to closest point (np.inf stays np.inf)
+        r_rob = centres - p.robot_radius  # centre to the closest point of the other's body
         horizon = self._contact_horizon
-        self._fine = (gap < horizon).any(axis=(1, 2)) | (r_rob < horizon).any(axis=(1, 2))
+        self._fine = (gap < horizon).any(axis=(1, 2)) | (
+            centres - 2 * p.robot_radius < horizon
+        ).any(axis=(1, 2))
         from_home = self.pos - self._home
         from_bins = self.pos[..., None] - self._bins  # (B, N, 2)
         return np.stack(
             (
                 self._noise[self.step_index // self._noise_period],
-                schemas.avoid(away, gap, p.avoid_sphere, p.avoid_margin),
+                schemas.avoid(away, r_static, p.avoid_sphere, p.avoid_margin),
                 schemas.avoid(between, r_rob, p.avoid_sphere, p.avoid_margin),
                 schemas.repel_zone(from_home[..., None], p.avoid_home_sphere),
                 schemas.attract(-from_home, p.home_controlled, p.home_dead),
@@ -460,9 +523,11 @@ class ForagingWorlds:
         """One control cycle with the selected behaviours (B, N); returns the cycle's events.
 
         Order (SPEC.md 3): the gripper opens for robots whose active behaviour is wander or
-        stay_near_home (drop or delivery where the attractor then lies); the assemblages drive the
-        robots; carried attractors follow their grippers; robots acquiring a colour capture the
-        nearest such attractor within robot radius + grip reach.
+        stay_near_home (drop or delivery where the attractor then lies, a delivery when its
+        centre is in the square delivery area of its colour); the assemblages drive the robots;
+        carried attractors follow their grippers; robots acquiring a colour capture the nearest
+        such attractor within robot radius + grip reach (outside_only / inside_only robots: the
+        nearest one outside / inside the home zone).
         """
         p = self.p
         B, N = self.B, self.N
@@ -476,9 +541,9 @@ class ForagingWorlds:
         if opening.any():
             bi, ni = np.nonzero(opening)
             k = self.holding[bi, ni]
-            inside = (
-                np.abs(self.attractors[bi, k] - self._bins[self.colours[bi, k]]) <= p.bin_radius
-            )
+            off = self.attractors[bi, k] - self._bins[self.colours[bi, k]]
+            half = p.bin_side / 2
+            inside = (np.abs(off.real) <= half) & (np.abs(off.imag) <= half)
             self.status[bi, k] = np.where(inside, DELIVERED, ON_FLOOR)
             delivered[bi, ni] = inside
             dropped[bi, ni] = ~inside
@@ -516,6 +581,9 @@ class ForagingWorlds:
                 & (self.status[gb] == ON_FLOOR)
                 & (self.colours[gb] == wants[gb, gn][:, None])
             )
+            if self._scoped:
+                outside = np.abs(self.attractors[gb] - self._home) > p.home_zone_radius
+                ok &= self._in_scope(outside, gn)
             k = np.where(ok, d, np.inf).argmin(-1)
             has = ok[np.arange(len(gb)), k]
             gb, gn, k = gb[has], gn[has], k[has]
