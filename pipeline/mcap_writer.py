@@ -2,8 +2,10 @@
 
 Channels (all JSON messages; schemas with encoding `jsonschema`):
 
-- `/scene`, `foxglove.SceneUpdate`, one message per step: the arena walls and obstacles (cubes),
-  the zones and bins (flat, translucent cylinders), every robot (a cylinder of its radius coloured
+- `/scene`, `foxglove.SceneUpdate`, one message per step: the arena walls (cubes) and obstacles
+  (cylinders for disc obstacles, as foraging's gray circles of Figure 6.1; cubes for rectangles),
+  the zones and bins (flat, translucent cylinders, or flat cubes for square zones such as
+  foraging's delivery areas), every robot (a cylinder of its radius coloured
   by its active behaviour, an arrow along its heading, a label "robot: behaviour") and every
   object still in play (spheres coloured by kind; objects out of play are not drawn). Each message
   is a complete picture, so seeking in Foxglove shows the right scene at once.
@@ -156,10 +158,37 @@ def _cube(x0: float, y0: float, x1: float, y1: float, rgba: Sequence[float]) -> 
     }
 
 
+def _pillar(x: float, y: float, radius: float, rgba: Sequence[float]) -> dict[str, Any]:
+    """A cylinder of `radius` standing on the floor at (x, y)."""
+    return {
+        "pose": _pose(x, y, ROBOT_HEIGHT / 2),
+        "size": _size(2 * radius, 2 * radius, ROBOT_HEIGHT),
+        "bottom_scale": 1.0,
+        "top_scale": 1.0,
+        "color": _colour(rgba),
+    }
+
+
+def _zone(zone: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """A zone as a 1 cm high primitive: ("cubes", square) when zone["shape"] is "square" (side
+    zone["side"], else twice zone["radius"]), else ("cylinders", disc of zone["radius"])."""
+    x, y = float(zone["x"]), float(zone["y"])
+    colour = _colour([float(c) for c in zone["color"]], alpha=0.3)
+    if zone.get("shape") == "square":
+        side = float(zone.get("side", 2 * float(zone.get("radius", 0.0))))
+        return "cubes", {"pose": _pose(x, y, 0.005), "size": _size(side, side, 0.01),
+                         "color": colour}
+    d = 2 * float(zone["radius"])
+    return "cylinders", {"pose": _pose(x, y, 0.005), "size": _size(d, d, 0.01),
+                         "bottom_scale": 1.0, "top_scale": 1.0, "color": colour}
+
+
 def static_entities(scene: Scene, ns: int) -> list[dict[str, Any]]:
     """Walls, obstacles and zones of a Scene as SceneEntities (ids `walls`, `obstacles`, `zones`).
 
-    scene.obstacles: (K, 4) rectangles x0, y0, x1, y1; zones drawn as 1 cm high discs.
+    scene.obstacles: (K, 3) discs x, y, radius, drawn as cylinders, or (K, 4) rectangles x0, y0,
+    x1, y1, drawn as cubes. Zones drawn 1 cm high: discs, or squares where zone["shape"] is
+    "square" (side zone["side"]).
     """
     width, height = scene.arena
     t = WALL_THICKNESS
@@ -170,24 +199,20 @@ def static_entities(scene: Scene, ns: int) -> list[dict[str, Any]]:
         _cube(-t, 0.0, 0.0, height, grey),
         _cube(width, 0.0, width + t, height, grey),
     ]
-    obstacles = [
-        _cube(*map(float, box), (0.2, 0.2, 0.2, 1.0))
-        for box in np.asarray(scene.obstacles, dtype=float).reshape(-1, 4)
-    ]
-    zones = [
-        {
-            "pose": _pose(float(zone["x"]), float(zone["y"]), 0.005),
-            "size": _size(2 * float(zone["radius"]), 2 * float(zone["radius"]), 0.01),
-            "bottom_scale": 1.0,
-            "top_scale": 1.0,
-            "color": _colour([float(c) for c in zone["color"]], alpha=0.3),
-        }
-        for zone in scene.zones
-    ]
+    dark = (0.2, 0.2, 0.2, 1.0)
+    shapes = np.asarray(scene.obstacles, dtype=float)
+    if shapes.ndim == 2 and shapes.shape[1] == 3:
+        obstacles = {"cylinders": [_pillar(*map(float, disc), dark) for disc in shapes]}
+    else:
+        obstacles = {"cubes": [_cube(*map(float, box), dark) for box in shapes.reshape(-1, 4)]}
+    zones: dict[str, list[dict[str, Any]]] = {"cylinders": [], "cubes": []}
+    for zone in scene.zones:
+        kind, primitive = _zone(zone)
+        zones[kind].append(primitive)
     return [
         _entity("walls", ns, cubes=walls),
-        _entity("obstacles", ns, cubes=obstacles),
-        _entity("zones", ns, cylinders=zones),
+        _entity("obstacles", ns, **obstacles),
+        _entity("zones", ns, **zones),
     ]
 
 

@@ -11,7 +11,8 @@ import record_factory as f
 from mcap.reader import make_reader
 
 from pipeline import mcap_writer
-from pipeline.records import EVENT_KINDS
+from pipeline.records import EVENT_KINDS, Scene
+from sim.tasks import foraging
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +112,40 @@ def test_messages_validate_against_their_schemas(traced):
         schema = json.loads(messages[topic][0][0].data)
         for _, _, message in messages[topic][:3]:
             jsonschema.validate(json.loads(message.data), schema)
+
+
+def test_replay_draws_figure_6_1_shapes():
+    """Figure 6.1: "obstacles are drawn as gray circles", delivery areas as "color-coded
+    squares". A drawn foraging world's disc obstacles become cylinders of the disc's diameter
+    at its centre; square zones become flat cubes of their side; the home zone stays a disc."""
+    p = foraging.ForagingParams()
+    layout = foraging.make_layout(p, np.random.default_rng(3), np.random.default_rng(4), 2)
+    (rx, ry), (bx, by) = p.bins
+    zones = [
+        {"name": "home_zone", "x": 5.0, "y": 5.0, "radius": p.home_zone_radius,
+         "color": (0.6, 0.6, 0.6, 0.15)},
+        {"name": "red_bin", "x": rx, "y": ry, "shape": "square", "side": p.bin_side,
+         "color": (0.9, 0.1, 0.1, 0.4)},
+        {"name": "blue_bin", "x": bx, "y": by, "shape": "square", "side": p.bin_side,
+         "color": (0.1, 0.2, 0.9, 0.4)},
+    ]
+    scene = Scene((p.arena_width, p.arena_height), layout.discs, zones, p.robot_radius,
+                  p.attractor_radius, list(foraging.COLOURS))
+    entities = {e["id"]: e for e in mcap_writer.static_entities(scene, 0)}
+    discs = entities["obstacles"]["cylinders"]
+    assert entities["obstacles"]["cubes"] == [] and len(discs) == p.obstacles == 5
+    for drawn, (x, y, r) in zip(discs, layout.discs, strict=True):
+        assert drawn["size"]["x"] == drawn["size"]["y"] == pytest.approx(2 * 0.564)
+        assert (drawn["pose"]["position"]["x"], drawn["pose"]["position"]["y"]) == (
+            pytest.approx(x, abs=1e-4), pytest.approx(y, abs=1e-4))
+        assert r == p.obstacle_radius
+    assert [c["size"]["x"] for c in entities["zones"]["cylinders"]] == [6.0]
+    squares = entities["zones"]["cubes"]
+    assert [(c["size"]["x"], c["size"]["y"]) for c in squares] == [(1.0, 1.0), (1.0, 1.0)]
+    assert [c["pose"]["position"]["x"] for c in squares] == [4.25, 5.75]
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads(mcap_writer._packaged_schema("SceneUpdate"))
+    jsonschema.validate({"deletions": [], "entities": list(entities.values())}, schema)
 
 
 def test_without_scene_draws_robots_with_fallback_radius():
