@@ -86,7 +86,7 @@ def test_layout_obstacles_are_discs_of_one_square_metre():
 
 def test_a_robot_stops_on_the_round_obstacle():
     """Driven diagonally at a disc obstacle, a robot stops one obstacle radius plus one robot
-    radius from its centre (0.811 m); the corner of a 1 m square would stop it at 0.954 m."""
+    radius from its centre (0.811 m); the corner of a 1 m square would stop it at 0.95 m."""
     disc = np.array([[5.0, 5.0, P.obstacle_radius]])
     w = PhysicsBatch((10.0, 10.0), [disc], np.array([[[3.0, 3.0]]]), PhysicsParams(P.robot_radius))
     closest = np.inf

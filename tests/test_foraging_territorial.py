@@ -70,7 +70,7 @@ def test_each_attractor_a_roamer_hands_off_is_dropped_once():
     """Four territorial robots for a full trial: every roamer drop is a hand-off just inside the
     zone's boundary, one per attractor, and no roamer picks up an attractor lying in the zone
     (before this rule a roamer re-grabbed what it had just dropped 0.32 m ahead of it, within
-    its 0.35 m reach: 113 roamer drops of 19 attractors in this world)."""
+    its 0.35 m reach: 113 roamer drops of 19 attractors with these seeds)."""
     w, team, start, log = trial("territorial", 4, seed=0)
     roamer = team.roles == 1
     drops = [(k, after) for kind, n, k, _, after in log if kind == "dropped" and roamer[n]]
@@ -90,8 +90,8 @@ def test_each_attractor_a_roamer_hands_off_is_dropped_once():
 def test_a_lone_sorter_starves():
     """6.3.2: "in the 1:0 case, the sorting agent 'starves' because it quickly finds all the
     nearby attractors". Alone, it picks up only attractors lying in the home zone and delivers
-    fewer than one homogeneous robot in the same world (4 against 10 here; 12 and 12 when it
-    took any attractor it saw)."""
+    fewer than one homogeneous robot in the same world (4 against 10 with these seeds; 12 and 12
+    when it took any attractor it saw)."""
     w, team, start, log = trial("territorial", 1, seed=1)
     picked = [k for kind, _, k, _, _ in log if kind == "picked"]
     assert picked and (np.abs(start[picked] - HOME) <= P.home_zone_radius).all()
