@@ -7,6 +7,7 @@ study file or output folder (nothing written), 130 interrupted (run the same com
 from __future__ import annotations
 
 import json
+import re
 import shlex
 from pathlib import Path
 from typing import Annotated
@@ -53,11 +54,13 @@ def _study_folder(folder: Path) -> Store:
     return store
 
 
-def _readable_folder(folder: Path) -> Store:
-    """A study folder that its records say is intact (exit 2 naming the damage otherwise)."""
+def _readable_folder(folder: Path, reads: tuple[str, ...]) -> Store:
+    """A study folder that its records say is intact: every recorded file present with its
+    size, and the files under the folders `reads` (what the command reads) with their hashes.
+    Exit 2 naming the damage otherwise."""
     store = _study_folder(folder)
     try:
-        integrity.check_readable(store)
+        integrity.check_readable(store, hashes=tuple(f"{r}/" for r in reads))
     except StoreError as e:
         raise _fail(str(e), e.exit_code) from None
     return store
@@ -167,7 +170,7 @@ def query(
 
     if fmt not in FORMATS:
         raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
-    store = _readable_folder(folder)
+    store = _readable_folder(folder, _tables_named(sql))
     try:
         print(run_query(str(store.root), sql, fmt))
     except QueryError as e:
@@ -179,7 +182,7 @@ def query(
 @app.command()
 def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
     """Print the study's final tables."""
-    store = _readable_folder(folder)
+    store = _readable_folder(folder, ("tables",))
     from pipeline.reduce import render_tables
 
     try:
@@ -187,6 +190,16 @@ def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> N
     except Exception as e:  # a file that changed behind its record: name it, no traceback
         raise _read_failure(store, e) from None
     print(text)
+
+
+def _tables_named(sql: str) -> tuple[str, ...]:
+    """The folders of the store a query may read: each shard table whose name occurs in it as a
+    word, and `tables` if any result table does (an over-estimate is harmless)."""
+    from pipeline import schemas
+
+    words = set(re.findall(r"[a-z_]+", sql.lower()))
+    named = tuple(t for t in schemas.SHARD_TABLES if t in words)
+    return named + (("tables",) if words & set(schemas.RESULT_TABLES) else ())
 
 
 def duckdb_read_errors() -> tuple[type[Exception], ...]:

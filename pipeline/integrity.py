@@ -124,7 +124,16 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _file_problem(root: Path, entry: dict[str, Any], hashes: bool) -> str | None:
+Hashes = bool | tuple[str, ...]
+"""Which recorded files `inspect` hashes: all (True), none (False), or those whose path starts
+with one of these prefixes (what a reader is about to read)."""
+
+
+def _hashed(hashes: Hashes, path: str) -> bool:
+    return hashes if isinstance(hashes, bool) else path.startswith(hashes)
+
+
+def _file_problem(root: Path, entry: dict[str, Any], hashes: Hashes) -> str | None:
     """What is wrong with one recorded file, or None."""
     try:
         size = (root / entry["path"]).stat().st_size
@@ -132,7 +141,7 @@ def _file_problem(root: Path, entry: dict[str, Any], hashes: bool) -> str | None
         return "missing"
     if size != entry["size"]:
         return f"size {size:,} bytes, recorded {entry['size']:,}"
-    if hashes and sha256_file(root / entry["path"]) != entry["sha256"]:
+    if _hashed(hashes, entry["path"]) and sha256_file(root / entry["path"]) != entry["sha256"]:
         return "content differs from its record (sha256)"
     return None
 
@@ -144,14 +153,14 @@ def _well_formed(record: dict[str, Any]) -> bool:
 
 
 def inspect(store: Store, batches: Iterable[tuple[str, int]] | None = None,
-            hashes: bool = False, strays: bool = True) -> Inspection:
+            hashes: Hashes = False, strays: bool = True) -> Inspection:
     """Check every planned segment (`batches`: (batch id, segments); default: the batches the
     folder holds records of) and every reduction record against the folder; with `strays`, also
     list the files no record names."""
     root = store.root
     if batches is None:
         batches = recorded_batches(store)
-    found = Inspection(hashed=hashes)
+    found = Inspection(hashed=hashes is True)
     expected = {STUDY_FILE, MANIFEST_FILE, LOCK_FILE}
 
     def check(entries: list[dict[str, Any]], owner: str) -> bool:
@@ -271,10 +280,10 @@ class StoreDamaged(StoreError):
     """A reader met a damaged folder (exit 2); the message names the files and the repair."""
 
 
-def check_readable(store: Store, hashes: bool = False) -> Inspection:
-    """Inspect the folder before reading it; StoreDamaged when anything is wrong. While another
-    driver holds the folder only recorded files are checked (its files in the making are not
-    strays)."""
+def check_readable(store: Store, hashes: Hashes = False) -> Inspection:
+    """Inspect the folder before reading it (sizes of everything; `hashes`: the files about to
+    be read); StoreDamaged when anything is wrong. While another driver holds the folder only
+    recorded files are checked (its files in the making are not strays)."""
     running = store.locked_by_other()
     found = inspect(store, planned_batches(store), hashes=hashes, strays=not running)
     if not found.clean:

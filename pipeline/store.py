@@ -150,7 +150,7 @@ class Store:
         path = self.root / STUDY_FILE
         if not path.is_file():
             return None
-        first = path.read_text().split("\n", 1)[0]
+        first = path.read_bytes().decode(errors="replace").split("\n", 1)[0]
         return first[len(HASH_PREFIX) :] if first.startswith(HASH_PREFIX) else ""
 
     def _refusal(self, study: Study) -> str | None:
@@ -310,6 +310,7 @@ class Store:
         record_path = self.checkpoint_path(batch_id, segment, "json")
         record_path.unlink(missing_ok=True)
         written: list[Path] = []
+        rel = ""
         try:
             for rel, data, _ in files:
                 path = self.root / rel
@@ -318,6 +319,7 @@ class Store:
                 written.append(path)
             state_path = self.checkpoint_path(batch_id, segment)
             state_path.parent.mkdir(parents=True, exist_ok=True)
+            rel = str(state_path.relative_to(self.root))
             write_atomic(state_path, state)
             written.append(state_path)
             record = {
@@ -325,10 +327,14 @@ class Store:
                 "files": [file_record(rel, data, rows) for rel, data, rows in files],
                 "state": {"size": len(state), "sha256": sha256_hex(state)},
             }
+            rel = str(record_path.relative_to(self.root))
             write_atomic(record_path, sealed(record))
-        except BaseException:
+        except BaseException as e:
             for path in written:
                 path.unlink(missing_ok=True)
+            if isinstance(e, OSError) and e.errno is not None:
+                raise OSError(e.errno, f"{e.strerror}, writing {rel} (segment {segment} of "
+                              f"{batch_id})") from e
             raise
         if segment > 0:
             self.checkpoint_path(batch_id, segment - 1).unlink(missing_ok=True)
