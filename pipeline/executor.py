@@ -11,9 +11,10 @@ window of tasks in flight with `ray.wait` (`plan.next_batches` says which), and 
 experiment in a thread of its own as soon as the experiment's batches are done; the study's
 reduction runs last.
 
-Repairs (`pipeline.integrity`): a segment that is not done is run again, from the nearest earlier
-segment whose state is still stored (`segments_to_run`); segments re-run only to rebuild a state
-rewrite their files with the same bits.
+Repairs (`pipeline.integrity`): a segment that is not done is run again from the state the
+segment before it stored; where that state is lost too, from the nearest earlier one that is
+stored (`segments_to_run`), and the segments re-run only to rebuild a state rewrite their files
+with the same bits.
 """
 
 from __future__ import annotations

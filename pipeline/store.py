@@ -304,8 +304,8 @@ class Store:
         A segment committed before (a repair) loses its record first, so that it never counts
         as done while its files are being replaced. If anything fails (a full disk), the files
         written so far are removed again and the error re-raised: no half-committed segment is
-        left. Once the record is in place the previous segment's state is no longer needed for
-        running forward and is removed.
+        left. Every segment's state is kept (a few hundred kB for a learning batch), so that a
+        damaged segment can be rebuilt on its own.
         """
         record_path = self.checkpoint_path(batch_id, segment, "json")
         record_path.unlink(missing_ok=True)
@@ -336,8 +336,6 @@ class Store:
                 raise OSError(e.errno, f"{e.strerror}, writing {rel} (segment {segment} of "
                               f"{batch_id})") from e
             raise
-        if segment > 0:
-            self.checkpoint_path(batch_id, segment - 1).unlink(missing_ok=True)
         return record
 
     def segment_record(self, batch_id: str, segment: int) -> dict[str, Any] | None:

@@ -74,8 +74,8 @@ def flip_a_byte_of_an_events_shard(folder: Path) -> str:
 
 
 def delete_the_last_checkpoint_of_a_learning_batch(folder: Path) -> str:
-    """Its shards become orphans, its state a stray; the batch runs again from trial 0 (the
-    earlier state was dropped when the last one was written)."""
+    """Its shards become orphans and its state a stray; the segment runs again from the state
+    the segment before it stored."""
     path = sorted(_learning_checkpoints(folder).glob("segment-*.json"))[-1]
     path.unlink()
     return path.stem

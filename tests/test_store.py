@@ -117,7 +117,7 @@ def test_study_file_holds_the_resolved_study_and_its_hash(tmp_path: Path) -> Non
     assert studies.load(str(store.root / STUDY_FILE)).digest() == s.digest()
 
 
-def test_a_committed_segment_records_every_file_and_keeps_only_the_last_state(
+def test_a_committed_segment_records_every_file_and_its_state(
     tmp_path: Path,
 ) -> None:
     store = Store(tmp_path)
@@ -132,7 +132,7 @@ def test_a_committed_segment_records_every_file_and_keeps_only_the_last_state(
     assert record["state"] == {"size": 6, "sha256": hashlib.sha256(b"state1").hexdigest()}
     assert (tmp_path / "mcap/r/trial-0.mcap").read_bytes() == b"m"
     assert store.state_bytes("b", 1) == b"state1"
-    assert not store.checkpoint_path("b", 0).exists()
+    assert store.state_bytes("b", 0) == b"state0"
     assert store.checkpoint_path("b", 0, "json").exists()
     leftovers = [p for p in tmp_path.rglob(".*") if p.is_file()]
     assert not leftovers

@@ -1,0 +1,87 @@
+"""Integrity checks on a hand-made store, and which segments a repair runs (`pipeline.integrity`,
+`pipeline.executor.segments_to_run`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline import integrity
+from pipeline.executor import segments_to_run
+from pipeline.integrity import SegmentHealth
+from pipeline.store import Store
+
+
+def _health(done: str, state: str) -> list[SegmentHealth]:
+    """'1' per done segment / stored state, '0' otherwise."""
+    return [SegmentHealth(done=d == "1", state_ok=s == "1") for d, s in zip(done, state,
+                                                                             strict=True)]
+
+
+def test_a_repair_runs_exactly_the_damaged_segments_when_their_states_are_stored() -> None:
+    assert segments_to_run(_health("1111", "1111")) == []
+    assert segments_to_run(_health("1011", "1011")) == [1]
+    assert segments_to_run(_health("0110", "0110")) == [0, 3]
+    assert segments_to_run(_health("0000", "0000")) == [0, 1, 2, 3]
+
+
+def test_a_lost_state_is_rebuilt_by_running_forward_from_the_nearest_stored_one() -> None:
+    assert segments_to_run(_health("1110", "1001")) == [1, 2, 3]
+    assert segments_to_run(_health("1101", "0001")) == [0, 1, 2]
+    assert segments_to_run(_health("1100", "0000")) == [0, 1, 2, 3]
+
+
+def _store(tmp_path: Path) -> Store:
+    store = Store(tmp_path)
+    for k in range(2):
+        files = [(f"trials/task=t/b-s{k:05d}.parquet", b"trial rows %d" % k, 2),
+                 (f"mcap/r/trial-{k}.mcap", b"replay", None)]
+        store.commit_segment("b", k, files, b"state", {"segment": k})
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "performance.csv").write_text("a,b\n")
+    store.mark_reduced("study", ["tables/performance.csv"])
+    return store
+
+
+def test_an_intact_store_is_clean(tmp_path: Path) -> None:
+    found = integrity.inspect(_store(tmp_path), [("b", 2)], hashes=True)
+    assert found.clean and found.files_checked == 5
+    assert [h.done and h.state_ok for h in found.segments["b"]] == [True, True]
+    assert [f["path"] for f in found.recorded_files("trials")] == [
+        "trials/task=t/b-s00000.parquet", "trials/task=t/b-s00001.parquet"]
+
+
+def test_each_damage_is_found_and_attributed(tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    (tmp_path / "trials/task=t/b-s00000.parquet").write_bytes(b"trial rows X")  # same size
+    (tmp_path / "mcap/r/trial-1.mcap").unlink()
+    (tmp_path / "tables/performance.csv").write_text("a,b,c\n")
+    (tmp_path / "trials/task=t/.b-s00002.parquet.tmp").write_bytes(b"half")
+    (tmp_path / "trials/task=t/copy-s00000.parquet").write_bytes(b"orphan")
+
+    fast = integrity.inspect(store, [("b", 2)], hashes=False)
+    assert {(f.path, f.owner) for f in fast.problems} == {
+        ("mcap/r/trial-1.mcap", "segment 1 of b"),
+        ("tables/performance.csv", "reduction study")}
+    assert [f.path for f in fast.strays] == ["trials/task=t/.b-s00002.parquet.tmp",
+                                             "trials/task=t/copy-s00000.parquet"]
+    assert fast.strays[0].problem.startswith("temporary")
+    assert fast.strays[1].problem.startswith("orphaned")
+
+    full = integrity.inspect(store, [("b", 2)], hashes=True)
+    assert ("trials/task=t/b-s00000.parquet", "content differs from its record (sha256)") in {
+        (f.path, f.problem) for f in full.problems}
+    assert full.damaged_segments() == [("b", 0), ("b", 1)]
+    assert full.broken_reductions == {"study"}
+    scoped = integrity.inspect(store, [("b", 2)], hashes=("mcap/",))
+    assert "trials/task=t/b-s00000.parquet" not in {f.path for f in scoped.problems}
+
+
+def test_repair_preparation_removes_strays_and_forgets_stale_reductions(tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    (tmp_path / "mcap/r/trial-1.mcap").unlink()
+    (tmp_path / "trials/task=t/copy-s00000.parquet").write_bytes(b"orphan")
+    found = integrity.inspect(store, [("b", 2)], hashes=True)
+    lines = integrity.prepare_repair(store, found, {"e": ["b"]})
+    assert not (tmp_path / "trials/task=t/copy-s00000.parquet").exists()
+    assert not store.is_reduced("study")
+    assert any("segment 1 of b" in line for line in lines)
