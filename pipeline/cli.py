@@ -215,7 +215,8 @@ def list_studies() -> None:
     table = Table("study", "experiments", "runs", "trials", "description")
     for name in studies.builtin_names():
         s = studies.load(name)
-        runs = sum(len(e.conditions()) * len(e.team_sizes) * e.worlds for e in s.experiments)
+        runs = sum(len(e.conditions()) * len(e.variants()) * len(e.team_sizes) * e.worlds
+                   for e in s.experiments)
         table.add_row(
             name,
             ", ".join(e.name for e in s.experiments),

@@ -65,6 +65,7 @@ class BatchPlan:
             "task": r.task,
             "experiment": r.experiment,
             "condition": r.condition,
+            **({"sweep": dict(r.sweep)} if r.sweep else {}),
             "learning": r.learning,
             "team_size": r.team_size,
             "worlds": [run.world for run in self.runs],
@@ -110,26 +111,29 @@ class Plan:
 
 
 def run_groups(study: Study) -> list[list[RunSpec]]:
-    """The study's runs, grouped by (experiment, condition, team size); worlds 0..W-1 in each."""
+    """The study's runs, grouped by (experiment, condition, swept combination, team size);
+    worlds 0..W-1 in each."""
     groups = []
     for e in study.experiments:
         for condition, learning in e.conditions():
-            for size in e.team_sizes:
-                groups.append(
-                    [
-                        RunSpec(
-                            e.task,
-                            e.name,
-                            condition,
-                            learning,
-                            size,
-                            world,
-                            e.run_trials(learning),
-                            e.run_params(learning),
-                        )
-                        for world in range(e.worlds)
-                    ]
-                )
+            for variant in e.variants():
+                for size in e.team_sizes:
+                    groups.append(
+                        [
+                            RunSpec(
+                                e.task,
+                                e.name,
+                                condition,
+                                learning,
+                                size,
+                                world,
+                                e.run_trials(learning),
+                                e.run_params(learning, variant),
+                                variant,
+                            )
+                            for world in range(e.worlds)
+                        ]
+                    )
     return groups
 
 
@@ -162,7 +166,7 @@ def make_plan(study: Study, batch_size: int) -> Plan:
             start += len(runs)
             first = runs[0]
             batch_id = (
-                f"{first.task}.{first.experiment}.{first.condition}.n{first.team_size}"
+                f"{first.task}.{first.experiment}.{first.variant}.n{first.team_size}"
                 f".w{runs[0].world}-{runs[-1].world}"
             )
             batches.append(

@@ -55,8 +55,8 @@ def connect(store_root: str) -> duckdb.DuckDBPyConnection:
         files = [f"{base}/{entry['path']}" for entry in found.recorded_files(table)]
         if files:
             listed = ", ".join(_quote(path) for path in files)
-            con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet([{listed}], "
-                        "hive_partitioning = true)")
+            source = f"read_parquet([{listed}], hive_partitioning = true)"
+            con.execute(f"CREATE VIEW {table} AS SELECT *{_swept(con, source)} FROM {source}")
     for table in schemas.RESULT_TABLES:
         path = f"{base}/tables/{table}.parquet"
         if os.path.isfile(path):
@@ -65,6 +65,29 @@ def connect(store_root: str) -> duckdb.DuckDBPyConnection:
     con.execute("SET enable_external_access = false")
     con.execute("SET lock_configuration = true")
     return con
+
+
+_SQL_TYPES = {bool: "BOOLEAN", int: "BIGINT", float: "DOUBLE", str: "VARCHAR"}
+
+
+def _swept(con: duckdb.DuckDBPyConnection, source: str) -> str:
+    """`, <expr> AS <name>` for each parameter swept in `source`'s `sweep` column (JSON), typed
+    from its values, as in the final tables (`schemas.swept_columns`); "" when there is none."""
+    if "sweep" not in [d[0] for d in con.execute(f"SELECT * FROM {source} LIMIT 0").description]:
+        return ""
+    kinds: dict[str, set[type]] = {}
+    for (text,) in con.execute(f"SELECT DISTINCT sweep FROM {source}").fetchall():
+        for name, value in json.loads(text).items():
+            kinds.setdefault(name, set()).add(type(value))
+    out = ""
+    for name, types in sorted(kinds.items()):
+        sql_type = "DOUBLE" if types == {int, float} else _SQL_TYPES.get(next(iter(types)),
+                                                                          "VARCHAR")
+        if len(types) > 1 and types != {int, float}:
+            sql_type = "VARCHAR"
+        path = _quote(f"$.{name}")
+        out += f", CAST(json_extract_string(sweep, {path}) AS {sql_type}) AS \"{name}\""
+    return out
 
 
 def run_query(store_root: str, sql: str, fmt: str = "table") -> str:

@@ -10,6 +10,7 @@ states, A = actions (behaviours).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -22,7 +23,9 @@ class RunSpec:
 
     `condition` is a hand-coded team name (e.g. "homogeneous") or a reward name for learning
     teams (e.g. "local"); `learning` says which. `params` are the task-parameter overrides of the
-    experiment, as sorted (name, value) pairs so the spec stays hashable.
+    experiment, as sorted (name, value) pairs so the spec stays hashable, the swept values
+    included; `sweep` holds the swept (name, value) pairs alone (an experiment's
+    `[experiment.sweep]`, one combination of the cross product), empty when nothing is swept.
     """
 
     task: str
@@ -33,16 +36,29 @@ class RunSpec:
     world: int
     trials: int
     params: tuple[tuple[str, Any], ...] = ()
+    sweep: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def variant(self) -> str:
+        """The condition with its swept values, e.g. ``touch.gamma-0.1`` (just ``touch``
+        without a sweep): what names the run and keys its random draws."""
+        return self.condition + "".join(f".{name}-{value}" for name, value in self.sweep)
+
+    @property
+    def sweep_json(self) -> str:
+        """The swept values as canonical JSON (`{}` without a sweep): a column of the tables."""
+        return json.dumps(dict(self.sweep), sort_keys=True)
 
     @property
     def run_id(self) -> str:
-        """Stable, path-safe identifier, e.g. ``foraging.hand-coded.homogeneous.n4.w0``."""
-        return f"{self.task}.{self.experiment}.{self.condition}.n{self.team_size}.w{self.world}"
+        """Stable, path-safe identifier, e.g. ``foraging.hand-coded.homogeneous.n4.w0`` or
+        ``soccer.robocup-gamma.touch.gamma-0.1.n5.w3``."""
+        return f"{self.task}.{self.experiment}.{self.variant}.n{self.team_size}.w{self.world}"
 
     @property
     def key(self) -> tuple[str, str, str, int, int]:
         """The run's key for seeding (ARCHITECTURE.md, "Randomness and determinism")."""
-        return (self.task, self.experiment, self.condition, self.team_size, self.world)
+        return (self.task, self.experiment, self.variant, self.team_size, self.world)
 
 
 @dataclass

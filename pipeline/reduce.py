@@ -72,8 +72,9 @@ SIGNIFICANCE = 0.05
 CURVE_MARKDOWN_EVERY = 10
 """The Markdown rendering of `learning_curve` shows every 10th trial and the last one."""
 
-MARKDOWN_OMIT = ("difference_json",)
-"""Columns left out of the Markdown renderings (in the Parquet and CSV files only)."""
+MARKDOWN_OMIT = ("difference_json", "sweep")
+"""Columns left out of the Markdown renderings (in the Parquet and CSV files only; the swept
+values show as a column per parameter)."""
 
 TITLES = {
     "performance": "Performance by condition and team size (mean, 95 % CI)",
@@ -86,7 +87,7 @@ TITLES = {
 }
 """Headings of the rendered tables."""
 
-_GROUP_KEYS = ("task", "experiment", "condition", "learning", "team_size")
+_GROUP_KEYS = ("task", "experiment", "condition", "sweep", "learning", "team_size")
 _SORT = {
     "performance": [*_GROUP_KEYS],
     "learning_curve": [*_GROUP_KEYS, "trial"],
@@ -120,6 +121,7 @@ def reduce_study(store_root: str) -> list[str]:
     tables = _study_tables(fs, base, sorted(sources))
     written = []
     for name, table in tables.items():
+        table = schemas.swept_columns(table)
         for suffix, data in (("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
                              ("md", to_markdown(name, table).encode())):
             written.append(f"tables/{name}.{suffix}")
@@ -137,7 +139,8 @@ def render_tables(store_root: str) -> str:
     if not experiments:
         return "No tables yet: no experiment of this study has been reduced.\n"
     tables = _study_tables(fs, base, experiments)
-    return "\n".join(to_markdown(name, table) for name, table in tables.items())
+    return "\n".join(to_markdown(name, schemas.swept_columns(table))
+                     for name, table in tables.items())
 
 
 def domain_of(task: str, experiment: str) -> str:
@@ -430,7 +433,8 @@ def ranking_table(performance: pa.Table, diversity_runs: pa.Table) -> pa.Table:
         if row["team_size"] < 2 or key not in entropy:
             continue
         div_mean, div_half = stats.mean_ci(entropy[key])
-        cells[(row["task"], row["experiment"], row["learning"], row["team_size"])].append(
+        cells[(row["task"], row["experiment"], row["sweep"], row["learning"],
+               row["team_size"])].append(
             {**{k: row[k] for k in _GROUP_KEYS},
              "domain": domain_of(row["task"], row["experiment"]),
              "family": FAMILY[row["learning"]],

@@ -10,9 +10,12 @@ inferred from data: a record that does not fit its schema is an error, not a new
 
 Column conventions: every per-trial table (`trials`, `events`, `steps`) carries `run_id` and
 `trial`; `runs` and `trials` also carry the run's descriptors (task, experiment, condition, ...)
-in the file so that a shard read on its own is self-describing; `events`, `steps` and `policies`
-get `task` from the partition directory only. Positions, headings and rewards of `steps` are
-float32 (sub-millimetre precision in a 60 m field), which halves the largest table.
+in the file so that a shard read on its own is self-describing; `sweep` holds a run's swept
+parameter values as canonical JSON (`{}` when its experiment sweeps nothing), and the final
+tables and query views add one typed column per swept parameter (`swept_columns`); `events`,
+`steps` and `policies` get `task` from the partition directory only. Positions, headings and
+rewards of `steps` are float32 (sub-millimetre precision in a 60 m field), which halves the
+largest table.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ def _run_columns() -> list[pa.Field]:
         pa.field("task", pa.string(), nullable=False),
         pa.field("experiment", pa.string(), nullable=False),
         pa.field("condition", pa.string(), nullable=False),
+        pa.field("sweep", pa.string(), nullable=False),
         pa.field("learning", pa.bool_(), nullable=False),
         pa.field("team_size", pa.int16(), nullable=False),
         pa.field("world", pa.int32(), nullable=False),
@@ -148,6 +152,7 @@ _GROUP = [
     pa.field("task", pa.string(), nullable=False),
     pa.field("experiment", pa.string(), nullable=False),
     pa.field("condition", pa.string(), nullable=False),
+    pa.field("sweep", pa.string(), nullable=False),
     pa.field("learning", pa.bool_(), nullable=False),
     pa.field("team_size", pa.int16(), nullable=False),
 ]
@@ -291,6 +296,20 @@ def shard_path(base: str, table: str, task: str, batch_id: str, segment: int) ->
     return f"{base}/{table}/task={task}/{shard_name(batch_id, segment)}"
 
 
+def swept_columns(table: pa.Table) -> pa.Table:
+    """`table` with one column per swept parameter inserted after its `sweep` column, typed from
+    the values (null where a row's run swept other parameters); unchanged when nothing is swept
+    or the table has no `sweep` column."""
+    if "sweep" not in table.column_names:
+        return table
+    values = [json.loads(text) for text in table["sweep"].to_pylist()]
+    names = sorted({name for value in values for name in value} - set(table.column_names))
+    at = table.column_names.index("sweep") + 1
+    for offset, name in enumerate(names):
+        table = table.add_column(at + offset, name, pa.array([v.get(name) for v in values]))
+    return table
+
+
 def to_json(value: Any) -> str:
     """Canonical JSON (sorted keys, numpy scalars and arrays as plain numbers and lists)."""
     return json.dumps(value, sort_keys=True, default=_plain, allow_nan=True)
@@ -325,6 +344,7 @@ def _run_values(record: TrialRecord | RunRecord) -> dict[str, Any]:
         "task": run.task,
         "experiment": run.experiment,
         "condition": run.condition,
+        "sweep": run.sweep_json,
         "learning": run.learning,
         "team_size": run.team_size,
         "world": run.world,

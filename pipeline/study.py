@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import itertools
 import json
 import math
 import re
@@ -42,6 +43,7 @@ EXPERIMENT_KEYS = (
     "training_trials",
     "segment_trials",
     "params",
+    "sweep",
 )
 
 
@@ -61,7 +63,9 @@ class Experiment:
     `trials` trials too, unless `training_trials` is set: then they first train for that many
     trials and are evaluated on `trials` more with learning frozen (the engine's
     `evaluation_trials` parameter), the lab calibration's "trained 300 trials then 5 evaluated"
-    (thesis 6.6). `params` are the task's parameters, every one resolved.
+    (thesis 6.4). `params` are the task's parameters, every one resolved. `sweep` maps parameter
+    names to the lists of values swept (`[experiment.sweep]`): every condition runs once per
+    combination of the cross product (`variants`), e.g. the gamma sweep of thesis 7.5.
     """
 
     name: str
@@ -74,6 +78,13 @@ class Experiment:
     training_trials: int
     segment_trials: int
     params: tuple[tuple[str, Any], ...]
+    sweep: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+
+    def variants(self) -> tuple[tuple[tuple[str, Any], ...], ...]:
+        """The swept combinations, as (name, value) pairs in key order: the cross product of
+        `sweep`, the first name varying slowest; one empty combination without a sweep."""
+        return tuple(tuple(zip([k for k, _ in self.sweep], values, strict=True))
+                     for values in itertools.product(*(v for _, v in self.sweep)))
 
     def conditions(self) -> tuple[tuple[str, bool], ...]:
         """(condition, learning) pairs: hand-coded teams first, then reward functions."""
@@ -83,17 +94,21 @@ class Experiment:
         """Trials of one run of a condition: training trials count for learning runs only."""
         return self.trials + (self.training_trials if learning else 0)
 
-    def run_params(self, learning: bool) -> tuple[tuple[str, Any], ...]:
-        """The parameters of one run of a condition: a trained learning run is evaluated on
-        its last `trials` trials."""
-        if not (learning and self.training_trials):
-            return self.params
-        return tuple(sorted({**dict(self.params), EVALUATION_PARAM: self.trials}.items()))
+    def run_params(
+        self, learning: bool, variant: tuple[tuple[str, Any], ...] = ()
+    ) -> tuple[tuple[str, Any], ...]:
+        """The parameters of one run of a condition and swept combination: a trained learning
+        run is evaluated on its last `trials` trials."""
+        params = {**dict(self.params), **dict(variant)}
+        if learning and self.training_trials:
+            params[EVALUATION_PARAM] = self.trials
+        return tuple(sorted(params.items()))
 
     def total_trials(self) -> int:
-        """Trials of the whole experiment (every condition, team size and world)."""
+        """Trials of the whole experiment (every condition, swept combination, team size and
+        world)."""
         per_world = sum(self.run_trials(learning) for _, learning in self.conditions())
-        return per_world * len(self.team_sizes) * self.worlds
+        return per_world * len(self.variants()) * len(self.team_sizes) * self.worlds
 
 
 @dataclass(frozen=True)
@@ -133,6 +148,7 @@ class Study:
                     "training_trials": e.training_trials,
                     "segment_trials": e.segment_trials,
                     "params": dict(e.params),
+                    **({"sweep": {k: list(v) for k, v in e.sweep}} if e.sweep else {}),
                 }
                 for e in self.experiments
             ],
@@ -372,6 +388,8 @@ class _Validator:
             )
         seg = self.integer(row, "segment_trials", path, minimum=1, default=segment)
         params = self.params(row, path, task) if known_task else ()
+        sweep = self.sweep(row, path, task, dict(params)) if known_task else ()
+        params = tuple((k, v) for k, v in params if k not in dict(sweep))  # the sweep sets them
         given = row.get("params")
         if training and isinstance(given, dict) and given.get(EVALUATION_PARAM, 0) != 0:
             self.error(
@@ -379,7 +397,8 @@ class _Validator:
                 "set by training_trials (learning runs are evaluated on their last `trials`)",
                 f"remove {EVALUATION_PARAM}, or remove training_trials",
             )
-        return Experiment(name, task, teams, rewards, sizes, worlds, trials, training, seg, params)
+        return Experiment(name, task, teams, rewards, sizes, worlds, trials, training, seg, params,
+                          sweep)
 
     def conditions(
         self, row: dict[str, Any], key: str, path: str, known: dict[str, bool], learning: bool
@@ -470,6 +489,57 @@ class _Validator:
         for key, problem, fix in engine.param_problems(task, resolved):
             self.error(f"{where}.{key}", problem, fix)
         return tuple(sorted(resolved.items()))
+
+
+    def sweep(self, row: dict[str, Any], path: str, task: str,
+              resolved: dict[str, Any]) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+        """`[experiment.sweep]`: parameter name -> non-empty list of distinct values, each of the
+        parameter's type and possible (checked as if it were set in `params`)."""
+        given = row.get("sweep", {})
+        where = f"{path}.sweep"
+        if not isinstance(given, dict):
+            self.error(where, "must be a table of parameter = [values]",
+                       f"write [{path.split('[')[0]}.sweep] with name = [v1, v2] lines")
+            return ()
+        defaults = engine.task_defaults(task)
+        overridden = row.get("params", {}) if isinstance(row.get("params"), dict) else {}
+        out = []
+        for key, values in sorted(given.items()):
+            at = f"{where}.{key}"
+            if key not in defaults:
+                self.error(at, f"unknown parameter of task {task!r}",
+                           _choose(key, sorted(defaults)))
+                continue
+            if key in overridden:
+                self.error(at, "also set in params", f"remove {key} from params or from sweep")
+                continue
+            if key == EVALUATION_PARAM:
+                self.error(at, "cannot be swept", "sweep a task or learner parameter")
+                continue
+            if not isinstance(values, list) or not values:
+                self.error(at, f"must be a non-empty list of values, got {values!r}",
+                           f"write {key} = [{defaults[key]!r}, ...]")
+                continue
+            kept: list[Any] = []
+            for i, value in enumerate(values):
+                ok, converted = _coerce(value, defaults[key])
+                if not ok or isinstance(converted, tuple):
+                    self.error(f"{at}[{i}]", f"must be a {_type_name(defaults[key])} like its "
+                               f"default {defaults[key]!r}, got {value!r}",
+                               f"write a {_type_name(defaults[key])}")
+                elif isinstance(converted, float) and not math.isfinite(converted):
+                    self.error(f"{at}[{i}]", f"must be finite, got {value!r}", "write a number")
+                elif converted in kept:
+                    self.error(f"{at}[{i}]", f"{value!r} is listed twice", "list it once")
+                else:
+                    problems = engine.param_problems(task, {**resolved, key: converted})
+                    mine = [(p, f) for k, p, f in problems if k == key]
+                    for problem, fix in mine:
+                        self.error(f"{at}[{i}]", problem, fix)
+                    if not mine:
+                        kept.append(converted)
+            out.append((key, tuple(kept)))
+        return tuple(out)
 
 
 def _choose(value: str, options: Sequence[str]) -> str:

@@ -87,6 +87,22 @@ BROKEN = {
             "experiment[0].params.alpha: must lie in (0, 1], got 0.0",
         ],
     ),
+    "sweep-problems": (
+        GOOD + '\n[experiment.sweep]\ngamma = [0.5, 0.5, 1.5, "x"]\ntrial_steps = [5]\n'
+        "speeds = [1.0]\nalpha = []\n",
+        [
+            "experiment[0].sweep.gamma[1]: 0.5 is listed twice",
+            "experiment[0].sweep.gamma[2]: must lie in [0, 1]",
+            "experiment[0].sweep.gamma[3]: must be a number like its default 0.8, got 'x'",
+            "experiment[0].sweep.trial_steps: also set in params",
+            "experiment[0].sweep.speeds: unknown parameter of task 'foraging'",
+            "experiment[0].sweep.alpha: must be a non-empty list of values",
+        ],
+    ),
+    "sweep-not-a-table": (
+        GOOD.replace("worlds = 1", "worlds = 1\nsweep = [1, 2]"),
+        ["experiment[0].sweep: must be a table of parameter = [values]"],
+    ),
     "toml-syntax": (GOOD.replace("worlds = 1", "worlds = "), ["not valid TOML"]),
     "no-experiments": (GOOD.split("[[experiment]]")[0], ["experiment: no [[experiment]] tables"]),
     "bad-name": (

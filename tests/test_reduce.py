@@ -14,7 +14,7 @@ import pytest
 import record_factory as f
 from scipy import stats as scipy_stats
 
-from pipeline import reduce
+from pipeline import query, reduce
 from pipeline.records import RunSpec
 from pipeline.sinks import ShardSink
 
@@ -294,3 +294,24 @@ def test_domains_and_findings():
     assert reduce.correlation_finding(-0.92, 4.3e-5) == "yes, negatively (r = -0.92, p = 4.3e-05)"
     assert reduce.correlation_finding(0.5, 0.2) == "no (r = 0.50, p = 0.2)"
     assert reduce.correlation_finding(math.nan, math.nan).startswith("undetermined")
+
+
+def test_swept_values_become_columns_of_the_final_tables(tmp_path):
+    for gamma in (0.1, 1.0):
+        run = RunSpec("foraging", "sweep", "local", True, 2, 0, 2,
+                      (("gamma", gamma), ("trial_steps", 3000)), (("gamma", gamma),))
+        sink = ShardSink(str(tmp_path), f"sweep-g{gamma}", 0, "foraging")
+        for k in range(2):
+            sink.trial(f.trial(run, k, 10 * gamma + k, policy_changes=1, steps=10))
+        sink.run_end(f.run_end(run, policy=np.zeros((2, STATES), int), states=STATES))
+        f.commit(sink)
+    reduce.reduce_study(str(tmp_path))
+    rows = _table(tmp_path, "performance")
+    assert [(r["sweep"], r["gamma"], r["mean"]) for r in rows] == [
+        ('{"gamma": 0.1}', 0.1, 1.5), ('{"gamma": 1.0}', 1.0, 10.5)]
+    curve = _table(tmp_path, "learning_curve")
+    assert {r["gamma"] for r in curve} == {0.1, 1.0}
+    assert "| gamma |" in (tmp_path / "tables" / "performance.md").read_text()
+    answer = query.run_query(str(tmp_path), "SELECT gamma, count(*) AS n FROM trials "
+                             "GROUP BY gamma ORDER BY gamma", fmt="json")
+    assert json.loads(answer) == [{"gamma": 0.1, "n": 2}, {"gamma": 1.0, "n": 2}]

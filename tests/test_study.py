@@ -140,3 +140,34 @@ def test_plan_of_scaled_study_is_smaller() -> None:
     small = make_plan(studies.load("full-study", scale=0.1), 5)
     assert small.trials() < full.trials() / 5
     assert len(small.batches) == len(full.batches)
+
+
+SWEPT = GOOD.replace("rewards = [\"local\"]", "rewards = [\"local\", \"global\"]") + """
+[experiment.sweep]
+gamma = [0.1, 0.5, 1]
+epsilon = [0.1, 0.2]
+"""
+
+
+def test_a_sweep_is_the_cross_product_of_its_values_with_readable_run_ids() -> None:
+    s = studies.parse(SWEPT, "swept")
+    (e,) = s.experiments
+    assert e.sweep == (("epsilon", (0.1, 0.2)), ("gamma", (0.1, 0.5, 1.0)))
+    assert len(e.variants()) == 6
+    assert e.total_trials() == (1 + 2) * 6 * 2 * 5 * 10  # the hand-coded team is swept too
+    assert studies.parse(s.to_toml(), "resolved") == s
+    runs = [r for group in make_plan(s, 5).batches for r in group.runs]
+    assert len({r.run_id for r in runs}) == len(runs) == e.total_trials() // 10
+    run = next(r for r in runs if r.condition == "global" and r.team_size == 3 and r.world == 2
+               and dict(r.sweep) == {"epsilon": 0.2, "gamma": 0.5})
+    assert run.run_id == "foraging.e.global.epsilon-0.2.gamma-0.5.n3.w2"
+    assert dict(run.params)["gamma"] == 0.5 and dict(run.params)["epsilon"] == 0.2
+    assert run.sweep_json == '{"epsilon": 0.2, "gamma": 0.5}'
+    assert len({r.key for r in runs}) == len(runs)  # every run draws its own numbers
+
+
+def test_without_a_sweep_run_ids_and_keys_are_unchanged() -> None:
+    run = make_plan(studies.parse(GOOD, "good"), 5).batches[0].runs[0]
+    assert run.sweep == () and run.sweep_json == "{}"
+    assert run.run_id == "foraging.e.homogeneous.n1.w0"
+    assert run.key == ("foraging", "e", "homogeneous", 1, 0)
