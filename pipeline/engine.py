@@ -277,7 +277,9 @@ def run_batch(
 
     for trial in range(start, stop):
         streams = [seeding.trial_rngs(seed, r, trial, 2) for r in runs]
-        worlds = foraging.ForagingWorlds(p, layouts, [s[0] for s in streams])
+        scope = {} if team is None else {"outside_only": team.outside_only,
+                                          "inside_only": team.inside_only}
+        worlds = foraging.ForagingWorlds(p, layouts, [s[0] for s in streams], **scope)
         log = _EventLog()
         traced = trace(trial)
         rec = _Trace(T, B, N, worlds.M) if traced else None

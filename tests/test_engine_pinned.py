@@ -13,7 +13,7 @@ from test_engine import Collect
 from pipeline.engine import Batch, run_batch
 from pipeline.records import RunSpec
 
-PINNED = "ba2b3fc67bb3e7258a3513a08d5dd0aad299df7fc54ca70f712f92638dffc072"
+PINNED = "a323d3a4b911782ce4feb7379209b536f746fde984fcb8340033d1d01874a281"
 
 
 def _digest(sink: Collect) -> str:
