@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -164,20 +165,51 @@ class HandCodedTeam:
 
 HAND_CODED = ("homogeneous", "territorial", "colour")
 
+N_LEARNING_STATES = 512
+"""A foraging learner perceives the whole 9-bit state of Table 6.2."""
 
-def reward_local(ev) -> np.ndarray:
+LEARNING_ACTIONS = ("wander", "stay_near_home", "acquire_red", "acquire_blue", "deliver_red",
+                    "deliver_blue")
+"""A foraging learner picks among all six behaviours (thesis 6.4)."""
+
+
+def make_team(name: str, team_size: int, p: Any, behaviours: tuple[str, ...],
+              features: tuple[str, ...]) -> HandCodedTeam:
+    """The hand-coded team `name` of `team_size` robots (the task surface, `pipeline.tasks`)."""
+    return HandCodedTeam(name, team_size, behaviours, features)
+
+
+def world_options(p: Any, team_size: int, team: HandCodedTeam | None) -> dict[str, Any]:
+    """What the worlds need to know of the team: the territorial scopes (thesis 6.2.2)."""
+    if team is None:
+        return {}
+    return {"outside_only": team.outside_only, "inside_only": team.inside_only}
+
+
+def opponent(p: Any, team_size: int, behaviours: tuple[str, ...],
+             features: tuple[str, ...]) -> None:
+    """Foraging has no opposing team."""
+    return None
+
+
+def learning_state(state: np.ndarray) -> np.ndarray:
+    """The learner's state: the perceptual state itself, (B, N)."""
+    return state
+
+
+def reward_local(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_local (thesis 6.4): +1 to the robot that delivered, else -1. ev: the task's events."""
     return np.where(ev.delivered, 1.0, -1.0)
 
 
-def reward_global(ev) -> np.ndarray:
+def reward_global(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_global (thesis 6.4): +1 to every robot when any robot of its team delivered, else -1."""
     return np.broadcast_to(
         np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0), ev.delivered.shape
     )
 
 
-def reward_shaped(ev) -> np.ndarray:
+def reward_shaped(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_shaped = R_event + R_progress (thesis 6.4; R_intruder not used, SPEC.md section 3).
 
     R_event: +1 delivered, +1 picked up, -3 dropped outside its bin, else -1;

@@ -136,17 +136,21 @@ class QLearners:
         return PolicyChanges(bi[changed], ni[changed], s[changed], after[changed])
 
     def act(
-        self, step: int, state: np.ndarray, reward: np.ndarray
+        self, step: int, state: np.ndarray, reward: np.ndarray, active: np.ndarray | None = None
     ) -> tuple[np.ndarray, PolicyChanges | None]:
         """Query the learners whose state changed (or all, with query="every") at this step.
 
-        state: (B, N) perceptual states; reward: (B, N) reward of this step. Returns the active
-        actions (B, N) and the policy changes of this step's updates (None if no update ran).
+        state: (B, N) perceptual states; reward: (B, N) reward of this step; active: (B,) bool,
+        the worlds still playing (the learners of a world whose trial has ended are not
+        queried; default: all). Returns the active actions (B, N) and the policy changes of this
+        step's updates (None if no update ran).
         """
         if self.params.query == "every":
             query = np.ones(state.shape, bool)
         else:
             query = state != self.prev_state
+        if active is not None:
+            query &= active[:, None]
         if not query.any():
             return self.action, None
         changes = None

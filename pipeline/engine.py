@@ -1,7 +1,8 @@
 """The engine: runs a batch of runs of one task and team in lockstep and feeds a sink.
 
-Wires a task (`sim.tasks`), a team or reward (`learners`) and a sink (`pipeline.records.Sink`)
-together (ARCHITECTURE.md, "The simulation core"). Contract used by the executor:
+Wires a task (`pipeline.tasks`: its world from `sim.tasks`, its teams and rewards from
+`learners`) and a sink (`pipeline.records.Sink`) together (ARCHITECTURE.md, "The simulation
+core"); it names no task. Contract used by the executor:
 
     batch = Batch(runs=(RunSpec, ...), study_seed=...)   # same task/condition/size/trials/params
     state = run_batch(batch, sink, start=0, stop=K, state=None, trace=lambda trial: bool)
@@ -12,8 +13,11 @@ only thing carried between trials, so a batch committed at a segment boundary re
 same bits. Every random draw comes from `numpy.random.SeedSequence` keyed by the study seed,
 the run key and the trial index, so results do not depend on which batch a run is in.
 
-One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query) -> gripper
-rules, motor schemas, physics, captures -> rewards for the next cycle -> events.
+One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query, and the
+opponent's FSA where the task has one) -> motor schemas, physics and task rules (the task's
+`step`) -> rewards for the next cycle -> events. A world whose trial has ended (a simplified
+soccer game at its tenth goal) is no longer stepped by its task, and its learners neither query
+nor update; the batch's trial ends when every world's has.
 """
 
 from __future__ import annotations
@@ -25,14 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from learners import foraging as foraging_team
 from learners import qlearning
 from learners.qlearning import QLearners, QParams
-from pipeline import seeding
+from pipeline import seeding, tasks
 from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
-from sim.tasks import foraging
 
-TASKS = ("foraging",)
+TASKS = tuple(tasks.TASKS)
 
 _KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
 
@@ -47,15 +49,13 @@ def _defaults(cls) -> dict[str, Any]:
 
 def task_defaults(task: str) -> dict[str, Any]:
     """Every parameter a study may override for this task, with its default value."""
-    _check_task(task)
-    return {**_defaults(foraging.ForagingParams), **_defaults(QParams), **ENGINE_PARAMS}
+    return {**tasks.get(task).defaults(), **_defaults(QParams), **ENGINE_PARAMS}
 
 
 def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible value among a task's resolved
     parameters (every name of `task_defaults`), for study validation before anything runs."""
-    _check_task(task)
-    out = foraging.parameter_problems(params) + qlearning.parameter_problems(params)
+    out = tasks.get(task).sim.parameter_problems(params) + qlearning.parameter_problems(params)
     if params["evaluation_trials"] < 0:
         out.append(("evaluation_trials", "must not be negative", "use 0 or more"))
     return out
@@ -63,16 +63,7 @@ def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, st
 
 def conditions(task: str) -> dict[str, bool]:
     """Condition names of a task -> whether the condition is a learning team (reward name)."""
-    _check_task(task)
-    return {
-        **{t: False for t in foraging_team.HAND_CODED},
-        **{r: True for r in foraging_team.REWARD_FUNCTIONS},
-    }
-
-
-def _check_task(task: str) -> None:
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; known tasks: {', '.join(TASKS)}")
+    return tasks.get(task).conditions()
 
 
 @dataclass(frozen=True)
@@ -127,54 +118,18 @@ def visit_window(trials: int) -> int:
     return max(1, math.ceil(0.1 * trials))
 
 
-def _split_params(run: RunSpec) -> tuple[foraging.ForagingParams, QParams, dict[str, Any]]:
+def _split_params(task: tasks.Task, run: RunSpec) -> tuple[Any, QParams, dict[str, Any]]:
+    """The task's parameters, the learner's and the engine's, from a run's overrides."""
     given = dict(run.params)
-    task_names = set(_defaults(foraging.ForagingParams))
+    task_names = set(task.defaults())
     q_names = set(_defaults(QParams))
     unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
     if unknown:
         raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
-    task_p = foraging.ForagingParams(**{k: v for k, v in given.items() if k in task_names})
+    task_p = task.sim.Params(**{k: v for k, v in given.items() if k in task_names})
     q_p = QParams(**{k: v for k, v in given.items() if k in q_names})
     engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
     return task_p, q_p, engine_p
-
-
-def scene_of(p: foraging.ForagingParams, layout: foraging.Layout) -> Scene:
-    """The static scene of a foraging world for replays."""
-    home, bins = p.home, p.bins
-    zones = [
-        {
-            "name": "home_zone",
-            "x": home[0],
-            "y": home[1],
-            "radius": p.home_zone_radius,
-            "color": (0.6, 0.6, 0.6, 0.15),
-        },
-        {
-            "name": "red_bin",
-            "x": bins[0, 0],
-            "y": bins[0, 1],
-            "radius": p.bin_radius,
-            "color": (0.9, 0.1, 0.1, 0.4),
-        },
-        {
-            "name": "blue_bin",
-            "x": bins[1, 0],
-            "y": bins[1, 1],
-            "radius": p.bin_radius,
-            "color": (0.1, 0.2, 0.9, 0.4),
-        },
-    ]
-    zones = [{**z, "x": float(z["x"]), "y": float(z["y"])} for z in zones]
-    return Scene(
-        (p.arena_width, p.arena_height),
-        layout.obstacles.copy(),
-        zones,
-        p.robot_radius,
-        p.attractor_radius,
-        list(foraging.COLOURS),
-    )
 
 
 class _EventLog:
@@ -242,21 +197,23 @@ def run_batch(
     """
     runs = batch.runs
     first = runs[0]
-    p, q_p, engine_p = _split_params(first)
-    B, N, T = len(runs), first.team_size, p.trial_steps
-    S, A = foraging.N_STATES, len(foraging.BEHAVIOURS)
+    task = tasks.get(first.task)
+    world, team_module = task.sim, task.team
+    p, q_p, engine_p = _split_params(task, first)
+    B, N, T = len(runs), first.team_size, world.max_steps(p)
+    S, actions = task.learning_states, np.array(task.learning_actions)
     if not 0 <= start <= stop <= first.trials:
         raise ValueError(f"bad trial range [{start}, {stop}) for runs of {first.trials} trials")
     if state is None:
         if start != 0:
             raise ValueError("a batch resumed after trial 0 needs its state")
-        state = _fresh_state(batch, S, A, q_p)
+        state = _fresh_state(batch, S, len(actions), q_p)
     if state.next_trial != start or state.run_ids != tuple(r.run_id for r in runs):
         raise ValueError(f"state is for trial {state.next_trial} of {state.run_ids}, not {start}")
 
     seed = batch.study_seed
     layouts = [
-        foraging.make_layout(
+        world.make_layout(
             p,
             seeding.world_rng(seed, r.task, r.world),
             seeding.start_rng(seed, r.task, r.world, N),
@@ -264,94 +221,96 @@ def run_batch(
         )
         for r in runs
     ]
-    scenes = [scene_of(p, layout) for layout in layouts]
+    scenes = [Scene(**world.scene(p, layout)) for layout in layouts]
+    names = (world.BEHAVIOURS, world.FEATURES)
     learners = QLearners(state.q, state.epsilon, q_p) if first.learning else None
-    team = (
-        None
-        if first.learning
-        else foraging_team.HandCodedTeam(first.condition, N, foraging.BEHAVIOURS, foraging.FEATURES)
-    )
-    reward_fn = foraging_team.REWARD_FUNCTIONS[first.condition] if first.learning else None
+    team = None if first.learning else team_module.make_team(first.condition, N, p, *names)
+    opponent = team_module.opponent(p, N, *names)
+    options = team_module.world_options(p, N, team)
+    reward_fn = team_module.REWARD_FUNCTIONS[first.condition] if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
 
     for trial in range(start, stop):
         streams = [seeding.trial_rngs(seed, r, trial, 2) for r in runs]
-        scope = {} if team is None else {"outside_only": team.outside_only,
-                                          "inside_only": team.inside_only}
-        worlds = foraging.ForagingWorlds(p, layouts, [s[0] for s in streams], **scope)
+        worlds = world.Worlds(p, layouts, [s[0] for s in streams], **options)
+        R = worlds.n_robots
         log = _EventLog()
-        traced = trace(trial)
-        rec = _Trace(T, B, N, worlds.M) if traced else None
+        rec = _Trace(T, B, R, worlds.object_xy().shape[1]) if trace(trial) else None
         states = np.zeros((T, B, N), dtype=np.int64)
+        played = np.zeros(B, dtype=np.int64)
         reward = np.zeros((B, N))
         reward_sum = np.zeros(B)
         if learners is not None:
             learners.learning = trial < eval_start
             u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
-            a = np.stack([s[1].integers(0, A, (T, N)) for s in streams], axis=1)
+            a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
             learners.begin_trial(u, a)
             behaviour = np.full((B, N), -1, dtype=np.int64)
         else:
             behaviour = team.initial(B)
+        rivals = opponent.initial(B) if opponent is not None else np.zeros((B, 0), np.int64)
         for t in range(T):
-            s = worlds.observe()
-            states[t] = s
+            active = ~worlds.done
+            if not active.any():
+                break
+            observed = worlds.observe()
+            s = team_module.learning_state(observed[:, :N])
+            states[t] = np.where(active[:, None], s, -1)
             if learners is not None:
-                new, changes = learners.act(t, s, reward)
+                chosen, changes = learners.act(t, s, reward, active)
                 if changes is not None:
                     log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
+                new = actions[chosen]
             else:
-                new = team.act(behaviour, s)
+                new = team.act(behaviour, observed[:, :N])
+            new = np.where(active[:, None], new, behaviour)
             switched = new != behaviour
             if t > 0 and switched.any():
                 bi, ni = np.nonzero(switched)
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
-            ev = worlds.step(behaviour)
-            for kind, mask in (
-                ("pickup", ev.picked),
-                ("drop", ev.dropped),
-                ("delivery", ev.delivered),
-            ):
-                if mask.any():
-                    bi, ni = np.nonzero(mask)
-                    k = ev.attractor[bi, ni]
-                    log.add(t, kind, bi, ni, k, worlds.colours[bi, k])
+            if opponent is not None:
+                rivals = np.where(active[:, None], opponent.act(rivals, observed[:, N:]), rivals)
+            ev = worlds.step(np.concatenate((behaviour, rivals), axis=1))
+            played += active
+            for kind, bi, ni, ai, vi in worlds.step_events(ev):
+                log.add(t, kind, bi, ni, ai, vi)
             if reward_fn is not None:
-                reward = reward_fn(ev)
-                reward_sum += reward.sum(-1)
+                reward = np.where(active[:, None], reward_fn(ev, N, p), reward)
+                reward_sum += np.where(active, reward.sum(-1), 0.0)
             if rec is not None:
-                rec.record(t, worlds, behaviour, s, reward)
+                rec.record(t, worlds, np.concatenate((behaviour, rivals), axis=1), observed,
+                           reward)
         if learners is not None:
             changes = learners.end_trial(reward)
             if changes is not None:
                 log.add(T - 1, "policy_change", changes.b, changes.n, changes.state, changes.action)
         if trial >= window_start:
-            flat = (np.arange(B * N).reshape(1, B, N) * S + states).ravel()
+            seen = states >= 0
+            flat = ((np.arange(B * N).reshape(1, B, N) * S + states)[seen]).ravel()
             state.visits += np.bincount(flat, minlength=B * N * S).reshape(B, N, S)
-        delivered = worlds.delivered_count()
+        performance = worlds.performance()
+        task_metrics = worlds.trial_metrics()
         events = log.per_world(B)
         changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(B, np.int64)
         for w, run in enumerate(runs):
-            kinds = events[w]["kind"]
             metrics = {
                 "policy_changes": float(changes_total[w]),
                 "policy_changes_mean": float(changes_total[w]) / N,
-                "steps": float(T),
-                "pickups": float((kinds == _KIND["pickup"]).sum()),
-                "drops": float((kinds == _KIND["drop"]).sum()),
-                "deliveries": float((kinds == _KIND["delivery"]).sum()),
-                "reward_mean": float(reward_sum[w]) / (T * N),
+                "steps": float(played[w]),
+                **task_metrics[w],
+                "reward_mean": float(reward_sum[w]) / (int(played[w]) * N),
             }
             sink.trial(
                 TrialRecord(
                     run,
                     trial,
-                    float(delivered[w]),
+                    float(performance[w]),
                     metrics,
                     events[w],
-                    rec.trace(w, p.dt, worlds, scenes[w]) if rec is not None else None,
+                    rec.trace(w, p.dt, worlds, scenes[w], world.BEHAVIOURS, int(played[w]))
+                    if rec is not None else None,
                 )
             )
         state.next_trial = trial + 1
@@ -367,7 +326,8 @@ def run_batch(
                     final_policy=policy[w].copy() if policy is not None else None,
                     visits=state.visits[w].copy(),
                     roles=None if team is None else team.roles.copy(),
-                    behaviour_names=list(foraging.BEHAVIOURS),
+                    behaviour_names=list(team_module.LEARNING_ACTIONS if first.learning
+                                         else world.BEHAVIOURS),
                     scene=scenes[w],
                 )
             )
@@ -375,44 +335,43 @@ def run_batch(
 
 
 class _Trace:
-    """Per-step buffers of a traced trial for the whole batch: (T, B, N, ...) and (T, B, M, ...)."""
+    """Per-step buffers of a traced trial for the whole batch, every robot of a world (both
+    teams where the task has an opponent): (T, B, R, ...) and (T, B, M, ...)."""
 
-    def __init__(self, T: int, B: int, N: int, M: int) -> None:
-        self.xy = np.zeros((T, B, N, 2))
-        self.heading = np.zeros((T, B, N))
-        self.behaviour = np.zeros((T, B, N), dtype=np.int16)
-        self.state = np.zeros((T, B, N), dtype=np.int16)
-        self.reward = np.zeros((T, B, N))
+    def __init__(self, T: int, B: int, R: int, M: int) -> None:
+        self.xy = np.zeros((T, B, R, 2))
+        self.heading = np.zeros((T, B, R))
+        self.behaviour = np.zeros((T, B, R), dtype=np.int16)
+        self.state = np.zeros((T, B, R), dtype=np.int16)
+        self.reward = np.zeros((T, B, R))
         self.obj_xy = np.zeros((T, B, M, 2))
         self.obj_active = np.zeros((T, B, M), dtype=bool)
 
-    def record(
-        self,
-        t: int,
-        worlds: foraging.ForagingWorlds,
-        behaviour: np.ndarray,
-        state: np.ndarray,
-        reward: np.ndarray,
-    ) -> None:
+    def record(self, t: int, worlds: Any, behaviour: np.ndarray, state: np.ndarray,
+               reward: np.ndarray) -> None:
+        """Step t: poses, behaviours (B, R), perceptual states (B, R) and the team's rewards
+        (B, N; the opponent's robots get 0)."""
         self.xy[t] = worlds.robot_xy()
         self.heading[t] = worlds.heading_angle()
         self.behaviour[t] = behaviour
         self.state[t] = state
-        self.reward[t] = reward
-        self.obj_xy[t] = worlds.attractor_xy()
-        self.obj_active[t] = worlds.status != foraging.DELIVERED
+        self.reward[t, :, : reward.shape[1]] = reward
+        self.obj_xy[t] = worlds.object_xy()
+        self.obj_active[t] = worlds.object_active()
 
-    def trace(self, w: int, dt: float, worlds: foraging.ForagingWorlds, scene: Scene) -> TrialTrace:
+    def trace(self, w: int, dt: float, worlds: Any, scene: Scene,
+              behaviour_names: tuple[str, ...], steps: int) -> TrialTrace:
+        """World w's first `steps` steps (the steps its trial lasted)."""
         return TrialTrace(
             dt,
-            self.xy[:, w].copy(),
-            self.heading[:, w].copy(),
-            self.behaviour[:, w].copy(),
-            self.state[:, w].copy(),
-            self.reward[:, w].copy(),
-            self.obj_xy[:, w].copy(),
-            self.obj_active[:, w].copy(),
-            worlds.colours[w].copy(),
+            self.xy[:steps, w].copy(),
+            self.heading[:steps, w].copy(),
+            self.behaviour[:steps, w].copy(),
+            self.state[:steps, w].copy(),
+            self.reward[:steps, w].copy(),
+            self.obj_xy[:steps, w].copy(),
+            self.obj_active[:steps, w].copy(),
+            worlds.object_kinds()[w].copy(),
             scene,
-            foraging.BEHAVIOURS,
+            behaviour_names,
         )

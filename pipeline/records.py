@@ -66,7 +66,7 @@ class Scene:
     """The static layout of a world, for replays (MCAP) and figures.
 
     arena: (width, height) in metres, origin at the lower-left corner.
-    obstacles: (K, 4) float rectangles x0, y0, x1, y1.
+    obstacles: (K, 3) float discs x, y, radius, or (K, 4) float rectangles x0, y0, x1, y1.
     zones: named discs, each {"name", "x", "y", "radius", "color": (r, g, b, a)}.
     robot_radius, object_radius: metres.
     object_kind_names: names of the object kinds (e.g. ["red", "blue"], ["ball"]).

@@ -328,7 +328,7 @@ def scene_dict(scene: Scene) -> dict[str, Any]:
     """A Scene as plain JSON-ready data (obstacles as lists of [x0, y0, x1, y1])."""
     return {
         "arena": [float(v) for v in scene.arena],
-        "obstacles": np.asarray(scene.obstacles, dtype=float).reshape(-1, 4).tolist(),
+        "obstacles": np.asarray(scene.obstacles, dtype=float).tolist(),
         "zones": [dict(zone) for zone in scene.zones],
         "robot_radius": float(scene.robot_radius),
         "object_radius": float(scene.object_radius),

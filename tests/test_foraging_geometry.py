@@ -78,10 +78,8 @@ def test_layout_obstacles_are_discs_of_one_square_metre():
         for pts, clearance in ((lay.attractors, P.attractor_radius), (lay.starts, P.robot_radius)):
             z = pts[:, 0] + 1j * pts[:, 1]
             assert (np.abs(z[:, None] - c[None, :]) - r > clearance).all()
-        # The replay scene's squares (pipeline.engine.scene_of) are the discs' bounding squares.
-        assert lay.obstacles == pytest.approx(
-            np.stack((c.real - r, c.imag - r, c.real + r, c.imag + r), axis=1)
-        )
+        # The replay scene (foraging.scene) draws the discs themselves.
+        assert foraging.scene(P, lay)["obstacles"] == pytest.approx(discs)
 
 
 def test_a_robot_stops_on_the_round_obstacle():

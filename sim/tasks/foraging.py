@@ -240,6 +240,20 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     return out
 
 
+Params = ForagingParams
+"""The task's parameters (the uniform task surface, `pipeline.tasks`)."""
+
+
+def classification(p: ForagingParams):
+    """Table 4.1 / 9.2 classification of the task (the same for every parameter value)."""
+    return CLASSIFICATION
+
+
+def max_steps(p: ForagingParams) -> int:
+    """Control cycles of a trial: a foraging trial always runs its full length."""
+    return p.trial_steps
+
+
 @dataclass
 class Layout:
     """One world's fixed layout (thesis 3.7): drawn once from the world seed.
@@ -253,13 +267,27 @@ class Layout:
     colours: np.ndarray
     starts: np.ndarray
 
-    @property
-    def obstacles(self) -> np.ndarray:
-        """The square around each disc, (K, 4) x0, y0, x1, y1: what the replay scene
-        (`pipeline.engine.scene_of`, `pipeline.records.Scene`) takes until it takes discs."""
-        d = np.asarray(self.discs, dtype=np.float64).reshape(-1, 3)
-        r = d[:, 2:]
-        return np.concatenate((d[:, :2] - r, d[:, :2] + r), axis=1)
+
+def scene(p: ForagingParams, layout: Layout) -> dict:
+    """The static scene of a world for replays (the fields of `pipeline.records.Scene`): the
+    arena, disc obstacles, the home zone and the two square delivery areas."""
+    home, bins = p.home, p.bins
+    zones = [
+        {"name": "home_zone", "x": home[0], "y": home[1], "radius": p.home_zone_radius,
+         "color": (0.6, 0.6, 0.6, 0.15)},
+        {"name": "red_bin", "x": bins[0, 0], "y": bins[0, 1], "radius": p.bin_radius,
+         "color": (0.9, 0.1, 0.1, 0.4)},
+        {"name": "blue_bin", "x": bins[1, 0], "y": bins[1, 1], "radius": p.bin_radius,
+         "color": (0.1, 0.2, 0.9, 0.4)},
+    ]
+    return {
+        "arena": (p.arena_width, p.arena_height),
+        "obstacles": np.asarray(layout.discs, dtype=np.float64).reshape(-1, 3).copy(),
+        "zones": [{**z, "x": float(z["x"]), "y": float(z["y"])} for z in zones],
+        "robot_radius": p.robot_radius,
+        "object_radius": p.attractor_radius,
+        "object_kind_names": list(COLOURS),
+    }
 
 
 def _free_point(
@@ -400,6 +428,7 @@ class ForagingWorlds:
         self._nidx = np.arange(N)[None, :]
         self._eye = np.eye(N, dtype=bool)
         self._last_bin_dist = np.zeros((B, N))
+        self._counts = np.zeros((B, 3), dtype=np.int64)  # pickups, drops, deliveries
         # Worlds where some robot is this close to a wall, an obstacle or another robot step
         # their physics finely this cycle (two robots closing at full speed, with the one-cycle
         # lag of the drive joint, cover 4 * speed * dt).
@@ -601,7 +630,53 @@ class ForagingWorlds:
                 )
                 picked[gb, gn] = True
                 attractor[gb, gn] = k
+        self._counts += np.stack((picked.sum(-1), dropped.sum(-1), delivered.sum(-1)), -1)
         return StepEvents(picked, dropped, delivered, attractor, progress)
+
+    # --- the uniform task surface (pipeline.tasks) -----------------------------------------
+
+    @property
+    def n_robots(self) -> int:
+        """Robots per world (every robot belongs to the team)."""
+        return self.N
+
+    @property
+    def done(self) -> np.ndarray:
+        """(B,) bool: worlds whose trial has ended early; a foraging trial never does."""
+        return np.zeros(self.B, dtype=bool)
+
+    def performance(self) -> np.ndarray:
+        """(B,) float: attractors delivered (thesis 6.1.2)."""
+        return self.delivered_count().astype(np.float64)
+
+    def trial_metrics(self) -> list[dict[str, float]]:
+        """Per world: pickups, drops (outside a bin) and deliveries so far this trial."""
+        return [{"pickups": float(c[0]), "drops": float(c[1]), "deliveries": float(c[2])}
+                for c in self._counts]
+
+    def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
+                                                        np.ndarray, np.ndarray]]:
+        """The cycle's discrete events as (kind, world, robot, attractor, its colour) arrays."""
+        out = []
+        for kind, mask in (("pickup", ev.picked), ("drop", ev.dropped),
+                           ("delivery", ev.delivered)):
+            if mask.any():
+                bi, ni = np.nonzero(mask)
+                k = ev.attractor[bi, ni]
+                out.append((kind, bi, ni, k, self.colours[bi, k]))
+        return out
+
+    def object_xy(self) -> np.ndarray:
+        """(B, M, 2) attractor positions."""
+        return self.attractor_xy()
+
+    def object_active(self) -> np.ndarray:
+        """(B, M) bool: attractors still in play (not delivered)."""
+        return self.status != DELIVERED
+
+    def object_kinds(self) -> np.ndarray:
+        """(B, M) int: each attractor's colour, an index into COLOURS."""
+        return self.colours
 
     def delivered_count(self) -> np.ndarray:
         """Performance so far: attractors delivered in each world, (B,) int."""
@@ -618,3 +693,7 @@ class ForagingWorlds:
     def robot_xy(self) -> np.ndarray:
         """Robot positions as (B, N, 2) floats."""
         return np.stack((self.pos.real, self.pos.imag), -1)
+
+
+Worlds = ForagingWorlds
+"""The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""

@@ -1,0 +1,85 @@
+"""The task registry: every task the engine can run, behind one uniform surface.
+
+ARCHITECTURE.md, "The simulation core": a task is one module under `sim/tasks/` (its world) and
+one under `learners/` (its teams and rewards), which do not import each other; this registry
+joins them, and is the only place in `pipeline` that names a task. The engine, planner, study
+validation, sinks, MCAP writer and reductions go through `get(name)`.
+
+A simulation module provides:
+
+    NAME, BEHAVIOURS, FEATURES, N_STATES        names of behaviours and perceptual features
+    Params                                      frozen dataclass of every parameter, defaults set
+    parameter_problems(values) -> [(name, problem, fix)]
+    classification(p) -> analysis.taxonomy.TaskClass
+    max_steps(p) -> int                         control cycles a trial may last
+    make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
+    scene(p, layout) -> dict                    the fields of `pipeline.records.Scene`
+    Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
+        n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
+        step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
+        trial_metrics() -> [{name: float}], robot_xy(), heading_angle(), object_xy(),
+        object_active(), object_kinds()
+
+and a team module provides:
+
+    HAND_CODED                                  names of the fixed teams
+    make_team(name, team_size, p, behaviours, features) -> a team with roles (N,),
+        initial(B) -> (B, N) and act(current (B, N), state (B, N)) -> (B, N)
+    world_options(p, team_size, team | None) -> dict   keyword arguments of Worlds
+    opponent(p, team_size, behaviours, features) -> team | None   robots [N, R) of each world
+    LEARNING_ACTIONS                            behaviour names a learner chooses among
+    learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
+    REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from types import ModuleType
+from typing import Any
+
+import learners.foraging
+import sim.tasks.foraging
+
+
+@dataclass(frozen=True)
+class Task:
+    """A registered task: its simulation module and its team module."""
+
+    sim: ModuleType
+    team: ModuleType
+
+    @property
+    def name(self) -> str:
+        return self.sim.NAME
+
+    def defaults(self) -> dict[str, Any]:
+        """The task's parameters with their defaults."""
+        return {f.name: f.default for f in fields(self.sim.Params)}
+
+    def conditions(self) -> dict[str, bool]:
+        """Condition name -> whether it is a learning team (a reward name)."""
+        return {**{t: False for t in self.team.HAND_CODED},
+                **{r: True for r in self.team.REWARD_FUNCTIONS}}
+
+    @property
+    def learning_actions(self) -> tuple[int, ...]:
+        """Behaviour index of each learner action."""
+        return tuple(self.sim.BEHAVIOURS.index(name) for name in self.team.LEARNING_ACTIONS)
+
+    @property
+    def learning_states(self) -> int:
+        return self.team.N_LEARNING_STATES
+
+
+TASKS: dict[str, Task] = {
+    "foraging": Task(sim.tasks.foraging, learners.foraging),
+}
+"""Every task, by name."""
+
+
+def get(name: str) -> Task:
+    """The task called `name`; ValueError naming the known ones otherwise."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
+    return TASKS[name]
