@@ -1,0 +1,1111 @@
+"""Robot soccer (thesis chapter 7, Table A.2; SPEC.md section 4).
+
+Two teams on a SoccerBots field try to bump or kick the ball into the other's goal. Performance
+is goals for minus goals against (eq. 7.1). Two domains (7.1): *simplified* (4 a side, the goal
+spans the whole end wall, continuous play, a game ends at the 10th goal) and *RoboCup* (5 a side,
+0.5 m goals, kick-off positions after every goal, trials of 2 simulated minutes).
+
+Coordinates are SoccerBots': centre (0, 0), x in [-1.37, 1.37], y in [-0.7625, 0.7625]. Robots
+[0, n_team) are the experimental team, WEST: it defends x = -1.37 and attacks +x. Robots
+[n_team, n_team + n_opponent) are the opponent, EAST, its mirror image. Team robot i is SoccerBots
+player i and takes that player's kick-off position.
+
+Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
+- Robots are dynamic discs of infinite moment, each dragged by a kinematic control body through a
+  PivotJoint with max_bias 0 and the same bounded max_force (`drive_force`) for every robot, as in
+  sim.physics, and held by a weaker friction joint to the floor (`ground_friction`): a robot that
+  drives into another meets that robot's own bounded drive holding its commanded motion plus the
+  floor's friction, so the push stalls ("one player cannot push another", 7.6).
+- Steering (7.1, "set heading", "set drive speed"; SoccerBots SocSmallSim): the heading turns
+  towards the direction of the assemblage's output by at most turn_rate * dt per cycle and the
+  robot drives along its heading at |output| (clipped to top_speed).
+- The ball is a dynamic disc (mass `ball_mass`, tiny, so it cannot shove a robot) whose pymunk
+  velocity function applies the constant deceleration (7.1: "rolling friction is modeled with
+  constant deceleration") and the top speed. Walls are thick static segments with elasticity 1,
+  so the ball bounces elastically; robots have elasticity 0.
+- Bump (a robot-ball contact callback, every physics substep): when the ball approaches the robot
+  (relative normal velocity < 0) it leaves at the larger of the robot's speed and its own (SPEC
+  4): if the ball is the faster it is reflected about the contact normal as off a wall (a standing
+  robot reflects it, SoccerBots GolfBallSim's obstacle bounce), else it is sent along the
+  robot-to-ball line at the robot's speed (SoccerBots SocSmallSim's push); then turned by a
+  uniform random angle in [-deflection, +deflection] (7.1). pymunk's contact then keeps it out of
+  the robot (a robot driving on keeps dribbling it).
+- Kick (7.1 "kick", SocSmallSim.canKick/kick): a robot whose active assemblage kicks (KICKS: mtb,
+  mtbf) kicks when the ball's centre is within kick_reach of its kick spot, one robot radius
+  ahead along its heading, at kick_speed along the heading, turned as a bump. Checked once per
+  control cycle after steering and before physics; of several robots in reach the one whose kick
+  spot is nearest the ball kicks (ties: lowest index).
+- Goal: the ball touching the end wall where the goal is (RoboCup: |y| < goal_width / 2;
+  simplified: the whole end wall). The side that concedes is the side whose goal it is; an own
+  goal is one where the last robot to touch the ball (bump or kick) defends that goal. After a
+  goal the ball returns to the centre at rest; RoboCup: players go to their kick-off positions,
+  the side conceded against kicking off (SoccerBots), headings towards the attacked goal;
+  simplified: players stay (continuous play).
+- Shot clock (7.6 "deadlock prevention scheme", GolfBallSim TIMEOUT): shot_clock_s without a goal
+  returns the ball to the centre at rest, players stay, in both domains.
+- Stall reset (GolfBallSim "check for no movement"): a running sum of the ball's movement per
+  cycle, decayed by stall_decay per 0.1 s cycle, below stall_threshold returns the ball to the
+  centre and restarts the shot clock, as GolfBallSim does. A stall with the ball already on the
+  centre spot (within one ball radius) changes nothing and is not counted (GolfBallSim fires it
+  every step while the ball lies untouched at the centre, which also keeps restarting its clock;
+  so does this rule).
+
+Finished worlds (simplified: total goals >= goals_to_end or step_cap; RoboCup: max_steps) are not
+stepped: no physics, no events.
+
+Choices where the thesis and SPEC are silent are written beside each parameter. Every random draw
+(the bump and kick deflections) comes from the world's Generator, consumed in the same order
+whatever the batch, so a world's results do not depend on B.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+from analysis.taxonomy import TASKS
+from sim import schemas
+
+NAME = "soccer"
+
+BEHAVIOURS = (
+    "move_to_ball",
+    "get_behind_ball",
+    "move_to_backfield",
+    "guard_goal",
+    "support",
+    "wait_ahead",
+    "block_goalie",
+    "wait_at_centre",
+)
+"""Table A.2's mtb, gbb, mtbf, then the assemblages of the human-designed opponents (7.6):
+
+- guard_goal (BriSpec's back player: "always remains at the back of the field; it aligns itself
+  between the ball and the goal"): move_to_guard_point, a point on the line from the defended
+  goal's centre to the ball, guard_distance from the goal (half way when the ball is nearer),
+  gain 1.0, C = D = 0; avoid_teammates as in Table A.2. Kicks (it clears the ball).
+- support (BriSpec's three mid-fielders: "they stay behind the ball and attempt to spread out from
+  one another"): move_to_support_point, support_distance behind the ball along the long axis,
+  gain 1.0, C = D = 0; swirl_ball 1.2 (as gbb, so it does not bump the ball backwards);
+  avoid_teammates at support_avoid_gain (spreading out). Does not kick.
+- wait_ahead (BriSpec's remaining player: "stays in front of the ball, in expectation of a pass"):
+  move_to_ahead_point, ahead_distance in front of the ball along the long axis, gain 1.0,
+  C = D = 0; avoid_teammates as Table A.2. Does not kick.
+- block_goalie (DTeam: "one player always moves to block the opponent's goalie"):
+  move_to_block_point, next to the opponent nearest the goal this robot attacks, on its side
+  facing the ball (2 robot radii + block_gap from its centre), gain 1.0, C = D = 0. Does not kick.
+- wait_at_centre (DTeam's and Kechze's centre waiter: "waits near the center of the field for the
+  ball to appear"): move_to_centre_spot, centre_wait_offset behind the centre spot on the side the
+  robot defends (a ball put back on the centre lands just ahead of it), gain 1.0, C = 0.05 m,
+  D = 0 (it settles on the spot). Does not kick; the team's selector switches it to mtb when the
+  ball is near the centre.
+"""
+MTB, GBB, MTBF, GUARD, SUPPORT, AHEAD, BLOCK, WAIT = range(len(BEHAVIOURS))
+KICKS = np.array([True, False, True, True, False, False, False, False])
+"""Per behaviour: does a robot in it kick? mtb and mtbf do, gbb never (SPEC 4: it dodges)."""
+
+SCHEMAS = (
+    "move_to_kickspot",
+    "avoid_teammates",
+    "move_to_halfway_point",
+    "swirl_ball",
+    "move_to_defended_goal",
+    "move_to_guard_point",
+    "move_to_support_point",
+    "move_to_ahead_point",
+    "move_to_block_point",
+    "move_to_centre_spot",
+)
+(
+    S_KICKSPOT,
+    S_AVOID,
+    S_HALFWAY,
+    S_SWIRL,
+    S_DEFENDED,
+    S_GUARD,
+    S_SUPPORT,
+    S_AHEAD,
+    S_BLOCK,
+    S_CENTRE,
+) = range(len(SCHEMAS))
+
+FEATURES = ("behind_ball", "closest_to_ball", "ball_near_centre", "shot_clock_late")
+"""Perceptual features, first = most significant bit.
+
+- behind_ball (7.2, SPEC 4): the robot is farther than the ball from the goal it attacks, along
+  the field's long axis (the only feature of the control and learning teams);
+- closest_to_ball: no teammate is nearer the ball (ties: lowest index), for BriSpec's
+  mid-fielders;
+- ball_near_centre: the ball is within centre_radius of the centre spot, for the centre waiters;
+- shot_clock_late: waiter_delay_s or more have passed since the shot clock last restarted, for
+  Kechze's delayed waiter ("does not do so until a certain time elapses", 7.6).
+"""
+N_STATES = 1 << len(FEATURES)
+FEATURE_BIT = {name: len(FEATURES) - 1 - i for i, name in enumerate(FEATURES)}
+_BIT_WEIGHTS = 1 << np.arange(len(FEATURES) - 1, -1, -1, dtype=np.int64)
+
+DOMAINS = ("simplified", "robocup")
+OPPONENTS = ("control", "brispec", "dteam", "kechze")
+TIME_UNITS = ("ms", "s")
+
+KICK_OFF = np.array([[1.2, 0.0], [0.5, 0.0], [0.15, 0.5], [0.15, 0.0], [0.15, -0.5]])
+"""East team's kick-off positions of players 0-4 when kicking off (SPEC 4, SocSmallSim)."""
+RECEIVE = np.array([[1.2, 0.0], [0.5, 0.25], [0.15, 0.5], [0.5, -0.25], [0.15, -0.5]])
+"""East team's positions of players 0-4 when receiving; the west team mirrors x."""
+
+# pymunk collision types
+_ROBOT, _BALL, _GOAL_WEST, _GOAL_EAST = 1, 2, 3, 4
+_WALL_THICKNESS = 0.05
+"""Radius (m) of the wall segments, laid outside the field: the ball moves at most 0.5 m/s *
+dt / substeps per physics step (17 mm), so it cannot tunnel through a 10 cm thick wall."""
+
+
+@dataclass(frozen=True)
+class SoccerParams:
+    """Task parameters (SPEC.md section 4, Table A.2). Units: m, s, rad."""
+
+    domain: str = "robocup"
+    opponent: str = "control"
+    field_length: float = 2.74
+    field_width: float = 1.525
+    goal_width: float = 0.5
+    """RoboCup goal width (7.1: "Goals are 50cm wide"); the simplified goal is the whole end
+    wall whatever this says."""
+    robot_radius: float = 0.06
+    top_speed: float = 0.3
+    turn_rate: float = 2 * np.pi
+    ball_radius: float = 0.02
+    ball_top_speed: float = 0.5
+    ball_deceleration: float = 0.1
+    kick_speed: float = 0.5
+    kick_reach: float = 0.04
+    deflection_deg: float = 10.0
+    shot_clock_s: float = 60.0
+    stall_reset: bool = True
+    stall_decay: float = 0.9
+    """Decay of the ball's running movement sum per control cycle (GolfBallSim: 0.9 per step;
+    SoccerBots steps at 0.1 s like dt here)."""
+    stall_threshold: float = 0.01
+    goals_to_end: int = 10
+    step_cap: int = 18000
+    """Simplified games only: the cycle count (18,000 x 0.1 s = 30 simulated minutes) after which
+    a game that has not reached goals_to_end stops and counts as capped. The thesis has no time
+    limit (7.1); at the 2-6 goals per simulated minute of control-team play a 10-goal game takes
+    2-5 minutes, so 30 minutes stops only deadlocked games, and the share of capped games is
+    reported (`trial_metrics()["capped"])`."""
+    trial_seconds: float = 120.0
+    dt: float = 0.1
+    physics_substeps: int = 3
+    """Physics steps per control cycle: at 3 a robot moves at most 1 cm and the ball 1.7 cm per
+    physics step, under the 8 cm contact distance of robot and ball."""
+    touch_gamma: float = 1.0
+    touch_time_unit: str = "ms"
+    """Unit of t_touch in R_touch = R_global gamma^t_touch: "ms" is the thesis's literal
+    definition (7.3.1, "t_touch is time in milliseconds"), "s" the reading under which gamma in
+    0.1..1.0 decays over seconds."""
+    # Table A.2 schema parameters and gains
+    kickspot_offset: float = 0.03
+    """move_to_kickspot's point "one-half of a robot radius behind the ball" (Table A.2 text),
+    behind meaning on the side away from the goal the robot attacks."""
+    mtb_kickspot_gain: float = 1.0
+    avoid_teammates_gain: float = 0.8
+    """Table A.2: 0.8 in RoboCup soccer; the simplified domain does not use the schema (gain 0
+    whatever this says)."""
+    avoid_teammates_sphere: float = 1.0
+    avoid_teammates_margin: float = 0.1
+    halfway_gain: float = 1.0
+    swirl_gain: float = 1.2
+    swirl_sphere: float = 0.5
+    backfield_goal_gain: float = 1.2
+    backfield_goal_controlled: float = 0.3
+    backfield_goal_dead: float = 0.2
+    backfield_kickspot_gain: float = 1.2
+    # human-designed opponents (7.6); not in the thesis: chosen as the docstrings of BEHAVIOURS say
+    guard_distance: float = 0.3
+    support_distance: float = 0.3
+    support_avoid_gain: float = 1.5
+    ahead_distance: float = 0.5
+    block_gap: float = 0.01
+    centre_wait_offset: float = 0.09
+    """Behind the centre spot: the waiter's kick spot (0.03 m behind the centre) is then within
+    kick_reach of a ball put back on the centre and its body clear of it (0.08 m contact)."""
+    centre_radius: float = 0.3
+    waiter_delay_s: float = 50.0
+    """Kechze's waiter leaves play this long after the shot clock restarted: at 0.3 m/s it can
+    reach the centre from anywhere on the field (at most ~1.6 m) in the 10 s left."""
+    # physics
+    robot_mass: float = 1.0
+    ball_mass: float = 0.01
+    drive_force: float = 10.0
+    """Bound (N) of every robot's drive joint: a 1 kg robot reaches 0.3 m/s in 0.03 s, so it
+    follows its command within a cycle; the same bound for all robots makes pushes stall."""
+    ground_friction: float = 2.0
+    """Bound (N) of a second joint tying each robot to the floor at rest (pymunk's top-down
+    friction). Without it two robots meeting head-on keep the momentum their contact shares
+    (equal drive bounds cancel) and drift on together; with it the pusher's drive meets the
+    other's drive plus both frictions, so a push from rest stalls and one in motion stops."""
+    collision_slop: float = 0.002
+    solver_iterations: int = 10
+
+    @classmethod
+    def from_overrides(cls, overrides: dict) -> SoccerParams:
+        """Defaults with `overrides` applied (names must be fields; checked by the study)."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(overrides) - known
+        if unknown:
+            raise KeyError(f"unknown soccer parameters: {sorted(unknown)}")
+        return cls(**overrides)
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The gains table, behaviours x SCHEMAS (`gains_table`), from the gain fields above."""
+        return gains_table(self)
+
+    @property
+    def simplified(self) -> bool:
+        return self.domain == "simplified"
+
+    @property
+    def half_length(self) -> float:
+        return self.field_length / 2
+
+    @property
+    def half_width(self) -> float:
+        return self.field_width / 2
+
+    @property
+    def goal_half_width(self) -> float:
+        """Half the goal's span on the end wall: the whole wall in the simplified domain."""
+        return self.half_width if self.simplified else self.goal_width / 2
+
+
+def max_steps(p: SoccerParams) -> int:
+    """Control cycles of a trial: RoboCup trial_seconds / dt; simplified the step cap."""
+    if p.simplified:
+        return int(p.step_cap)
+    return int(round(p.trial_seconds / p.dt))
+
+
+def gains_table(p: SoccerParams) -> np.ndarray:
+    """Table A.2 (and the opponents' assemblages) as behaviours x SCHEMAS."""
+    avoid = 0.0 if p.simplified else p.avoid_teammates_gain
+    g = np.zeros((len(BEHAVIOURS), len(SCHEMAS)))
+    g[MTB, S_KICKSPOT] = p.mtb_kickspot_gain
+    g[MTB, S_AVOID] = avoid
+    g[GBB, S_HALFWAY] = p.halfway_gain
+    g[GBB, S_SWIRL] = p.swirl_gain
+    g[GBB, S_AVOID] = avoid
+    g[MTBF, S_DEFENDED] = p.backfield_goal_gain
+    g[MTBF, S_KICKSPOT] = p.backfield_kickspot_gain
+    g[GUARD, S_GUARD] = 1.0
+    g[GUARD, S_AVOID] = avoid
+    g[SUPPORT, S_SUPPORT] = 1.0
+    g[SUPPORT, S_SWIRL] = p.swirl_gain
+    g[SUPPORT, S_AVOID] = p.support_avoid_gain
+    g[AHEAD, S_AHEAD] = 1.0
+    g[AHEAD, S_AVOID] = avoid
+    g[BLOCK, S_BLOCK] = 1.0
+    g[WAIT, S_CENTRE] = 1.0
+    return g
+
+
+_POSITIVE = (
+    "field_length",
+    "field_width",
+    "goal_width",
+    "robot_radius",
+    "top_speed",
+    "turn_rate",
+    "ball_radius",
+    "ball_top_speed",
+    "ball_deceleration",
+    "kick_speed",
+    "kick_reach",
+    "shot_clock_s",
+    "stall_threshold",
+    "trial_seconds",
+    "dt",
+    "avoid_teammates_sphere",
+    "swirl_sphere",
+    "robot_mass",
+    "ball_mass",
+    "drive_force",
+    "collision_slop",
+    "centre_radius",
+)
+_NON_NEGATIVE = (
+    "ground_friction",
+    "deflection_deg",
+    "touch_gamma",
+    "kickspot_offset",
+    "mtb_kickspot_gain",
+    "avoid_teammates_gain",
+    "avoid_teammates_margin",
+    "halfway_gain",
+    "swirl_gain",
+    "backfield_goal_gain",
+    "backfield_goal_controlled",
+    "backfield_goal_dead",
+    "backfield_kickspot_gain",
+    "guard_distance",
+    "support_distance",
+    "support_avoid_gain",
+    "ahead_distance",
+    "block_gap",
+    "centre_wait_offset",
+    "waiter_delay_s",
+)
+_AT_LEAST_ONE = ("goals_to_end", "step_cap", "physics_substeps", "solver_iterations")
+
+
+def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible soccer parameter value.
+
+    values: every field of SoccerParams (defaults filled in).
+    """
+    out = []
+    for name, choices in (
+        ("domain", DOMAINS),
+        ("opponent", OPPONENTS),
+        ("touch_time_unit", TIME_UNITS),
+    ):
+        if values[name] not in choices:
+            out.append(
+                (
+                    name,
+                    f"must be one of {list(choices)}, got {values[name]!r}",
+                    f"use one of {', '.join(choices)}",
+                )
+            )
+    for name in _POSITIVE:
+        if not values[name] > 0:
+            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
+    for name in _NON_NEGATIVE:
+        if not values[name] >= 0:
+            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
+    for name in _AT_LEAST_ONE:
+        if not values[name] >= 1:
+            out.append((name, f"must be at least 1, got {values[name]!r}", "use 1 or more"))
+    if values["touch_gamma"] > 1:
+        out.append(
+            (
+                "touch_gamma",
+                f"must be at most 1, got {values['touch_gamma']!r}",
+                "use a value in [0, 1]",
+            )
+        )
+    if not 0 <= values["stall_decay"] < 1:
+        out.append(
+            (
+                "stall_decay",
+                f"must be in [0, 1), got {values['stall_decay']!r}",
+                "use a value such as 0.9",
+            )
+        )
+    if values["deflection_deg"] > 180:
+        out.append(("deflection_deg", "is more than half a turn", "use at most 180"))
+    if values["goal_width"] > values["field_width"]:
+        out.append(("goal_width", "is wider than the field", "make goal_width <= field_width"))
+    if values["avoid_teammates_margin"] >= values["avoid_teammates_sphere"]:
+        out.append(
+            (
+                "avoid_teammates_margin",
+                "must be smaller than avoid_teammates_sphere",
+                "lower avoid_teammates_margin",
+            )
+        )
+    if values["backfield_goal_dead"] > values["backfield_goal_controlled"]:
+        out.append(
+            (
+                "backfield_goal_dead",
+                "must not exceed backfield_goal_controlled",
+                "make backfield_goal_dead <= backfield_goal_controlled",
+            )
+        )
+    if values["ball_top_speed"] < values["kick_speed"]:
+        out.append(("kick_speed", "exceeds ball_top_speed", "make kick_speed <= ball_top_speed"))
+    if values["robot_radius"] * 2 > values["field_width"]:
+        out.append(("robot_radius", "robots do not fit on the field", "use a smaller radius"))
+    return out
+
+
+def classification(p: SoccerParams):
+    """The taxonomy entry (Table 4.1 tags, Table 9.2) of the domain."""
+    return TASKS["soccer_simplified" if p.simplified else "soccer_robocup"]
+
+
+@dataclass
+class Layout:
+    """One world's fixed layout: the kick-off geometry of SPEC 4 (SoccerBots).
+
+    team: (N,) 0 west (the experimental team) / 1 east; player: (N,) SoccerBots player number;
+    kick_off, receive: (N, 2) each robot's position when its team kicks off / receives;
+    starts: (N, 2) the positions at the start of a trial (west kicks off first).
+    Soccer's layout is fixed by the rules: nothing in it is random (the world and start
+    generators are accepted for the common task interface and not drawn from).
+    """
+
+    team: np.ndarray
+    player: np.ndarray
+    kick_off: np.ndarray
+    receive: np.ndarray
+    starts: np.ndarray
+
+
+def make_layout(
+    p: SoccerParams,
+    world_rng: np.random.Generator,
+    start_rng: np.random.Generator,
+    n_team: int,
+    n_opponent: int,
+) -> Layout:
+    """Kick-off positions of SPEC 4 for both teams (at most 5 a side, SoccerBots' players)."""
+    if not (1 <= n_team <= 5 and 1 <= n_opponent <= 5):
+        raise ValueError(f"soccer teams have 1 to 5 players, got {n_team} and {n_opponent}")
+    team = np.repeat([0, 1], [n_team, n_opponent])
+    player = np.concatenate((np.arange(n_team), np.arange(n_opponent)))
+    mirror = np.stack((np.where(team == 0, -1.0, 1.0), np.ones(len(team))), axis=1)
+    kick_off = KICK_OFF[player] * mirror
+    receive = RECEIVE[player] * mirror
+    starts = np.where((team == 0)[:, None], kick_off, receive)
+    return Layout(team, player, kick_off, receive, starts)
+
+
+def scene_dict(p: SoccerParams, layout: Layout) -> dict:
+    """The replay scene: the field, the two goals as thin rectangles just outside the end walls
+    (obstacles), the goal mouths and the centre spot as zones, robot and ball radii."""
+    hl, hw, g = p.half_length, p.half_width, p.goal_half_width
+    depth = 0.04
+    goals = np.array([[-hl - depth, -g, -hl, g], [hl, -g, hl + depth, g]], dtype=np.float64)
+    return {
+        "arena": (p.field_length, p.field_width),
+        "origin": (-hl, -hw),
+        "obstacles": goals,
+        "zones": [
+            {"name": "west_goal", "x": -hl, "y": 0.0, "radius": g, "color": (0.2, 0.4, 1.0, 0.5)},
+            {"name": "east_goal", "x": hl, "y": 0.0, "radius": g, "color": (1.0, 0.3, 0.2, 0.5)},
+            {
+                "name": "centre",
+                "x": 0.0,
+                "y": 0.0,
+                "radius": p.centre_radius,
+                "color": (1.0, 1.0, 1.0, 0.15),
+            },
+        ],
+        "robot_radius": p.robot_radius,
+        "object_radius": p.ball_radius,
+        "object_kind_names": ["ball"],
+    }
+
+
+@dataclass
+class SoccerEvents:
+    """One control cycle's events. B worlds, N robots (both teams).
+
+    scored: (B,) int8 +1 the experimental (west) team scored, -1 it conceded, 0 neither (own
+    goals included, as scoring counts them); own_goal: (B,) the goal was scored by the
+    conceding side's own last touch (trial_metrics: own_goals_for are the opponent's own goals,
+    counted in goals_for; own_goals_against the experimental team's, in goals_against);
+    closest: (B,) the experimental-team robot closest to the
+    ball at that goal (-1 when no goal); touched: (B, N) the robot bumped, kicked or was in
+    contact with the ball this cycle; since_touch_s: (B, N) seconds since each robot last touched
+    the ball at the end of this cycle (0 if it touched it this cycle, inf if never this trial);
+    kicked: (B, N); shot_clock_reset, stall_reset: (B,) the ball was put back on the centre by
+    the 60 s rule / the stall rule.
+    """
+
+    scored: np.ndarray
+    own_goal: np.ndarray
+    closest: np.ndarray
+    touched: np.ndarray
+    since_touch_s: np.ndarray
+    kicked: np.ndarray
+    shot_clock_reset: np.ndarray
+    stall_reset: np.ndarray
+
+
+_POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+_VEL = pb.BodyFields.VELOCITY
+_GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
+_SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
+
+
+def _batched(buf: pb.Buffer, fields_: pb.BodyFields):
+    """pymunk.batch's request block, built once per world and buffer (as sim.physics does)."""
+    data = pb.ffi.new("pmBatchedData *")
+    data.fields = fields_.value
+    data.floatArray = buf._float_arr
+    data.intArray = buf._int_arr
+    return data
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z-component of a x b for complex 2-vectors."""
+    return (a.conjugate() * b).imag
+
+
+class _Deflections:
+    """A world's stream of deflection angles (radians), drawn in blocks from its Generator and
+    consumed in event order: the same draws whatever the batch."""
+
+    BLOCK = 256
+
+    def __init__(self, rng: np.random.Generator, max_rad: float):
+        self.rng = rng
+        self.max = max_rad
+        self.buf = np.empty(0)
+        self.i = 0
+
+    def next(self) -> float:
+        if self.i >= len(self.buf):
+            self.buf = self.rng.uniform(-self.max, self.max, size=self.BLOCK)
+            self.i = 0
+        self.i += 1
+        return float(self.buf[self.i - 1])
+
+
+class SoccerWorlds:
+    """B soccer worlds in lockstep for one trial (a game), reset to their layouts.
+
+    State (positions complex x + iy): pos (B, N), heading (B, N) radians, ball (B,),
+    ball_vel (B,), goals_for / goals_against (B,), steps (B,) cycles played, done (B,).
+    rngs: one Generator per world for this trial's deflections.
+    """
+
+    n_objects = 1
+
+    def __init__(
+        self,
+        p: SoccerParams,
+        layouts: list[Layout],
+        rngs: list[np.random.Generator],
+        n_team: int,
+        n_opponent: int,
+    ):
+        self.p = p
+        self.B = B = len(layouts)
+        self.n_team, self.n_opponent = n_team, n_opponent
+        self.n_robots = N = n_team + n_opponent
+        lay = layouts[0]
+        if len(lay.team) != N:
+            raise ValueError("layouts do not match the team sizes")
+        self.team = np.asarray(lay.team)
+        self._att = np.where(self.team == 0, 1.0, -1.0)  # +1 attacks +x (west)
+        self._g_att = self._att * p.half_length + 0j  # (N,) centre of the attacked goal
+        self._g_def = -self._g_att
+        self._kick_off = np.stack([lyt.kick_off[:, 0] + 1j * lyt.kick_off[:, 1] for lyt in layouts])
+        self._receive = np.stack([lyt.receive[:, 0] + 1j * lyt.receive[:, 1] for lyt in layouts])
+        starts = np.stack([lyt.starts for lyt in layouts])
+        self._gains = gains_table(p)
+        self._gains_used = self._gains != 0.0
+        self._max_steps = max_steps(p)
+        self._defl = [_Deflections(rng, np.deg2rad(p.deflection_deg)) for rng in rngs]
+        self._same_team = (self.team[:, None] == self.team[None, :]) & ~np.eye(N, dtype=bool)
+        self._team_masks = [self.team == 0, self.team == 1]
+
+        # callback scratch, written by the pymunk callbacks of world b
+        self._cb_touch = np.zeros((B, N), dtype=bool)
+        self._cb_bumps = np.zeros((B, N), dtype=np.int64)
+        self._cb_goal = np.zeros(B, dtype=np.int8)  # +1 ball at the east goal, -1 west
+        self.last_toucher = np.full(B, -1, dtype=np.int64)
+
+        self.spaces: list[pymunk.Space] = []
+        self._robots: list[list[pymunk.Body]] = []
+        self._balls: list[pymunk.Body] = []
+        for b in range(B):
+            self._build(b, starts[b])
+        self._get = [pb.Buffer() for _ in self.spaces]
+        self._get_data = [_batched(buf, _POS_VEL) for buf in self._get]
+        self._rows = np.zeros((B, 2 * N + 2, 4))
+        for b in range(B):
+            self._read(b)
+        self._out = np.zeros((B, 2 * N + 2, 2))
+        self._set = []
+        self._set_data = []
+        for b in range(B):
+            buf = pb.Buffer()
+            buf.set_float_buf(self._out[b].reshape(-1))
+            self._set.append(buf)
+            self._set_data.append(_batched(buf, _VEL))
+
+        self.pos = self._rows[:, :N, 0] + 1j * self._rows[:, :N, 1]
+        self.vel = np.zeros((B, N), dtype=np.complex128)
+        self.ball = np.zeros(B, dtype=np.complex128)
+        self.ball_vel = np.zeros(B, dtype=np.complex128)
+        self.heading = np.broadcast_to(np.where(self.team == 0, 0.0, np.pi), (B, N)).copy()
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.done = np.zeros(B, dtype=bool)
+        self.goals_for = np.zeros(B, dtype=np.int64)
+        self.goals_against = np.zeros(B, dtype=np.int64)
+        self.own_goals_for = np.zeros(B, dtype=np.int64)
+        self.own_goals_against = np.zeros(B, dtype=np.int64)
+        self.shot_clock_resets = np.zeros(B, dtype=np.int64)
+        self.stall_resets = np.zeros(B, dtype=np.int64)
+        self.shot_clock = np.zeros(B)  # seconds since the clock last restarted
+        self._stall_sum = np.zeros(B)
+        self.since_touch = np.full((B, N), np.inf)
+        self._touches = np.zeros((B, N), dtype=np.int64)
+        self._bidx = np.arange(B)
+
+    # --- construction -----------------------------------------------------------------------
+
+    def _build(self, b: int, starts: np.ndarray) -> None:
+        p = self.p
+        space = pymunk.Space()
+        space.collision_slop = p.collision_slop
+        space.iterations = p.solver_iterations
+        sb = space.static_body
+        hl, hw, g, t = p.half_length, p.half_width, p.goal_half_width, _WALL_THICKNESS
+        xo, yo = hl + t, hw + t
+        segs = [
+            ((-xo, -yo), (xo, -yo), 0),
+            ((-xo, yo), (xo, yo), 0),
+        ]
+        for sign, kind in ((-1.0, _GOAL_WEST), (1.0, _GOAL_EAST)):
+            x = sign * xo
+            if g < hw:
+                segs.append(((x, -yo), (x, -g), 0))
+                segs.append(((x, g), (x, yo), 0))
+                segs.append(((x, -g), (x, g), kind))
+            else:
+                segs.append(((x, -yo), (x, yo), kind))
+        shapes = []
+        for a, c, kind in segs:
+            s = pymunk.Segment(sb, a, c, t)
+            s.elasticity = 1.0
+            s.friction = 0.0
+            s.collision_type = kind
+            shapes.append(s)
+        space.add(*shapes)
+        robots = []
+        for i, (x, y) in enumerate(starts):
+            body = pymunk.Body(p.robot_mass, float("inf"))
+            body.position = (float(x), float(y))
+            shape = pymunk.Circle(body, p.robot_radius)
+            shape.friction = 0.0
+            shape.elasticity = 0.0
+            shape.collision_type = _ROBOT
+            shape.robot_index = i
+            space.add(body, shape)
+            robots.append(body)
+        ball = pymunk.Body(p.ball_mass, float("inf"))
+        ball.position = (0.0, 0.0)
+        bshape = pymunk.Circle(ball, p.ball_radius)
+        bshape.friction = 0.0
+        bshape.elasticity = 1.0
+        bshape.collision_type = _BALL
+        space.add(ball, bshape)
+        decel, top = p.ball_deceleration, p.ball_top_speed
+
+        def roll(body, gravity, damping, dt):
+            vx, vy = body.velocity
+            s = (vx * vx + vy * vy) ** 0.5
+            if s > 0.0:
+                k = min(max(s - decel * dt, 0.0), top) / s
+                body.velocity = (vx * k, vy * k)
+
+        ball.velocity_func = roll
+        for body in robots:
+            control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            control.position = body.position
+            joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
+            joint.max_bias = 0.0
+            joint.max_force = p.drive_force
+            space.add(control, joint)
+            if p.ground_friction > 0.0:
+                floor = pymunk.PivotJoint(sb, body, (0.0, 0.0), (0.0, 0.0))
+                floor.max_bias = 0.0
+                floor.max_force = p.ground_friction
+                space.add(floor)
+        space.on_collision(_ROBOT, _BALL, pre_solve=self._bump, data=b)
+        space.on_collision(_BALL, _GOAL_EAST, begin=self._goal, data=(b, 1))
+        space.on_collision(_BALL, _GOAL_WEST, begin=self._goal, data=(b, -1))
+        self.spaces.append(space)
+        self._robots.append(robots)
+        self._balls.append(ball)
+
+    def _bump(self, arb: pymunk.Arbiter, space: pymunk.Space, b: int) -> None:
+        """Robot-ball contact (every physics step it lasts): the bump rule of SPEC 4."""
+        rshape, bshape = arb.shapes
+        i = rshape.robot_index
+        self._cb_touch[b, i] = True
+        rb, bb = rshape.body, bshape.body
+        nx, ny = bb.position - rb.position
+        d = (nx * nx + ny * ny) ** 0.5
+        if d <= 0.0:
+            return
+        nx, ny = nx / d, ny / d
+        vbx, vby = bb.velocity
+        vrx, vry = rb.velocity
+        if (vbx - vrx) * nx + (vby - vry) * ny >= -1e-9:
+            return  # not approaching: a resting contact or the ball already leaving
+        sb = (vbx * vbx + vby * vby) ** 0.5
+        sr = (vrx * vrx + vry * vry) ** 0.5
+        if sb >= sr:
+            dot = vbx * nx + vby * ny
+            if dot < 0.0:
+                ux, uy = vbx - 2 * dot * nx, vby - 2 * dot * ny
+            else:
+                ux, uy = vbx, vby
+            s = sb
+            if ux * nx + uy * ny <= 0.0:
+                ux, uy = nx, ny
+        else:
+            ux, uy, s = nx, ny, sr
+        norm = (ux * ux + uy * uy) ** 0.5
+        a = self._defl[b].next()
+        c, sn = np.cos(a), np.sin(a)
+        k = s / norm
+        bb.velocity = (float(k * (ux * c - uy * sn)), float(k * (ux * sn + uy * c)))
+        self._cb_bumps[b, i] += 1
+        self.last_toucher[b] = i
+
+    def _goal(self, arb: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        b, side = data
+        y = arb.shapes[0].body.position.y
+        if self._cb_goal[b] == 0 and abs(y) < self.p.goal_half_width:
+            self._cb_goal[b] = side
+
+    # --- pymunk I/O -------------------------------------------------------------------------
+
+    def _read(self, b: int) -> None:
+        buf = self._get[b]
+        buf.clear()
+        pb.lib.cpSpaceEachBody(self.spaces[b]._space, _GET_ITERATOR, self._get_data[b])
+        self._rows[b] = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+
+    def _place_ball(self, b: int) -> None:
+        """The ball back on the centre spot at rest (goal, shot clock, stall)."""
+        ball = self._balls[b]
+        ball.position = (0.0, 0.0)
+        ball.velocity = (0.0, 0.0)
+        self._rows[b, self.n_robots] = 0.0
+        self.ball[b] = 0.0
+        self.ball_vel[b] = 0.0
+        self.last_toucher[b] = -1
+
+    def _kick_off_positions(self, b: int, east_kicks: bool) -> None:
+        """Players to their kick-off positions; the side kicking off uses kick_off."""
+        kicks = (self.team == 1) if east_kicks else (self.team == 0)
+        target = np.where(kicks, self._kick_off[b], self._receive[b])
+        for i, body in enumerate(self._robots[b]):
+            body.position = (float(target[i].real), float(target[i].imag))
+            body.velocity = (0.0, 0.0)
+        self.pos[b] = target
+        self.vel[b] = 0.0
+        n = self.n_robots
+        self._rows[b, :n, 0] = target.real
+        self._rows[b, :n, 1] = target.imag
+        self._rows[b, :n, 2:4] = 0.0
+        self.heading[b] = np.where(self.team == 0, 0.0, np.pi)
+
+    # --- perception -------------------------------------------------------------------------
+
+    def observe(self) -> np.ndarray:
+        """Packed perceptual states (B, N) int64, each robot relative to the goal it attacks."""
+        rel = self.ball[:, None] - self.pos  # robot -> ball
+        behind = self._att * rel.real > 0.0
+        dist = np.abs(rel)
+        closest = np.zeros_like(behind)
+        for mask in self._team_masks:
+            idx = np.nonzero(mask)[0]
+            k = idx[dist[:, idx].argmin(axis=1)]
+            closest[self._bidx, k] = True
+        near_centre = np.broadcast_to(
+            (np.abs(self.ball) <= self.p.centre_radius)[:, None], behind.shape
+        )
+        late = np.broadcast_to(
+            (self.shot_clock >= self.p.waiter_delay_s - 1e-9)[:, None], behind.shape
+        )
+        bits = np.stack((behind, closest, near_centre, late), axis=-1)
+        return bits @ _BIT_WEIGHTS
+
+    def schema_vectors(self, a, used: np.ndarray) -> np.ndarray:
+        """The motor schemas of SCHEMAS for the worlds `a` (index array or slice): (b, N, K)
+        complex; columns not in `used` (K,) bool are left zero."""
+        p = self.p
+        pos = self.pos[a]
+        ball = self.ball[a][:, None]
+        out = np.zeros(pos.shape + (len(SCHEMAS),), dtype=np.complex128)
+        to_ball = ball - pos
+        if used[S_KICKSPOT]:
+            spot = ball + p.kickspot_offset * schemas.unit(ball - self._g_att)
+            out[..., S_KICKSPOT] = schemas.attract(spot - pos, 0.0, 0.0)
+        if used[S_AVOID]:
+            between = pos[:, :, None] - pos[:, None, :]  # from robot j to robot i
+            r = np.where(self._same_team, np.abs(between) - p.robot_radius, np.inf)
+            out[..., S_AVOID] = schemas.avoid(
+                between, r, p.avoid_teammates_sphere, p.avoid_teammates_margin
+            )
+        if used[S_HALFWAY]:
+            out[..., S_HALFWAY] = schemas.attract((ball + self._g_def) / 2 - pos, 0.0, 0.0)
+        if used[S_SWIRL]:
+            r = np.abs(to_ball)
+            u = schemas.unit(to_ball, r)
+            past = self._att * to_ball.real < 0.0  # already between the ball and its goal
+            side = np.where(_cross(u, self._g_def - ball) >= 0.0, 1j, -1j)
+            mag = np.where(past | (r > p.swirl_sphere), 0.0, (p.swirl_sphere - r) / p.swirl_sphere)
+            out[..., S_SWIRL] = side * u * mag
+        if used[S_DEFENDED]:
+            out[..., S_DEFENDED] = schemas.attract(
+                self._g_def - pos, p.backfield_goal_controlled, p.backfield_goal_dead
+            )
+        if used[S_GUARD]:
+            from_goal = ball - self._g_def
+            d = np.minimum(p.guard_distance, np.abs(from_goal) / 2)
+            out[..., S_GUARD] = schemas.attract(
+                self._g_def + d * schemas.unit(from_goal) - pos, 0.0, 0.0
+            )
+        if used[S_SUPPORT] or used[S_AHEAD]:
+            lim = p.half_length - p.robot_radius - 0.05
+            for col, dist in ((S_SUPPORT, -p.support_distance), (S_AHEAD, p.ahead_distance)):
+                if used[col]:
+                    x = np.clip(ball.real + self._att * dist, -lim, lim)
+                    out[..., col] = schemas.attract(x + 1j * ball.imag - pos, 0.0, 0.0)
+        if used[S_BLOCK]:
+            # next to the opponent nearest the goal this robot attacks (that team's goalie)
+            goalie = np.empty(pos.shape, dtype=np.complex128)
+            rows = np.arange(len(pos))
+            for t, mask in enumerate(self._team_masks):
+                if not mask.any():
+                    continue
+                others = np.nonzero(self._team_masks[1 - t])[0]
+                goal = self._g_att[mask][0]
+                k = others[np.abs(pos[:, others] - goal).argmin(axis=1)]
+                goalie[:, mask] = pos[rows, k][:, None]
+            spot = goalie + (2 * p.robot_radius + p.block_gap) * schemas.unit(ball - goalie)
+            out[..., S_BLOCK] = schemas.attract(spot - pos, 0.0, 0.0)
+        if used[S_CENTRE]:
+            spot = -self._att * p.centre_wait_offset + 0j
+            out[..., S_CENTRE] = schemas.attract(spot - pos, 0.05, 0.0)
+        return out
+
+    # --- one control cycle ------------------------------------------------------------------
+
+    def place(
+        self,
+        b: int,
+        robots: np.ndarray | None = None,
+        ball: complex | None = None,
+        ball_velocity: complex = 0.0,
+        heading: np.ndarray | None = None,
+    ) -> None:
+        """Put world b's robots (N,) complex, ball and headings (N,) where given (scripted
+        scenes and tests; robots at rest)."""
+        n = self.n_robots
+        if robots is not None:
+            robots = np.asarray(robots, dtype=np.complex128)
+            for i, body in enumerate(self._robots[b]):
+                body.position = (float(robots[i].real), float(robots[i].imag))
+                body.velocity = (0.0, 0.0)
+            self.pos[b] = robots
+            self.vel[b] = 0.0
+            self._rows[b, :n, 0] = robots.real
+            self._rows[b, :n, 1] = robots.imag
+            self._rows[b, :n, 2:4] = 0.0
+        if ball is not None:
+            body = self._balls[b]
+            body.position = (float(np.real(ball)), float(np.imag(ball)))
+            body.velocity = (float(np.real(ball_velocity)), float(np.imag(ball_velocity)))
+            self.ball[b] = ball
+            self.ball_vel[b] = ball_velocity
+            self._rows[b, n] = (
+                np.real(ball),
+                np.imag(ball),
+                np.real(ball_velocity),
+                np.imag(ball_velocity),
+            )
+        if heading is not None:
+            self.heading[b] = heading
+
+    def step(self, behaviour: np.ndarray, command: np.ndarray | None = None) -> SoccerEvents:
+        """One control cycle with the selected behaviours (B, N) (indices into BEHAVIOURS).
+
+        command: optional (B, N) complex velocities replacing the assemblages' outputs
+        (scripted scenes and tests); steering, kicks (by behaviour) and rules are unchanged.
+        """
+        p = self.p
+        B, N = self.B, self.n_robots
+        scored = np.zeros(B, dtype=np.int8)
+        own = np.zeros(B, dtype=bool)
+        closest = np.full(B, -1, dtype=np.int64)
+        kicked = np.zeros((B, N), dtype=bool)
+        clock_reset = np.zeros(B, dtype=bool)
+        stall_reset = np.zeros(B, dtype=bool)
+        active = np.nonzero(~self.done)[0]
+        if len(active) == 0:
+            return SoccerEvents(
+                scored,
+                own,
+                closest,
+                np.zeros((B, N), bool),
+                self.since_touch.copy(),
+                kicked,
+                clock_reset,
+                stall_reset,
+            )
+        a = slice(None) if len(active) == B else active
+        behaviour = np.asarray(behaviour)
+        beh = behaviour[a]
+        used = self._gains_used[beh].any(axis=(0, 1))
+        if command is None:
+            vectors = self.schema_vectors(a, used)
+            command = schemas.combine(vectors, self._gains[beh], p.top_speed)
+        else:
+            command = np.asarray(command, dtype=np.complex128)[a]
+            length = np.abs(command)
+            command = command * (p.top_speed / np.maximum(length, p.top_speed))
+
+        # steering: turn towards the command at most turn_rate * dt, drive along the heading
+        speed = np.abs(command)
+        want = np.angle(command)
+        head = self.heading[a]
+        turn = np.angle(np.exp(1j * (want - head)))
+        lim = p.turn_rate * p.dt
+        head = np.where(speed > 0.0, head + np.clip(turn, -lim, lim), head)
+        head = np.angle(np.exp(1j * head))
+        self.heading[a] = head
+        drive = speed * np.exp(1j * head)
+
+        # kicks
+        start_ball = self.ball.copy()
+        spot = self.pos[a] + p.robot_radius * np.exp(1j * head)
+        gap = np.abs(self.ball[a][:, None] - spot)
+        can = KICKS[beh] & (gap <= p.kick_reach)
+        kick_w = np.nonzero(can.any(axis=1))[0]
+        ball_v = self.ball_vel.copy()
+        for w in kick_w:
+            b = active[w]
+            i = int(np.where(can[w], gap[w], np.inf).argmin())
+            ang = head[w, i] + self._defl[b].next()
+            ball_v[b] = p.kick_speed * np.exp(1j * ang)
+            kicked[b, i] = True
+            self.last_toucher[b] = i
+
+        # physics
+        n = N
+        self._cb_touch[a] = False
+        self._cb_bumps[a] = 0
+        self._cb_goal[a] = 0
+        rows = self._rows
+        out = self._out
+        out[a] = rows[a, :, 2:4]
+        out[a, n + 1 : 2 * n + 1, 0] = drive.real
+        out[a, n + 1 : 2 * n + 1, 1] = drive.imag
+        out[a, n, 0] = ball_v[a].real
+        out[a, n, 1] = ball_v[a].imag
+        h = p.dt / p.physics_substeps
+        for b in active:
+            space, buf = self.spaces[b], self._set[b]
+            full = buf._float_arr.num
+            buf._float_arr.num = 0
+            pb.lib.cpSpaceEachBody(space._space, _SET_ITERATOR, self._set_data[b])
+            buf._float_arr.num = full
+            for _ in range(p.physics_substeps):
+                space.step(h)
+            self._read(b)
+        xy = rows[a]
+        self.pos[a] = xy[:, :n, 0] + 1j * xy[:, :n, 1]
+        self.vel[a] = xy[:, :n, 2] + 1j * xy[:, :n, 3]
+        self.ball[a] = xy[:, n, 0] + 1j * xy[:, n, 1]
+        self.ball_vel[a] = xy[:, n, 2] + 1j * xy[:, n, 3]
+
+        live = ~self.done
+        touched = (self._cb_touch | kicked) & live[:, None]
+        self._touches += (self._cb_bumps + kicked) * live[:, None]
+        self.shot_clock[live] += p.dt
+
+        # goals
+        goal = np.where(live, self._cb_goal, 0)
+        for b in np.nonzero(goal)[0]:
+            west_scored = goal[b] == 1  # the ball reached the east goal
+            scored[b] = 1 if west_scored else -1
+            lt = self.last_toucher[b]
+            conceding_team = 1 if west_scored else 0
+            own[b] = lt >= 0 and self.team[lt] == conceding_team
+            team_d = np.abs(self.ball[b] - self.pos[b, : self.n_team])
+            closest[b] = int(team_d.argmin())
+            if west_scored:
+                self.goals_for[b] += 1
+                self.own_goals_for[b] += own[b]
+            else:
+                self.goals_against[b] += 1
+                self.own_goals_against[b] += own[b]
+            self._place_ball(b)
+            self.shot_clock[b] = 0.0
+            if not p.simplified:
+                self._kick_off_positions(b, east_kicks=west_scored)
+
+        # shot clock (players stay)
+        expired = live & (goal == 0) & (self.shot_clock >= p.shot_clock_s - 1e-9)
+        for b in np.nonzero(expired)[0]:
+            self._place_ball(b)
+            self.shot_clock[b] = 0.0
+            clock_reset[b] = True
+            self.shot_clock_resets[b] += 1
+
+        # stall (GolfBallSim): decayed sum of the ball's movement
+        moved = np.abs(self.ball - start_ball)
+        self._stall_sum[live] = self._stall_sum[live] * p.stall_decay + moved[live]
+        if p.stall_reset:
+            stalled = live & (self._stall_sum < p.stall_threshold)
+            self.shot_clock[stalled] = 0.0
+            for b in np.nonzero(stalled & (np.abs(self.ball) > p.ball_radius))[0]:
+                self._place_ball(b)
+                stall_reset[b] = True
+                self.stall_resets[b] += 1
+
+        self.since_touch[live] += p.dt
+        self.since_touch[touched] = 0.0
+        self.steps[live] += 1
+        total = self.goals_for + self.goals_against
+        if p.simplified:
+            self.done |= (total >= p.goals_to_end) | (self.steps >= self._max_steps)
+        else:
+            self.done |= self.steps >= self._max_steps
+        return SoccerEvents(
+            scored, own, closest, touched, self.since_touch.copy(), kicked, clock_reset, stall_reset
+        )
+
+    # --- results and traces -----------------------------------------------------------------
+
+    def performance(self) -> np.ndarray:
+        """Goals for minus goals against so far (eq. 7.1), (B,) float."""
+        return (self.goals_for - self.goals_against).astype(np.float64)
+
+    def touches(self) -> np.ndarray:
+        """Ball touches (bumps and kicks) per robot so far, (B, N) int64."""
+        return self._touches.copy()
+
+    def trial_metrics(self) -> list[dict[str, float]]:
+        """Per world: goals, own goals, cycles played, resets, and whether the game was capped."""
+        total = self.goals_for + self.goals_against
+        capped = self.p.simplified & (total < self.p.goals_to_end) & (self.steps >= self._max_steps)
+        return [
+            {
+                "goals_for": float(self.goals_for[b]),
+                "goals_against": float(self.goals_against[b]),
+                "own_goals_for": float(self.own_goals_for[b]),
+                "own_goals_against": float(self.own_goals_against[b]),
+                "steps": float(self.steps[b]),
+                "shot_clock_resets": float(self.shot_clock_resets[b]),
+                "stall_resets": float(self.stall_resets[b]),
+                "capped": float(capped[b]),
+            }
+            for b in range(self.B)
+        ]
+
+    def robot_xy(self) -> np.ndarray:
+        """Robot positions (B, N, 2)."""
+        return np.stack((self.pos.real, self.pos.imag), -1)
+
+    def heading_angle(self) -> np.ndarray:
+        """Headings in radians (B, N)."""
+        return self.heading.copy()
+
+    def object_xy(self) -> np.ndarray:
+        """The ball's position (B, 1, 2)."""
+        return np.stack((self.ball.real, self.ball.imag), -1)[:, None, :]
