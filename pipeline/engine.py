@@ -292,6 +292,7 @@ def run_batch(
             state.visits += np.bincount(flat, minlength=B * N * S).reshape(B, N, S)
         performance = worlds.performance()
         task_metrics = worlds.trial_metrics()
+        robot_metrics = worlds.robot_metrics()
         events = log.per_world(B)
         changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(B, np.int64)
         for w, run in enumerate(runs):
@@ -311,6 +312,7 @@ def run_batch(
                     events[w],
                     rec.trace(w, p.dt, worlds, scenes[w], world.BEHAVIOURS, int(played[w]))
                     if rec is not None else None,
+                    {k: np.asarray(v).tolist() for k, v in robot_metrics[w].items()},
                 )
             )
         state.next_trial = trial + 1

@@ -14,7 +14,9 @@ Channels (all JSON messages; schemas with encoding `jsonschema`):
 - `/events`, `foxglove.Log`, one message per event (pickups, drops, deliveries, behaviour
   switches, policy changes: `pipeline.records.EVENT_KINDS`) at the step it happened.
 
-Everything is in frame `world` (metres, x right, y up, origin at the arena's lower-left corner).
+Everything is in frame `world` (metres, x right, y up; the arena's lower-left corner at the
+scene's `origin`). Where a world holds two teams (soccer) each robot's heading arrow and label
+carry its team: white arrows and the first team's name for one side, black for the other.
 Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds. Messages are written one at a
 time in time order; the file never exists as a list of messages in memory.
 """
@@ -40,6 +42,9 @@ ROBOT_HEIGHT = 0.3
 
 WALL_THICKNESS = 0.05
 """Thickness (m) of the drawn arena walls (outside the arena)."""
+
+TEAM_ARROWS = ((1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+"""Heading-arrow colour of each team's robots (the first team white, the second black)."""
 
 FALLBACK_ROBOT_RADIUS = 0.25
 """Robot radius (m) drawn when the trial's Scene is not known to the writer."""
@@ -191,13 +196,15 @@ def static_entities(scene: Scene, ns: int) -> list[dict[str, Any]]:
     "square" (side zone["side"]).
     """
     width, height = scene.arena
+    x0, y0 = (float(v) for v in scene.origin)
+    x1, y1 = x0 + width, y0 + height
     t = WALL_THICKNESS
     grey = (0.35, 0.35, 0.35, 1.0)
     walls = [
-        _cube(-t, -t, width + t, 0.0, grey),
-        _cube(-t, height, width + t, height + t, grey),
-        _cube(-t, 0.0, 0.0, height, grey),
-        _cube(width, 0.0, width + t, height, grey),
+        _cube(x0 - t, y0 - t, x1 + t, y0, grey),
+        _cube(x0 - t, y1, x1 + t, y1 + t, grey),
+        _cube(x0 - t, y0, x0, y1, grey),
+        _cube(x1, y0, x1 + t, y1, grey),
     ]
     dark = (0.2, 0.2, 0.2, 1.0)
     shapes = np.asarray(scene.obstacles, dtype=float)
@@ -337,6 +344,10 @@ def write_trial(
         if scene is not None
         else ""
     )
+    teams = list(scene.robot_teams) if scene is not None else []
+    names = list(scene.team_names) if scene is not None else []
+    prefix = {team: (f"{names[team]} " if team < len(names) and len(set(teams)) > 1 else "")
+              for team in set(teams) | {0}}
     spheres_json = _SphereCache(object_r, [_object_colour(int(c), kind_names) for c in object_kind])
     events = _events_by_step(record.events)
     pending = next(events, None)
@@ -345,6 +356,7 @@ def write_trial(
         dynamic = []
         states = []
         for i in range(robots):
+            team = teams[i] if i < len(teams) else 0
             x, y = (float(v) for v in trace.robot_xy[k, i])
             yaw = float(trace.robot_heading[k, i])
             behaviour = int(trace.behaviour[k, i])
@@ -365,12 +377,12 @@ def write_trial(
                     "shaft_diameter": round(0.2 * robot_r, 4),
                     "head_length": round(0.5 * robot_r, 4),
                     "head_diameter": round(0.5 * robot_r, 4),
-                    "color": _colour((1.0, 1.0, 1.0)),
+                    "color": _colour(TEAM_ARROWS[team % len(TEAM_ARROWS)]),
                 }],
                 texts=[{
                     "pose": _pose(x, y, ROBOT_HEIGHT + 2 * robot_r),
                     "billboard": True, "font_size": 12.0, "scale_invariant": True,
-                    "color": _colour((0.0, 0.0, 0.0)), "text": f"{i}: {name}",
+                    "color": _colour((0.0, 0.0, 0.0)), "text": f"{prefix[team]}{i}: {name}",
                 }],
             ))
             states.append({"robot": i, "x": x, "y": y, "heading": yaw, "behaviour": behaviour,

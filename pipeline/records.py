@@ -65,11 +65,14 @@ class RunSpec:
 class Scene:
     """The static layout of a world, for replays (MCAP) and figures.
 
-    arena: (width, height) in metres, origin at the lower-left corner.
+    arena: (width, height) in metres; origin: the (x, y) of its lower-left corner ((0, 0) in
+    foraging; soccer's field is centred on (0, 0), SoccerBots' coordinates).
     obstacles: (K, 3) float discs x, y, radius, or (K, 4) float rectangles x0, y0, x1, y1.
     zones: named discs, each {"name", "x", "y", "radius", "color": (r, g, b, a)}.
     robot_radius, object_radius: metres.
     object_kind_names: names of the object kinds (e.g. ["red", "blue"], ["ball"]).
+    robot_teams: per robot, the index of its team in team_names (empty: every robot is of the
+    one team); team_names: e.g. ["learning (west)", "control (east)"].
     """
 
     arena: tuple[float, float]
@@ -78,6 +81,9 @@ class Scene:
     robot_radius: float
     object_radius: float
     object_kind_names: list[str]
+    origin: tuple[float, float] = (0.0, 0.0)
+    robot_teams: list[int] = field(default_factory=list)
+    team_names: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -107,9 +113,12 @@ class TrialTrace:
     behaviour_names: tuple[str, ...] = ()
 
 
-EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change")
+EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change", "goal", "own_goal",
+               "touch", "kick", "shot_clock_reset", "stall_reset")
 """Event kinds. Columns a, b mean: pickup/drop/delivery: attractor index, attractor colour;
-switch: old behaviour, new behaviour; policy_change: state, new greedy action."""
+switch: old behaviour, new behaviour; policy_change: state, new greedy action; goal / own_goal
+(robot: the scorer's team-mate closest to the ball, -1 if none): +1 scored / -1 conceded by the
+experimental team, 0; touch / kick: 0, 0; shot_clock_reset / stall_reset (robot -1): 0, 0."""
 
 
 @dataclass
@@ -123,6 +132,8 @@ class TrialRecord:
     events: columns of equal length: step (int32), robot (int16), kind (int8, index into
     EVENT_KINDS), a (int32), b (int32).
     trace: per-step record when the trial is traced, else None.
+    robot_metrics: per-robot measures of the trial, name -> one value per robot of the world
+    (soccer: ball touches), e.g. {"touches": [3, 0, 5, ...]}.
     """
 
     run: RunSpec
@@ -131,6 +142,7 @@ class TrialRecord:
     metrics: dict[str, float]
     events: dict[str, np.ndarray]
     trace: TrialTrace | None = None
+    robot_metrics: dict[str, list[float]] = field(default_factory=dict)
 
 
 @dataclass

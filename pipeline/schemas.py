@@ -45,6 +45,13 @@ TRIAL_METRICS: dict[str, pa.DataType] = {
     "pickups": pa.int32(),
     "drops": pa.int32(),
     "deliveries": pa.int32(),
+    "goals_for": pa.int32(),
+    "goals_against": pa.int32(),
+    "own_goals_for": pa.int32(),
+    "own_goals_against": pa.int32(),
+    "shot_clock_resets": pa.int32(),
+    "stall_resets": pa.int32(),
+    "capped": pa.int32(),
     "reward_mean": pa.float64(),
 }
 """The per-trial scalar measures `TrialRecord.metrics` may carry, each one column of `trials`.
@@ -93,6 +100,7 @@ TRIALS = pa.schema(
         pa.field("trial", pa.int32(), nullable=False),
         pa.field("performance", pa.float64(), nullable=False),
         *[pa.field(name, dtype, nullable=True) for name, dtype in TRIAL_METRICS.items()],
+        pa.field("robot_metrics_json", pa.string(), nullable=False),
     ]
 )
 """One row per trial (TrialRecord): performance (thesis 6.1.2, 7.3, 8.2) and the metrics."""
@@ -333,6 +341,9 @@ def scene_dict(scene: Scene) -> dict[str, Any]:
         "robot_radius": float(scene.robot_radius),
         "object_radius": float(scene.object_radius),
         "object_kind_names": list(scene.object_kind_names),
+        "origin": [float(v) for v in scene.origin],
+        "robot_teams": [int(v) for v in scene.robot_teams],
+        "team_names": list(scene.team_names),
     }
 
 
@@ -385,6 +396,7 @@ def trials_rows(record: TrialRecord) -> pa.Table:
             value = float(value)
             value = None if math.isnan(value) else value
         row[name] = value
+    row["robot_metrics_json"] = to_json(record.robot_metrics)
     return pa.Table.from_pylist([row], schema=TRIALS)
 
 

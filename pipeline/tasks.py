@@ -17,8 +17,8 @@ A simulation module provides:
     Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
         n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
         step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
-        trial_metrics() -> [{name: float}], robot_xy(), heading_angle(), object_xy(),
-        object_active(), object_kinds()
+        trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
+        robot_xy(), heading_angle(), object_xy(), object_active(), object_kinds()
 
 and a team module provides:
 

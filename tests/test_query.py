@@ -11,6 +11,7 @@ import pytest
 import record_factory as f
 
 from pipeline import query, reduce
+from pipeline.records import EVENT_KINDS
 from pipeline.sinks import ShardSink
 
 
@@ -75,8 +76,7 @@ def test_answers_sql_over_shards_and_tables(store):
     assert joined == [{"roles": [0, 1, 1], "mean": 12.5}]
     kinds = query.run_query(str(store), "SELECT DISTINCT kind FROM events ORDER BY kind",
                             fmt="json")
-    assert {r["kind"] for r in json.loads(kinds)} <= {"pickup", "drop", "delivery", "switch",
-                                                      "policy_change"}
+    assert {r["kind"] for r in json.loads(kinds)} <= set(EVENT_KINDS)
 
 
 def test_table_format_and_describe(store):

@@ -654,6 +654,10 @@ class ForagingWorlds:
         return [{"pickups": float(c[0]), "drops": float(c[1]), "deliveries": float(c[2])}
                 for c in self._counts]
 
+    def robot_metrics(self) -> list[dict[str, np.ndarray]]:
+        """Per world, per-robot measures of the trial: none in foraging."""
+        return [{} for _ in range(self.B)]
+
     def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
                                                         np.ndarray, np.ndarray]]:
         """The cycle's discrete events as (kind, world, robot, attractor, its colour) arrays."""
