@@ -195,11 +195,12 @@ def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> N
 def _tables_named(sql: str) -> tuple[str, ...]:
     """The folders of the store a query may read: each shard table whose name occurs in it as a
     word, and `tables` if any result table does (an over-estimate is harmless)."""
-    from pipeline import schemas
+    from pipeline import schemas, tasks
 
     words = set(re.findall(r"[a-z_]+", sql.lower()))
     named = tuple(t for t in schemas.SHARD_TABLES if t in words)
-    return named + (("tables",) if words & set(schemas.RESULT_TABLES) else ())
+    results = {*schemas.RESULT_TABLES, *tasks.result_tables()}
+    return named + (("tables",) if words & results else ())
 
 
 def duckdb_read_errors() -> tuple[type[Exception], ...]:

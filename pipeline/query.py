@@ -24,7 +24,7 @@ from typing import Any
 
 import duckdb
 
-from pipeline import integrity, schemas
+from pipeline import integrity, schemas, tasks
 from pipeline.store import Store
 
 FORMATS = ("table", "csv", "json")
@@ -57,7 +57,7 @@ def connect(store_root: str) -> duckdb.DuckDBPyConnection:
             listed = ", ".join(_quote(path) for path in files)
             source = f"read_parquet([{listed}], hive_partitioning = true)"
             con.execute(f"CREATE VIEW {table} AS SELECT *{_swept(con, source)} FROM {source}")
-    for table in schemas.RESULT_TABLES:
+    for table in [*schemas.RESULT_TABLES, *tasks.result_tables()]:
         path = f"{base}/tables/{table}.parquet"
         if os.path.isfile(path):
             con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({_quote(path)})")

@@ -54,7 +54,7 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 from analysis import convergence, diversity, stats, taxonomy
-from pipeline import integrity, schemas
+from pipeline import integrity, schemas, tasks
 from pipeline.store import Store
 
 FAMILY = {False: "hand-coded", True: "learning"}
@@ -275,8 +275,39 @@ def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> d
         divers.append(_diversity_row(meta[run_id], policy_rows.get(run_id)))
     rows = {"performance": performance, "learning_curve": curve, "convergence": converge,
             "diversity": divers}
-    return {name: pa.Table.from_pylist(rows[name], schema=schemas.RESULT_TABLES[name])
-            .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
+    out = {name: pa.Table.from_pylist(rows[name], schema=schemas.RESULT_TABLES[name])
+           .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
+    return {**out, **_task_tables(meta, trials, divers)}
+
+
+def _task_tables(meta: dict[str, dict], trials: pa.Table,
+                 divers: list[dict]) -> dict[str, pa.Table]:
+    """The tables of the runs' task's own (`pipeline.tasks`, a results module), if it has any."""
+    names = {row["task"] for row in meta.values()}
+    out = {}
+    for name in sorted(names):
+        results = tasks.TASKS[name].results if name in tasks.TASKS else None
+        if results is None:
+            continue
+        runs = [row for row in meta.values() if row["task"] == name]
+        ids = pa.array([row["run_id"] for row in runs], pa.string())
+        rows = trials.filter(pc.is_in(trials["run_id"], ids)).to_pylist()
+        entropy = {row["run_id"]: row["hierarchic_entropy"] for row in divers}
+        out[results.TABLE] = _task_table(results, results.table_rows(runs, rows, entropy))
+    return out
+
+
+def _task_table(results: Any, rows: list[dict]) -> pa.Table:
+    """A task's table with the Arrow schema its results module declares."""
+    schema = task_schema(results)
+    return pa.Table.from_pylist(rows, schema=schema).sort_by(
+        [(k, "ascending") for k in results.SORT])
+
+
+def task_schema(results: Any) -> pa.Schema:
+    """The Arrow schema of a task's table from its COLUMNS (name -> Arrow type name)."""
+    return pa.schema([pa.field(name, pa.type_for_alias(kind))
+                      for name, kind in results.COLUMNS.items()])
 
 
 def _per_run_trials(meta: dict[str, dict], trials: pa.Table) -> dict[str, dict[str, np.ndarray]]:
@@ -405,18 +436,28 @@ def _study_tables(fs: pafs.FileSystem, base: str,
                   experiments: Iterable[str]) -> dict[str, pa.Table]:
     """Every result table from the parts of these experiments, in `RESULT_TABLES` order."""
     parts: dict[str, list[pa.Table]] = {name: [] for name in PART_TABLES}
+    extra: dict[str, list[pa.Table]] = defaultdict(list)
+    own = tasks.result_tables()
     for experiment in experiments:
         for name in PART_TABLES:
             path = f"{_part_dir(base, experiment)}/{name}.parquet"
             parts[name].append(pq.read_table(path, filesystem=fs,
                                              schema=schemas.RESULT_TABLES[name]))
+        for name, results in own.items():
+            path = f"{_part_dir(base, experiment)}/{name}.parquet"
+            if fs.get_file_info(path).type == pafs.FileType.File:
+                extra[name].append(pq.read_table(path, filesystem=fs,
+                                                 schema=task_schema(results)))
     tables = {name: pa.concat_tables(parts[name] or [schemas.RESULT_TABLES[name].empty_table()])
               .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     tables["ranking"] = ranking_table(tables["performance"], tables["diversity"])
     tables["correlation"] = correlation_table(tables["ranking"])
     tables["summary"] = summary_table(tables["performance"], tables["ranking"],
                                       tables["correlation"])
-    return {name: tables[name] for name in schemas.RESULT_TABLES}
+    for name, found in sorted(extra.items()):
+        tables[name] = pa.concat_tables(found).sort_by(
+            [(k, "ascending") for k in own[name].SORT])
+    return {name: tables[name] for name in [*schemas.RESULT_TABLES, *sorted(extra)]}
 
 
 def ranking_table(performance: pa.Table, diversity_runs: pa.Table) -> pa.Table:
@@ -610,7 +651,7 @@ def to_markdown(name: str, table: pa.Table) -> str:
             last[key] = max(last.get(key, 0), row["trial"])
         rows = [row for row in rows if row["trial"] % CURVE_MARKDOWN_EVERY == 0
                 or row["trial"] == last[tuple(row[k] for k in _GROUP_KEYS)]]
-    lines = [f"## {TITLES[name]}", "", "| " + " | ".join(columns) + " |",
+    lines = [f"## {title(name)}", "", "| " + " | ".join(columns) + " |",
              "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(_cell(row[c]) for c in columns) + " |" for row in rows]
     if not rows:
@@ -618,10 +659,16 @@ def to_markdown(name: str, table: pa.Table) -> str:
     return "\n".join(lines) + "\n"
 
 
+def title(name: str) -> str:
+    """The heading of a result table: a generic one's, or its task's (`pipeline.tasks`)."""
+    own = tasks.result_tables()
+    return own[name].TITLE if name in own else TITLES[name]
+
+
 def _index(tables: dict[str, pa.Table]) -> str:
     """`tables/index.md`: every table with its files and row count."""
     lines = ["# Tables", ""]
     for name, table in tables.items():
-        lines.append(f"- [{TITLES[name]}]({name}.md): {table.num_rows} rows "
+        lines.append(f"- [{title(name)}]({name}.md): {table.num_rows} rows "
                      f"([Parquet]({name}.parquet), [CSV]({name}.csv))")
     return "\n".join(lines) + "\n"

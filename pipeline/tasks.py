@@ -30,6 +30,10 @@ and a team module provides:
     LEARNING_ACTIONS                            behaviour names a learner chooses among
     learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
     REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
+
+and, where the task has tables of its own (soccer's Table 7.3), a results module under
+`analysis/` with TABLE (its name), TITLE, COLUMNS {name: Arrow type name}, SORT and
+table_rows(runs, trials, entropy) -> rows, computed per experiment like the generic tables.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ class Task:
 
     sim: ModuleType
     team: ModuleType
+    results: ModuleType | None = None
 
     @property
     def name(self) -> str:
@@ -76,6 +81,11 @@ TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging),
 }
 """Every task, by name."""
+
+
+def result_tables() -> dict[str, ModuleType]:
+    """The tables tasks add to the generic ones, by table name."""
+    return {t.results.TABLE: t.results for t in TASKS.values() if t.results is not None}
 
 
 def get(name: str) -> Task:
