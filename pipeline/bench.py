@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline import engine
+from pipeline import engine, tasks
 from pipeline.records import RunRecord, RunSpec, TrialRecord
 
 
@@ -45,11 +45,13 @@ def _condition(task: str, team: str) -> tuple[str, bool]:
 
 
 def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int = 0) -> dict:
-    """Time one trial of `steps` cycles for `batch` worlds of `robots` robots; returns figures."""
+    """Time one trial of `steps` cycles for `batch` worlds of teams of `robots` robots; returns
+    figures. Robot-steps count every robot of a world (soccer: both teams)."""
     condition, learning = _condition(task, team)
+    world = tasks.get(task).sim
 
     def runs(trial_steps: int) -> engine.Batch:
-        params = (("trial_steps", trial_steps),)
+        params = world.steps_params(trial_steps)
         specs = tuple(
             RunSpec(task, "bench", condition, learning, robots, w, 1, params) for w in range(batch)
         )
@@ -60,7 +62,7 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
     start = time.perf_counter()
     engine.run_batch(timed, _NullSink(), 0, 1)
     wall = time.perf_counter() - start
-    robot_steps = robots * batch * steps
+    robot_steps = world.robots_per_world(robots) * batch * steps
     return {
         "task": task,
         "team": condition,

@@ -12,6 +12,8 @@ A simulation module provides:
     parameter_problems(values) -> [(name, problem, fix)]
     classification(p) -> analysis.taxonomy.TaskClass
     max_steps(p) -> int                         control cycles a trial may last
+    steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
+    robots_per_world(team_size) -> int          every robot of a world, opponents included
     make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
     scene(p, layout) -> dict                    the fields of `pipeline.records.Scene`
     Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with

@@ -254,6 +254,16 @@ def max_steps(p: ForagingParams) -> int:
     return p.trial_steps
 
 
+def steps_params(steps: int) -> tuple[tuple[str, int], ...]:
+    """Parameter overrides for trials of `steps` control cycles."""
+    return (("trial_steps", steps),)
+
+
+def robots_per_world(team_size: int) -> int:
+    """Every robot of a world is the team's."""
+    return team_size
+
+
 @dataclass
 class Layout:
     """One world's fixed layout (thesis 3.7): drawn once from the world seed.
