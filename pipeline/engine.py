@@ -126,7 +126,7 @@ def _split_params(task: tasks.Task, run: RunSpec) -> tuple[Any, QParams, dict[st
     unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
     if unknown:
         raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
-    task_p = task.sim.Params(**{k: v for k, v in given.items() if k in task_names})
+    task_p = task.make_params(given)
     q_p = QParams(**{k: v for k, v in given.items() if k in q_names})
     engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
     return task_p, q_p, engine_p

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from pipeline import tasks
 from pipeline.records import RunSpec
 from pipeline.study import Study, trace_selector
 
@@ -46,12 +47,13 @@ class BatchPlan:
         Fitted to measured times of 3000-step foraging trials (engine, sink and commit) on this
         project's 2-core test machine: a lockstep trial of B worlds of N robots costs
         0.55 + 0.1 B + 0.01 B N (the worlds share most of the per-step overhead), and tracing
-        it (steps rows and an MCAP replay per world) adds B (1.2 + 0.12 N); both scale with
-        trial_steps / 3000 where the task has that parameter. Used for ordering and time-left
-        estimates only."""
+        it (steps rows and an MCAP replay per world) adds B (1.2 + 0.12 N); both scale with the
+        task's longest trial / 3000 cycles, N counting every robot of a world. Used for ordering
+        and time-left estimates only."""
         r = self.runs[0]
-        b, n = len(self.runs), r.team_size
-        steps = dict(r.params).get("trial_steps", 3000) / 3000
+        task = tasks.get(r.task)
+        b, n = len(self.runs), task.sim.robots_per_world(r.team_size)
+        steps = task.sim.max_steps(task.make_params(dict(r.params))) / 3000
         start, stop = (0, r.trials) if segment is None else self.segments[segment]
         traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
         untraced = (0.55 + 0.1 * b + 0.01 * b * n) * (stop - start)

@@ -64,6 +64,11 @@ class Task:
         """The task's parameters with their defaults."""
         return {f.name: f.default for f in fields(self.sim.Params)}
 
+    def make_params(self, given: dict[str, Any]) -> Any:
+        """The task's Params from a run's parameters (names of other kinds are ignored)."""
+        names = set(self.defaults())
+        return self.sim.Params(**{k: v for k, v in given.items() if k in names})
+
     def conditions(self) -> dict[str, bool]:
         """Condition name -> whether it is a learning team (a reward name)."""
         return {**{t: False for t in self.team.HAND_CODED},
