@@ -38,6 +38,7 @@ With fewer than 5 robots the roles are those of the first n players.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -51,6 +52,9 @@ TASK_FEATURES = ("behind_ball", "closest_to_ball", "ball_near_centre", "shot_clo
 
 LEARNING_ACTIONS = ("move_to_ball", "get_behind_ball", "move_to_backfield")
 """The learning team's assemblages (7.3): the control team's three, in Table A.2's order."""
+
+N_LEARNING_STATES = 2
+"""A learner perceives behind_ball only: 2 states x 3 actions (7.3)."""
 
 
 def features(state: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -220,3 +224,23 @@ def policy_name(policy) -> str:
     if a0 == a1:
         return f"always-{_SHORT[a0]}"
     return f"{_SHORT[a0]}/{_SHORT[a1]}"
+
+
+# --- the uniform task surface (pipeline.tasks) ------------------------------------------------
+
+def make_team(name: str, team_size: int, p: Any, behaviours: tuple[str, ...],
+              features: tuple[str, ...]) -> SoccerTeam:
+    """The fixed team `name` as the experimental team (control against control is a study row)."""
+    return SoccerTeam(name, team_size, behaviours, features)
+
+
+def world_options(p: Any, team_size: int, team: SoccerTeam | None) -> dict[str, int]:
+    """Both teams play with `team_size` robots (4 a side simplified, 5 RoboCup)."""
+    return {"n_team": team_size, "n_opponent": team_size}
+
+
+def opponent(p: Any, team_size: int, behaviours: tuple[str, ...],
+             features: tuple[str, ...]) -> SoccerTeam:
+    """The opposing team named by the task parameter `opponent` (control, brispec, dteam or
+    kechze: Table 7.1 and 7.6), as many robots as the experimental team."""
+    return SoccerTeam(p.opponent, team_size, behaviours, features)

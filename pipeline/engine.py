@@ -139,12 +139,13 @@ class _EventLog:
         self.parts: list[tuple[np.ndarray, ...]] = []
 
     def add(
-        self, step: int, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray, v: np.ndarray
+        self, step: int | np.ndarray, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray,
+        v: np.ndarray,
     ) -> None:
+        """Events of one kind at `step` (or one step per event, (K,))."""
         if len(b):
-            self.parts.append(
-                (np.full(len(b), step, np.int32), np.full(len(b), _KIND[kind], np.int8), b, n, a, v)
-            )
+            steps = np.broadcast_to(np.asarray(step, np.int32), (len(b),))
+            self.parts.append((steps, np.full(len(b), _KIND[kind], np.int8), b, n, a, v))
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
         if self.parts:
@@ -284,8 +285,9 @@ def run_batch(
                            reward)
         if learners is not None:
             changes = learners.end_trial(reward)
-            if changes is not None:
-                log.add(T - 1, "policy_change", changes.b, changes.n, changes.state, changes.action)
+            if changes is not None:  # at each world's last step
+                log.add(played[changes.b] - 1, "policy_change", changes.b, changes.n,
+                        changes.state, changes.action)
         if trial >= window_start:
             seen = states >= 0
             flat = ((np.arange(B * N).reshape(1, B, N) * S + states)[seen]).ravel()

@@ -44,8 +44,11 @@ from dataclasses import dataclass, fields
 from types import ModuleType
 from typing import Any
 
+import analysis.soccer
 import learners.foraging
+import learners.soccer
 import sim.tasks.foraging
+import sim.tasks.soccer
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,7 @@ class Task:
 
 TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging),
+    "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
 }
 """Every task, by name."""
 

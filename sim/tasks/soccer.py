@@ -282,6 +282,20 @@ class SoccerParams:
         return self.half_width if self.simplified else self.goal_width / 2
 
 
+Params = SoccerParams
+"""The task's parameters (the uniform task surface, `pipeline.tasks`)."""
+
+
+def steps_params(steps: int) -> tuple[tuple[str, float], ...]:
+    """Parameter overrides for RoboCup trials of `steps` control cycles (the bench)."""
+    return (("trial_seconds", steps * SoccerParams.dt),)
+
+
+def robots_per_world(team_size: int) -> int:
+    """Both teams play in every world, the opponent as many as the experimental team."""
+    return 2 * team_size
+
+
 def max_steps(p: SoccerParams) -> int:
     """Control cycles of a trial: RoboCup trial_seconds / dt; simplified the step cap."""
     if p.simplified:
@@ -460,9 +474,11 @@ def make_layout(
     world_rng: np.random.Generator,
     start_rng: np.random.Generator,
     n_team: int,
-    n_opponent: int,
+    n_opponent: int | None = None,
 ) -> Layout:
-    """Kick-off positions of SPEC 4 for both teams (at most 5 a side, SoccerBots' players)."""
+    """Kick-off positions of SPEC 4 for both teams (at most 5 a side, SoccerBots' players); the
+    opponent has as many players as the experimental team unless `n_opponent` says otherwise."""
+    n_opponent = n_team if n_opponent is None else n_opponent
     if not (1 <= n_team <= 5 and 1 <= n_opponent <= 5):
         raise ValueError(f"soccer teams have 1 to 5 players, got {n_team} and {n_opponent}")
     team = np.repeat([0, 1], [n_team, n_opponent])
@@ -501,6 +517,13 @@ def scene_dict(p: SoccerParams, layout: Layout) -> dict:
     }
 
 
+def scene(p: SoccerParams, layout: Layout) -> dict:
+    """The replay scene (`scene_dict`) with each robot's team: the experimental team west, the
+    opponent east."""
+    return {**scene_dict(p, layout), "robot_teams": [int(t) for t in layout.team],
+            "team_names": ["west", f"east ({p.opponent})"]}
+
+
 @dataclass
 class SoccerEvents:
     """One control cycle's events. B worlds, N robots (both teams).
@@ -514,7 +537,8 @@ class SoccerEvents:
     contact with the ball this cycle; since_touch_s: (B, N) seconds since each robot last touched
     the ball at the end of this cycle (0 if it touched it this cycle, inf if never this trial);
     kicked: (B, N); shot_clock_reset, stall_reset: (B,) the ball was put back on the centre by
-    the 60 s rule / the stall rule.
+    the 60 s rule / the stall rule; bumped: (B, N) the robot bumped the ball (an approach, not a
+    resting contact) this cycle: with the kicks, what `touches` counts and the `touch` events.
     """
 
     scored: np.ndarray
@@ -525,6 +549,7 @@ class SoccerEvents:
     kicked: np.ndarray
     shot_clock_reset: np.ndarray
     stall_reset: np.ndarray
+    bumped: np.ndarray
 
 
 _POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
@@ -946,6 +971,7 @@ class SoccerWorlds:
                 kicked,
                 clock_reset,
                 stall_reset,
+                np.zeros((B, N), bool),
             )
         a = slice(None) if len(active) == B else active
         behaviour = np.asarray(behaviour)
@@ -1015,6 +1041,7 @@ class SoccerWorlds:
 
         live = ~self.done
         touched = (self._cb_touch | kicked) & live[:, None]
+        bumped = (self._cb_bumps > 0) & live[:, None]
         self._touches += (self._cb_bumps + kicked) * live[:, None]
         self.shot_clock[live] += p.dt
 
@@ -1067,7 +1094,8 @@ class SoccerWorlds:
         else:
             self.done |= self.steps >= self._max_steps
         return SoccerEvents(
-            scored, own, closest, touched, self.since_touch.copy(), kicked, clock_reset, stall_reset
+            scored, own, closest, touched, self.since_touch.copy(), kicked, clock_reset,
+            stall_reset, bumped,
         )
 
     # --- results and traces -----------------------------------------------------------------
@@ -1098,6 +1126,43 @@ class SoccerWorlds:
             for b in range(self.B)
         ]
 
+    def robot_metrics(self) -> list[dict[str, np.ndarray]]:
+        """Per world, ball touches per robot this trial (both teams)."""
+        return [{"touches": self._touches[b].copy()} for b in range(self.B)]
+
+    def step_events(self, ev: SoccerEvents) -> list[tuple[str, np.ndarray, np.ndarray,
+                                                          np.ndarray, np.ndarray]]:
+        """The cycle's discrete events as (kind, world, robot, a, b) arrays
+        (`pipeline.records.EVENT_KINDS`): goals and own goals (robot: the experimental team's
+        robot closest to the ball, a: +1 scored / -1 conceded), kicks, and the shot-clock and
+        stall resets (robot -1). Bumps, dozens per robot per game while it dribbles, are counted
+        per robot in `robot_metrics` instead of logged one by one."""
+        out = []
+        for kind, mask in (("goal", (ev.scored != 0) & ~ev.own_goal),
+                           ("own_goal", (ev.scored != 0) & ev.own_goal)):
+            if mask.any():
+                bi = np.nonzero(mask)[0]
+                out.append((kind, bi, ev.closest[bi], ev.scored[bi].astype(np.int64),
+                            np.zeros(len(bi), np.int64)))
+        if ev.kicked.any():
+            bi, ni = np.nonzero(ev.kicked)
+            out.append(("kick", bi, ni, 0 * bi, 0 * bi))
+        for kind, mask in (("shot_clock_reset", ev.shot_clock_reset),
+                           ("stall_reset", ev.stall_reset)):
+            if mask.any():
+                bi = np.nonzero(mask)[0]
+                none = np.full(len(bi), -1, np.int64)
+                out.append((kind, bi, none, 0 * bi, 0 * bi))
+        return out
+
+    def object_active(self) -> np.ndarray:
+        """(B, 1) bool: the ball is always in play."""
+        return np.ones((self.B, 1), dtype=bool)
+
+    def object_kinds(self) -> np.ndarray:
+        """(B, 1) int: one object of kind 0, the ball."""
+        return np.zeros((self.B, 1), dtype=np.int64)
+
     def robot_xy(self) -> np.ndarray:
         """Robot positions (B, N, 2)."""
         return np.stack((self.pos.real, self.pos.imag), -1)
@@ -1109,3 +1174,7 @@ class SoccerWorlds:
     def object_xy(self) -> np.ndarray:
         """The ball's position (B, 1, 2)."""
         return np.stack((self.ball.real, self.ball.imag), -1)[:, None, :]
+
+
+Worlds = SoccerWorlds
+"""The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
