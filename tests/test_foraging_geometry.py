@@ -80,6 +80,8 @@ def test_layout_obstacles_are_discs_of_one_square_metre():
             assert (np.abs(z[:, None] - c[None, :]) - r > clearance).all()
         # The replay scene (foraging.scene) draws the discs themselves.
         assert foraging.scene(P, lay)["obstacles"] == pytest.approx(discs)
+    bins = [z for z in foraging.scene(P, lay)["zones"] if z["name"].endswith("_bin")]
+    assert [(z["shape"], z["side"], "radius" in z) for z in bins] == [("square", 1.0, False)] * 2
 
 
 def test_a_robot_stops_on_the_round_obstacle():

@@ -116,21 +116,12 @@ def test_messages_validate_against_their_schemas(traced):
 
 def test_replay_draws_figure_6_1_shapes():
     """Figure 6.1: "obstacles are drawn as gray circles", delivery areas as "color-coded
-    squares". A drawn foraging world's disc obstacles become cylinders of the disc's diameter
-    at its centre; square zones become flat cubes of their side; the home zone stays a disc."""
+    squares". A drawn foraging world's scene (`foraging.scene`, what the engine replays) has its
+    disc obstacles drawn as cylinders of the disc's diameter at its centre and the delivery
+    areas as flat cubes of side bin_side; the home zone stays a disc."""
     p = foraging.ForagingParams()
     layout = foraging.make_layout(p, np.random.default_rng(3), np.random.default_rng(4), 2)
-    (rx, ry), (bx, by) = p.bins
-    zones = [
-        {"name": "home_zone", "x": 5.0, "y": 5.0, "radius": p.home_zone_radius,
-         "color": (0.6, 0.6, 0.6, 0.15)},
-        {"name": "red_bin", "x": rx, "y": ry, "shape": "square", "side": p.bin_side,
-         "color": (0.9, 0.1, 0.1, 0.4)},
-        {"name": "blue_bin", "x": bx, "y": by, "shape": "square", "side": p.bin_side,
-         "color": (0.1, 0.2, 0.9, 0.4)},
-    ]
-    scene = Scene((p.arena_width, p.arena_height), layout.discs, zones, p.robot_radius,
-                  p.attractor_radius, list(foraging.COLOURS))
+    scene = Scene(**foraging.scene(p, layout))
     entities = {e["id"]: e for e in mcap_writer.static_entities(scene, 0)}
     discs = entities["obstacles"]["cylinders"]
     assert entities["obstacles"]["cubes"] == [] and len(discs) == p.obstacles == 5

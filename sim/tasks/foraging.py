@@ -167,12 +167,6 @@ class ForagingParams:
         """Centres of the red and blue delivery areas, (2, 2): left and right of the homebase."""
         return self.home + np.array([[-self.bin_offset, 0.0], [self.bin_offset, 0.0]])
 
-    @property
-    def bin_radius(self) -> float:
-        """Half the side of a delivery area: the radius `pipeline.engine.scene_of` still draws
-        the replay's bins with (as discs) until it draws them as squares of side bin_side."""
-        return self.bin_side / 2
-
 
 _POSITIVE = (
     "arena_width",
@@ -280,15 +274,16 @@ class Layout:
 
 def scene(p: ForagingParams, layout: Layout) -> dict:
     """The static scene of a world for replays (the fields of `pipeline.records.Scene`): the
-    arena, disc obstacles, the home zone and the two square delivery areas."""
+    arena, disc obstacles, the home zone (a disc) and the two delivery areas (squares of side
+    bin_side, zone "shape": "square"; Figure 6.1's "color-coded squares")."""
     home, bins = p.home, p.bins
     zones = [
         {"name": "home_zone", "x": home[0], "y": home[1], "radius": p.home_zone_radius,
          "color": (0.6, 0.6, 0.6, 0.15)},
-        {"name": "red_bin", "x": bins[0, 0], "y": bins[0, 1], "radius": p.bin_radius,
-         "color": (0.9, 0.1, 0.1, 0.4)},
-        {"name": "blue_bin", "x": bins[1, 0], "y": bins[1, 1], "radius": p.bin_radius,
-         "color": (0.1, 0.2, 0.9, 0.4)},
+        {"name": "red_bin", "x": bins[0, 0], "y": bins[0, 1], "shape": "square",
+         "side": p.bin_side, "color": (0.9, 0.1, 0.1, 0.4)},
+        {"name": "blue_bin", "x": bins[1, 0], "y": bins[1, 1], "shape": "square",
+         "side": p.bin_side, "color": (0.1, 0.2, 0.9, 0.4)},
     ]
     return {
         "arena": (p.arena_width, p.arena_height),
