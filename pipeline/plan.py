@@ -48,12 +48,12 @@ class BatchPlan:
         project's 2-core test machine: a lockstep trial of B worlds of N robots costs
         0.55 + 0.1 B + 0.01 B N (the worlds share most of the per-step overhead), and tracing
         it (steps rows and an MCAP replay per world) adds B (1.2 + 0.12 N); both scale with the
-        task's longest trial / 3000 cycles, N counting every robot of a world. Used for ordering
-        and time-left estimates only."""
+        task's typical trial length / 3000 cycles, N counting every robot of a world. Used for
+        ordering and time-left estimates only."""
         r = self.runs[0]
         task = tasks.get(r.task)
         b, n = len(self.runs), task.sim.robots_per_world(r.team_size)
-        steps = task.sim.max_steps(task.make_params(dict(r.params))) / 3000
+        steps = task.sim.expected_steps(task.make_params(dict(r.params))) / 3000
         start, stop = (0, r.trials) if segment is None else self.segments[segment]
         traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
         untraced = (0.55 + 0.1 * b + 0.01 * b * n) * (stop - start)

@@ -426,8 +426,19 @@ def _diversity_row(run: dict[str, Any], policy: tuple[np.ndarray, np.ndarray] | 
         "meyer_index": diversity.meyer_index(sizes),
         "castes": len(groups),
         "castes_json": json.dumps([sorted(c) for c in groups]),
+        "policy_names_json": _policy_names(run, policy),
         "difference_json": json.dumps(D.tolist()),
     }
+
+
+def _policy_names(run: dict[str, Any], policy: tuple[np.ndarray, np.ndarray] | None) -> str | None:
+    """Each robot's learned policy by name (soccer: Table 7.2's forward, goalie, mid-back...), as
+    a JSON list; None where the task names no policies or the team did not learn."""
+    team = tasks.TASKS[run["task"]].team if run["task"] in tasks.TASKS else None
+    namer = getattr(team, "policy_name", None)
+    if namer is None or policy is None or not run["learning"]:
+        return None
+    return json.dumps([namer(actions) for actions in policy[0]])
 
 
 # --- cross-experiment tables ----------------------------------------------------------------

@@ -217,6 +217,7 @@ DIVERSITY = pa.schema(
         pa.field("meyer_index", pa.float64(), nullable=False),
         pa.field("castes", pa.int32(), nullable=False),
         pa.field("castes_json", pa.string(), nullable=False),
+        pa.field("policy_names_json", pa.string(), nullable=True),
         pa.field("difference_json", pa.string(), nullable=False),
     ]
 )

@@ -12,6 +12,7 @@ A simulation module provides:
     parameter_problems(values) -> [(name, problem, fix)]
     classification(p) -> analysis.taxonomy.TaskClass
     max_steps(p) -> int                         control cycles a trial may last
+    expected_steps(p) -> int                    ... and typically lasts (for cost estimates)
     steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
     robots_per_world(team_size) -> int          every robot of a world, opponents included
     make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
@@ -32,6 +33,7 @@ and a team module provides:
     LEARNING_ACTIONS                            behaviour names a learner chooses among
     learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
     REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
+    policy_name(actions (S,)) -> str            optional: a learned policy's name (Table 7.2)
 
 and, where the task has tables of its own (soccer's Table 7.3), a results module under
 `analysis/` with TABLE (its name), TITLE, COLUMNS {name: Arrow type name}, SORT and

@@ -38,7 +38,7 @@ def test_studies_lists_the_builtins_with_trial_counts() -> None:
     for name in studies.builtin_names():
         assert name in output
         assert f"{studies.load(name).total_trials():,}" in output
-    assert "51,100" in output
+    assert "69,500" in output  # foraging 51,100 + soccer 18,000 (+ 400 control vs control)
 
 
 def test_query_answers_and_refuses_writes(planned: Path) -> None:

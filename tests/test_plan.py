@@ -25,11 +25,13 @@ def test_runs_expand_every_condition_size_and_world() -> None:
     s = studies.load("full-study")
     groups = run_groups(s)
     runs = [r for g in groups for r in g]
-    assert len(runs) == 3 * 8 * 5 + 3 * 8 * 5 + 2 * 2 * 5
+    foraging = 3 * 8 * 5 + 3 * 8 * 5 + 2 * 2 * 5
+    soccer = 2 * 10 + 10 * 10 + 3 * 10 + 10 + 10  # simplified, gamma, human, 2 x control
+    assert len(runs) == foraging + soccer
     assert len({r.run_id for r in runs}) == len(runs)
-    assert sum(r.trials for r in runs) == s.total_trials() == 51_100
+    assert sum(r.trials for r in runs) == s.total_trials() == 69_500
     for g in groups:
-        assert len({(r.experiment, r.condition, r.team_size, r.trials, r.params) for r in g}) == 1
+        assert len({(r.experiment, r.variant, r.team_size, r.trials, r.params) for r in g}) == 1
         assert [r.world for r in g] == list(range(len(g)))
 
 
@@ -57,18 +59,18 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     assert plan.trials() == s.total_trials()
     whole = make_plan(s, 5)
     assert all(len(b.runs) == 5 for b in whole.batches)
-    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2
+    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2 + 2 * (2 + 10 + 3 + 1 + 1)
 
 
 def test_batch_size_leaves_several_tasks_per_cpu() -> None:
     s = studies.load("full-study")
     runs = sum(len(g) for g in run_groups(s))
-    assert batch_size_for(s, 1) == 5
+    assert batch_size_for(s, 1) == 10  # the largest group: a soccer condition's 10 runs
     for cpus in (1, 2, 16, 64, 1000):
         size = batch_size_for(s, cpus)
         batches = len(make_plan(s, size).batches)
         assert batches >= min(TASKS_PER_CPU * cpus, runs)
-        if size < 5:
+        if size < 10:
             assert len(make_plan(s, size + 1).batches) < TASKS_PER_CPU * cpus
     assert batch_size_for(s, 1000) == 1
 
@@ -87,7 +89,8 @@ def test_segments_follow_segment_trials_and_training() -> None:
 
 def test_scale_shrinks_the_plan() -> None:
     small = make_plan(studies.load("full-study", scale=0.2), 5)
-    assert {len(b.runs) for b in small.batches} == {1}
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {1}
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2}
     hand = next(b for b in small.batches if b.experiment == "hand-coded")
     assert hand.segments == ((0, 20),)
     assert small.trials() == studies.load("full-study", scale=0.2).total_trials()

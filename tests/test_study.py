@@ -54,6 +54,16 @@ def test_full_study_matches_spec_section_9() -> None:
     assert dict(lab.run_params(True))["evaluation_trials"] == 5
     assert dict(lab.run_params(False))["evaluation_trials"] == 0
     assert lab.run_trials(True) == 305 and lab.run_trials(False) == 5
+    simplified = by_name["soccer-simplified"]
+    assert simplified.rewards == ("local", "global") and simplified.team_sizes == (4,)
+    assert dict(simplified.params)["domain"] == "simplified"
+    assert dict(simplified.params)["q_init"] == "zero" and simplified.total_trials() == 2_000
+    gamma = by_name["soccer-robocup-gamma"]
+    assert dict(gamma.sweep)["touch_gamma"] == tuple(round(0.1 * k, 1) for k in range(1, 11))
+    assert dict(gamma.params)["q_init"] == "uniform" and gamma.total_trials() == 10_000
+    human = by_name["soccer-robocup-human"]
+    assert dict(human.sweep)["opponent"] == ("brispec", "dteam", "kechze")
+    assert dict(human.params)["touch_gamma"] == 1.0 and human.total_trials() == 6_000
 
 
 def test_params_resolve_every_default_and_accept_int_for_float() -> None:
@@ -139,7 +149,11 @@ def test_plan_of_scaled_study_is_smaller() -> None:
     full = make_plan(studies.load("full-study"), 5)
     small = make_plan(studies.load("full-study", scale=0.1), 5)
     assert small.trials() < full.trials() / 5
-    assert len(small.batches) == len(full.batches)
+
+    def groups(plan):
+        return {(r.experiment, r.variant, r.team_size) for b in plan.batches for r in b.runs}
+
+    assert groups(small) == groups(full)
 
 
 SWEPT = GOOD.replace("rewards = [\"local\"]", "rewards = [\"local\", \"global\"]") + """

@@ -248,6 +248,11 @@ def max_steps(p: ForagingParams) -> int:
     return p.trial_steps
 
 
+def expected_steps(p: ForagingParams) -> int:
+    """Control cycles a trial lasts (planning estimates): always its full length."""
+    return p.trial_steps
+
+
 def steps_params(steps: int) -> tuple[tuple[str, int], ...]:
     """Parameter overrides for trials of `steps` control cycles."""
     return (("trial_steps", steps),)

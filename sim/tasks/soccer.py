@@ -303,6 +303,19 @@ def max_steps(p: SoccerParams) -> int:
     return int(round(p.trial_seconds / p.dt))
 
 
+CYCLES_PER_SIMPLIFIED_GOAL = 145
+"""Measured: control against control scores 4.1 goals per simulated minute in the simplified
+domain (a 10-goal game lasts about 2.4 minutes, 1,450 cycles). For cost estimates only."""
+
+
+def expected_steps(p: SoccerParams) -> int:
+    """Control cycles a trial typically lasts (planning estimates): a RoboCup trial its full
+    length, a simplified game about CYCLES_PER_SIMPLIFIED_GOAL per goal."""
+    if p.simplified:
+        return min(int(p.step_cap), p.goals_to_end * CYCLES_PER_SIMPLIFIED_GOAL)
+    return max_steps(p)
+
+
 def gains_table(p: SoccerParams) -> np.ndarray:
     """Table A.2 (and the opponents' assemblages) as behaviours x SCHEMAS."""
     avoid = 0.0 if p.simplified else p.avoid_teammates_gain
