@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -59,6 +61,17 @@ def test_status_of_a_fresh_study(planned: Path) -> None:
 def test_bench_is_registered() -> None:
     code, output = _invoke("bench", "--help")
     assert code == 0 and "robot-steps" in output
+
+
+def test_bench_counts_both_soccer_teams() -> None:
+    # In a subprocess: bench pins its process to one core.
+    done = subprocess.run([sys.executable, "-m", "pipeline", "bench", "--task", "soccer",
+                           "--robots", "2", "--batch", "2", "--steps", "20", "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert figures["robot_steps"] == 2 * 2 * 2 * 20  # robots x both teams x worlds x cycles
+    assert figures["robot_steps_per_s_per_core"] > 0
 
 
 def test_an_unreachable_cluster_fails_fast(tmp_path: Path) -> None:

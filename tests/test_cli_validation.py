@@ -103,6 +103,16 @@ BROKEN = {
         GOOD.replace("worlds = 1", "worlds = 1\nsweep = [1, 2]"),
         ["experiment[0].sweep: must be a table of parameter = [values]"],
     ),
+    "soccer-problems": (
+        GOOD.replace('"foraging"', '"soccer"').replace('["homogeneous"]', '["control"]')
+        .replace('["local"]', '["touch"]').replace("trial_steps = 20", 'domain = "indoor"')
+        + '\n[experiment.sweep]\nopponent = ["dteam", "martians"]\n',
+        [
+            "experiment[0].params.domain: must be one of simplified, robocup, got 'indoor'",
+            "experiment[0].sweep.opponent[1]: must be one of control, brispec, dteam, kechze, "
+            "got 'martians'",
+        ],
+    ),
     "toml-syntax": (GOOD.replace("worlds = 1", "worlds = "), ["not valid TOML"]),
     "no-experiments": (GOOD.split("[[experiment]]")[0], ["experiment: no [[experiment]] tables"]),
     "bad-name": (

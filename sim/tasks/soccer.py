@@ -403,7 +403,7 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
             out.append(
                 (
                     name,
-                    f"must be one of {list(choices)}, got {values[name]!r}",
+                    f"must be one of {', '.join(choices)}, got {values[name]!r}",
                     f"use one of {', '.join(choices)}",
                 )
             )
