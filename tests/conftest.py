@@ -42,10 +42,20 @@ team_sizes = [2]
 worlds = 3
 trials = 8
 params = { trial_steps = 600 }
+
+[[experiment]]
+name = "soccer"
+task = "soccer"
+teams = ["control"]
+rewards = ["touch"]
+team_sizes = [2]
+worlds = 3
+trials = 6
+params = { trial_seconds = 10.0, touch_gamma = 0.5 }
 """
-"""A study of some 15 s of simulation on two cores, in 36 segments: long enough to be killed
-part-way, small enough for CI. Both hand-coded and learning batches (whose Q-tables and
-exploration rates cross segment boundaries), traced and untraced trials."""
+"""A study of some 20 s of simulation on two cores, in about 50 segments: long enough to be
+killed part-way, small enough for CI. Foraging and soccer, hand-coded and learning batches (whose
+Q-tables and exploration rates cross segment boundaries), traced and untraced trials."""
 
 
 def cli_env(**extra: str) -> dict[str, str]:
@@ -125,5 +135,5 @@ def reference(resume_study: Path, tmp_path_factory: pytest.TempPathFactory) -> d
     result = run_pipeline("run", str(resume_study), "--out", str(out), "--workers", "2")
     assert result.returncode == 0, result.stdout
     content = study_content(out / "resume")
-    assert len(content["trials"]) == 2 * 2 * 2 * 6 + 3 * 8
+    assert len(content["trials"]) == 2 * 2 * 2 * 6 + 3 * 8 + 2 * 3 * 6
     return content

@@ -154,3 +154,33 @@ def test_without_scene_draws_robots_with_fallback_radius():
 def test_untraced_trial_is_refused():
     with pytest.raises(ValueError, match="no trace"):
         mcap_writer.write_trial(io.BytesIO(), f.trial(f.spec(), 0, 1.0))
+
+
+def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
+    """A traced soccer trial from the engine: walls around SoccerBots' centred field, ten robots
+    labelled by team with white (west) and black (east) heading arrows, the ball."""
+    from test_engine import Collect
+
+    from pipeline.engine import Batch, run_batch
+    from pipeline.records import RunSpec
+
+    runs = (RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),)),)
+    sink = Collect()
+    run_batch(Batch(runs, 0), sink, 0, 1, trace=lambda k: True)
+    record = sink.trials[0]
+    buffer = io.BytesIO()
+    mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
+    buffer.seek(0)
+    scene = next(json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
+        topics=["/scene"]))
+    entities = {e["id"]: e for e in scene["entities"]}
+    walls = [c["pose"]["position"] for c in entities["walls"]["cubes"]]
+    assert [round(w["x"], 3) for w in walls[2:]] == [-1.395, 1.395]  # west and east walls
+    assert [round(w["y"], 4) for w in walls[:2]] == [-0.7875, 0.7875]
+    robots = [entities[f"robot/{i}"] for i in range(10)]
+    assert robots[0]["texts"][0]["text"].startswith("west 0: ")
+    assert robots[9]["texts"][0]["text"].startswith("east (control) 9: ")
+    arrows = {r["arrows"][0]["color"]["r"] for r in robots[:5]}, {
+        r["arrows"][0]["color"]["r"] for r in robots[5:]}
+    assert arrows == ({1.0}, {0.0})
+    assert len(entities["objects/ball"]["spheres"]) == 1
