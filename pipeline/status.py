@@ -82,11 +82,11 @@ def render(r: dict[str, Any]) -> str:
         if r["state"] != "complete"
         else f"  trials {r['trials_done']:,}/{r['trials']:,}",
     ]
+    width = max([16, *(len(e["name"]) for e in r["experiments"])])
     for e in r["experiments"]:
         tag = "reduced" if e["reduced"] else f"{e['batches_done']}/{e['batches']} batches done"
-        lines.append(
-            f"  {e['name']:<16} {e['task']:<10} trials {e['trials_done']:,}/{e['trials']:,}  {tag}"
-        )
+        done = f"trials {e['trials_done']:,}/{e['trials']:,}"
+        lines.append(f"  {e['name']:<{width}} {e['task']:<10} {done}  {tag}")
     check = r["integrity"]
     how = ("sizes and sha256" if check["verified_hashes"]
            else "presence and sizes; --verify adds sha256")
