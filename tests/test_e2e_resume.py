@@ -68,7 +68,7 @@ def test_driver_killed_then_resumed_on_one_worker_gives_the_uninterrupted_result
     assert "already done" in again.stdout
     manifest = json.loads((folder / "manifest.json").read_text())
     assert [start["workers"] for start in manifest["starts"]] == [2, 1]
-    assert manifest["plan"]["batch_size"] == 1
+    assert manifest["plan"]["batch_size"] == 2  # the first start's plan (2 workers), kept
     assert study_content(folder) == reference
 
 
