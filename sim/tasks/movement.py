@@ -1,0 +1,560 @@
+"""Cooperative movement (thesis chapter 8, Table A.3; SPEC.md section 5).
+
+A team crosses a 60 x 20 m field, through 30 obstacles of 1 m^2 in the zone 20 m to 50 m from the
+start, to the finish line. Performance is -(time for the whole team to cross) in milliseconds
+(eq. 8.1); the trial ends when the last robot crosses, or at the cap of 10 simulated minutes
+(a timeout, whose team time is the cap).
+
+Behaviours are the four assemblages of Table A.3, diamond, line, column and no_formation: the
+same schemas and gains, the formations differing only in detect_formation_position (8.3), and
+no_formation without maintain_formation. detect_formation_position: every other robot within
+sensor range offers attachment sites at the formation spacing (column: ahead and behind along
+the direction of travel; line: left and right; diamond: the four diagonals at 45 deg); the robot
+is drawn (maintain_formation, a linear attraction with C = 1 m, D = 0) to the nearest site that no
+other robot occupies.
+
+Choices where the thesis and the spec are silent (each a parameter):
+- Coordinates: x along the field. Robot centres start on the start line at x = start_x (1 m from
+  the back wall), line abreast `start_spacing` apart centred on the field's width, facing +x;
+  the finish line is at start_x + field_length. A robot crosses when its centre passes the
+  finish line; its crossing time is interpolated within the control cycle and recorded once.
+- The field goes on `overrun` (20 m) past the finish line before its end wall: a robot that
+  has crossed keeps driving to the goal 1000 m beyond (A.3: "the robots never actually reach
+  the goal ... because each trial terminates when the robots cross the finish line") and stays
+  visible to its teammates, so a straggler keeps being drawn by its leaders' sites.
+- Obstacles are discs of 1 m^2 (radius 0.564 m), as the JavaBots obstacles and foraging's are,
+  centres uniform in the zone (each disc wholly inside it and the field's width), not
+  overlapping one another. Walls count as static obstacles.
+- The direction of travel that orients the attachment sites (`site_frame`): "goal" (default),
+  the observing robot's direction to its goal, the same for every site it computes; or
+  "heading", each offering robot's heading (the direction of its last command). The goal frame
+  is what a robot knows from its own sensors and does not swing with the noise schema.
+- A site is occupied when another robot's centre is within `site_occupied` (0.5 m) of it. A
+  robot with no other robot in sensor range, or all sites occupied, gets no formation vector.
+- move_to_unit_center attracts to the centroid of the robot and every teammate within sensor
+  range (with no teammate in range, the robot itself: no vector).
+- Collisions (a trial metric) count contact onsets: a robot comes within `contact_gap` (1 cm)
+  of an obstacle's surface, having not been that close the cycle before.
+- `rerandomize_worlds` (8.6's proposal, not run in the thesis): obstacles drawn anew every
+  trial from the trial's random stream; the starts stay. Replays show the world seed's layout.
+- Physics: speed 1 m/s is ten times foraging's, so the drive joint is stiffer (20 N) and
+  worlds near a contact step in `physics_substeps` (10) physics steps, keeping robots less
+  than 1 cm inside obstacles and each other (measured: 8 mm; tests/test_movement_sim.py).
+
+Array shapes: B worlds, N robots, K obstacles (plus 4 walls).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from analysis.taxonomy import TASKS
+from sim import schemas
+from sim.physics import PhysicsBatch, PhysicsParams
+
+NAME = "movement"
+CLASSIFICATION = TASKS[NAME]
+
+BEHAVIOURS = ("diamond", "line", "column", "no_formation")
+DIAMOND, LINE, COLUMN, NO_FORMATION = range(4)
+
+FEATURES: tuple[str, ...] = ()
+"""No perceptual features: one state (8.5: "a sequential task with one step")."""
+N_STATES = 1
+
+SCHEMAS = (
+    "avoid_static_obstacles",
+    "avoid_robots",
+    "move_to_goal",
+    "maintain_formation",
+    "move_to_unit_center",
+    "noise",
+)
+
+GAINS = np.array(
+    [
+        # avoid_obs avoid_rob goal formation unit_center noise
+        [1.1, 1.1, 0.7, 1.3, 0.6, 0.1],  # diamond
+        [1.1, 1.1, 0.7, 1.3, 0.6, 0.1],  # line
+        [1.1, 1.1, 0.7, 1.3, 0.6, 0.1],  # column
+        [1.1, 1.1, 0.7, 0.0, 0.6, 0.1],  # no_formation
+    ]
+)
+"""Table A.3 as behaviours x schemas."""
+
+SITE_ANGLES = {
+    DIAMOND: np.deg2rad([45.0, 135.0, -135.0, -45.0]),
+    LINE: np.deg2rad([90.0, -90.0]),
+    COLUMN: np.deg2rad([0.0, 180.0]),
+}
+"""Directions of the attachment sites relative to the direction of travel (Figure 8.6)."""
+
+
+@dataclass(frozen=True)
+class MovementParams:
+    """Task parameters (SPEC.md section 5, Table A.3). Units: m, s, rad."""
+
+    field_length: float = 60.0
+    field_width: float = 20.0
+    start_x: float = 2.0
+    overrun: float = 20.0
+    obstacles: int = 30
+    obstacle_radius: float = 0.564
+    obstacle_zone_start: float = 20.0
+    obstacle_zone_end: float = 50.0
+    rerandomize_worlds: bool = False
+    robot_radius: float = 0.25
+    speed: float = 1.0
+    dt: float = 0.2
+    cap_s: float = 600.0
+    start_spacing: float = 2.0
+    sensor_range: float = 10.0
+    formation_spacing: float = 2.0
+    site_occupied: float = 0.5
+    site_frame: str = "goal"
+    goal_beyond: float = 1000.0
+    avoid_obstacle_sphere: float = 2.0
+    avoid_obstacle_margin: float = 0.1
+    avoid_robot_sphere: float = 2.0
+    avoid_robot_margin: float = 0.1
+    goal_controlled: float = 0.0
+    goal_dead: float = 0.0
+    formation_controlled: float = 1.0
+    formation_dead: float = 0.0
+    unit_controlled: float = 3.0
+    unit_dead: float = 2.0
+    noise_persistence: float = 5.0
+    contact_gap: float = 0.01
+    collision_slop: float = 0.002
+    physics_substeps: int = 10
+    drive_force: float = 20.0
+
+    @property
+    def finish_x(self) -> float:
+        return self.start_x + self.field_length
+
+    @property
+    def arena(self) -> tuple[float, float]:
+        return (self.finish_x + self.overrun, self.field_width)
+
+
+Params = MovementParams
+"""The task's parameters (the uniform task surface, `pipeline.tasks`)."""
+
+_POSITIVE = (
+    "field_length", "field_width", "start_x", "overrun", "obstacle_radius", "robot_radius",
+    "speed", "dt", "cap_s", "start_spacing", "sensor_range", "formation_spacing", "goal_beyond",
+    "avoid_obstacle_sphere", "avoid_robot_sphere", "noise_persistence", "collision_slop",
+    "drive_force",
+)
+_NON_NEGATIVE = (
+    "obstacles", "obstacle_zone_start", "site_occupied", "avoid_obstacle_margin",
+    "avoid_robot_margin", "goal_controlled", "goal_dead", "formation_controlled",
+    "formation_dead", "unit_controlled", "unit_dead", "contact_gap",
+)
+
+
+def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible movement parameter value."""
+    out = []
+    for name in _POSITIVE:
+        if values[name] <= 0:
+            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
+    for name in _NON_NEGATIVE:
+        if values[name] < 0:
+            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
+    if values["physics_substeps"] < 1:
+        out.append(("physics_substeps", f"must be at least 1, got {values['physics_substeps']!r}",
+                    "use 1 or more"))
+    if values["site_frame"] not in ("goal", "heading"):
+        out.append(("site_frame", f"must be 'goal' or 'heading', got {values['site_frame']!r}",
+                    "use 'goal' or 'heading'"))
+    if not isinstance(values["rerandomize_worlds"], bool):
+        out.append(("rerandomize_worlds", "must be true or false", "use true or false"))
+    if values["obstacle_zone_end"] > values["field_length"]:
+        out.append(("obstacle_zone_end", "lies past the finish line",
+                    "make it at most field_length"))
+    if values["obstacle_zone_end"] - values["obstacle_zone_start"] < 2 * values["obstacle_radius"]:
+        out.append(("obstacle_zone_end", "leaves no room for an obstacle after obstacle_zone_start",
+                    "make the zone longer than one obstacle"))
+    for a, b in (("avoid_obstacle_margin", "avoid_obstacle_sphere"),
+                 ("avoid_robot_margin", "avoid_robot_sphere")):
+        if values[a] >= values[b]:
+            out.append((a, f"must be smaller than {b}", f"lower {a}"))
+    for zone in ("goal", "formation", "unit"):
+        if values[f"{zone}_dead"] > values[f"{zone}_controlled"]:
+            out.append((f"{zone}_dead", f"must not exceed {zone}_controlled",
+                        f"make {zone}_dead <= {zone}_controlled"))
+    return out
+
+
+def classification(p: MovementParams):
+    """Table 4.1 / 9.2 classification of the task (8.2)."""
+    return CLASSIFICATION
+
+
+def max_steps(p: MovementParams) -> int:
+    """Control cycles a trial may last: the 10-minute cap."""
+    return int(round(p.cap_s / p.dt))
+
+
+def expected_steps(p: MovementParams) -> int:
+    """Typical trial length for cost estimates: the field at 2/3 of full speed."""
+    return min(max_steps(p), int(round(1.5 * p.field_length / p.speed / p.dt)))
+
+
+def steps_params(steps: int) -> tuple[tuple[str, float], ...]:
+    """Overrides giving trials of `steps` cycles (bench): a field one never crosses in time,
+    capped after `steps` cycles."""
+    return (("cap_s", steps * 0.2), ("field_length", 1000.0), ("obstacle_zone_end", 50.0),
+            ("overrun", 1.0))
+
+
+def robots_per_world(team_size: int) -> int:
+    """Every robot of a world is the team's."""
+    return team_size
+
+
+@dataclass
+class Layout:
+    """One world's fixed layout (thesis 8.6): discs (K, 3) x, y, radius; starts (N, 2)."""
+
+    discs: np.ndarray
+    starts: np.ndarray
+
+
+def draw_obstacles(p: MovementParams, rng: np.random.Generator) -> np.ndarray:
+    """`p.obstacles` non-overlapping discs, uniform in the obstacle zone: (K, 3)."""
+    r = p.obstacle_radius
+    lo = (p.start_x + p.obstacle_zone_start + r, r)
+    hi = (p.start_x + p.obstacle_zone_end - r, p.field_width - r)
+    placed: list[np.ndarray] = []
+    for _ in range(p.obstacles):
+        for _attempt in range(100_000):
+            c = rng.uniform(lo, hi)
+            if not placed or (np.hypot(*(np.array(placed) - c).T) >= 2 * r).all():
+                placed.append(c)
+                break
+        else:
+            raise ValueError("could not place the obstacles: the obstacle zone is too small")
+    return np.array([(x, y, r) for x, y in placed], dtype=np.float64).reshape(-1, 3)
+
+
+def start_positions(p: MovementParams, team_size: int) -> np.ndarray:
+    """Line abreast on the start line, start_spacing apart, centred on the width: (N, 2)."""
+    y = p.field_width / 2 + p.start_spacing * (np.arange(team_size) - (team_size - 1) / 2)
+    return np.stack((np.full(team_size, p.start_x), y), -1)
+
+
+def make_layout(p: MovementParams, world_rng: np.random.Generator,
+                start_rng: np.random.Generator, team_size: int) -> Layout:
+    """A world: the obstacles from `world_rng`; the starts are fixed (line abreast, 8.2)."""
+    return Layout(draw_obstacles(p, world_rng), start_positions(p, team_size))
+
+
+def _dashes(name: str, x: float, width: float, colour) -> list[dict]:
+    """A line across the field as small squares (zones are discs or squares)."""
+    return [{"name": name, "x": float(x), "y": float(y), "shape": "square", "side": 0.3,
+             "color": colour} for y in np.arange(0.5, width, 1.0)]
+
+
+def scene(p: MovementParams, layout: Layout) -> dict:
+    """The static scene: the walled field (with its overrun), disc obstacles, and the start and
+    finish lines drawn as dashes of 0.3 m squares (zones "start_line", "finish_line")."""
+    return {
+        "arena": p.arena,
+        "obstacles": np.asarray(layout.discs, dtype=np.float64).reshape(-1, 3).copy(),
+        "zones": _dashes("start_line", p.start_x, p.field_width, (0.2, 0.7, 0.2, 0.6))
+        + _dashes("finish_line", p.finish_x, p.field_width, (0.9, 0.1, 0.1, 0.6)),
+        "robot_radius": p.robot_radius,
+        "object_radius": 0.0,
+        "object_kind_names": [],
+    }
+
+
+def attachment_sites(pos: np.ndarray, frame: np.ndarray, formation: int,
+                     spacing: float) -> np.ndarray:
+    """The attachment sites robots at `pos` (...) offer, for a direction of travel `frame`
+    (... unit complex): (..., S) complex, S = 4 (diamond) or 2 (line, column)."""
+    rot = np.exp(1j * SITE_ANGLES[formation])
+    return pos[..., None] + spacing * frame[..., None] * rot
+
+
+def _site_table(frame: np.ndarray, spacing: float) -> np.ndarray:
+    """Offsets of the 4 site slots per formation: (..., 3, 4) complex; line and column repeat
+    their two sites (a duplicate changes no nearest site)."""
+    out = []
+    for f in (DIAMOND, LINE, COLUMN):
+        ang = SITE_ANGLES[f]
+        ang = np.resize(ang, 4)
+        out.append(spacing * frame[..., None] * np.exp(1j * ang))
+    return np.stack(out, -2)
+
+
+@dataclass
+class StepEvents:
+    """One control cycle, per world and robot.
+
+    crossed: (B, N) bool, robots that crossed the finish line this cycle; crossing_ms: (B, N)
+    every robot's crossing time so far (ms, np.inf before it crosses); ended: (B,) bool, worlds
+    whose trial ended this cycle; team_ms: (B,) the team time of those worlds (the last
+    crossing, or the cap on a timeout), np.inf elsewhere; own_ms: (B, N) each robot's time for
+    the terminal reward (its crossing time, or the cap where it did not cross).
+    """
+
+    crossed: np.ndarray
+    crossing_ms: np.ndarray
+    ended: np.ndarray
+    team_ms: np.ndarray
+    own_ms: np.ndarray
+
+
+class MovementWorlds:
+    """B movement worlds in lockstep for one trial.
+
+    pos (B, N) complex positions; heading (B, N) unit complex; crossing_ms (B, N) (np.inf until
+    a robot crosses); done (B,) bool.
+    """
+
+    def __init__(self, p: MovementParams, layouts: list[Layout],
+                 noise_rngs: list[np.random.Generator]) -> None:
+        self.p = p
+        self.B = B = len(layouts)
+        self.N = N = len(layouts[0].starts)
+        if p.rerandomize_worlds:
+            discs = [draw_obstacles(p, rng) for rng in noise_rngs]
+        else:
+            discs = [lay.discs for lay in layouts]
+        self.discs = discs
+        k = max((len(d) for d in discs), default=0)
+        self._centre = np.full((B, 1, k), np.inf + 0j)
+        self._radius = np.zeros((B, 1, k))
+        for b, d in enumerate(discs):
+            self._centre[b, 0, : len(d)] = d[:, 0] + 1j * d[:, 1]
+            self._radius[b, 0, : len(d)] = d[:, 2]
+        self.physics = PhysicsBatch(
+            p.arena, discs, np.stack([lay.starts for lay in layouts]),
+            PhysicsParams(radius=p.robot_radius, max_force=p.drive_force,
+                          collision_slop=p.collision_slop, substeps=p.physics_substeps),
+        )
+        self.pos = self.physics.read()
+        self.heading = np.ones((B, N), dtype=np.complex128)
+        self.behaviour = np.full((B, N), -1, dtype=np.int64)
+        self.step_index = np.zeros(B, dtype=np.int64)
+        self.crossing_ms = np.full((B, N), np.inf)
+        self.done = np.zeros(B, dtype=bool)
+        self.timed_out = np.zeros(B, dtype=bool)
+        self.collisions = np.zeros(B, dtype=np.int64)
+        self._touching = np.zeros((B, N, k), dtype=bool)
+        self._max_steps = max_steps(p)
+        self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
+        draws = self._max_steps // self._noise_period + 1
+        angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
+        self._noise = schemas.noise(angles)  # (draws, B, N)
+        self._goal = complex(p.finish_x + p.goal_beyond, p.field_width / 2)
+        self._eye = np.eye(N, dtype=bool)
+        self._horizon = 4 * p.speed * p.dt
+        self._cap_ms = p.cap_s * 1000.0
+
+    # --- perception -------------------------------------------------------------------------
+
+    def observe(self) -> np.ndarray:
+        """(B, N) states: all 0 (one state)."""
+        return np.zeros((self.B, self.N), dtype=np.int64)
+
+    def frames(self) -> np.ndarray:
+        """Direction of travel orienting each robot's view of the sites: (B, N) unit complex
+        (site_frame "goal": the observer's direction to the goal; "heading": each robot's
+        heading, used for the sites that robot offers)."""
+        if self.p.site_frame == "heading":
+            return self.heading
+        return schemas.unit(self._goal - self.pos)
+
+    def formation_targets(self, behaviour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """detect_formation_position (8.3): each robot's nearest free attachment site.
+
+        Returns (site (B, N) complex, has (B, N) bool); robots in no_formation, or with no
+        free site of another robot in sensor range, have has = False.
+        """
+        p = self.p
+        B, N = self.B, self.N
+        rel = self.pos[:, None, :] - self.pos[:, :, None]  # (B, i, j): j seen from i
+        seen = (np.abs(rel) <= p.sensor_range) & ~self._eye
+        if p.site_frame == "heading":
+            frame = np.broadcast_to(self.heading[:, None, :], (B, N, N))  # offerer's heading
+        else:
+            frame = np.broadcast_to(self.frames()[:, :, None], (B, N, N))  # observer's frame
+        table = _site_table(frame, p.formation_spacing)  # (B, i, j, 3, 4)
+        form = np.clip(behaviour, 0, 2)
+        offs = np.take_along_axis(table, form[:, :, None, None, None], axis=3)[:, :, :, 0]
+        sites = self.pos[:, None, :, None] + offs  # (B, i, j, 4)
+        # Occupied: a robot other than i within site_occupied of the site.
+        d_occ = np.abs(sites[..., None] - self.pos[:, None, None, None, :])  # (B, i, j, 4, k)
+        others = ~self._eye[None, :, None, None, :]
+        occupied = ((d_occ <= p.site_occupied) & others).any(-1)
+        ok = seen[..., None] & ~occupied
+        dist = np.where(ok, np.abs(sites - self.pos[:, :, None, None]), np.inf)
+        flat = dist.reshape(B, N, -1)
+        best = flat.argmin(-1)
+        site = np.take_along_axis(sites.reshape(B, N, -1), best[..., None], -1)[..., 0]
+        has = np.isfinite(np.take_along_axis(flat, best[..., None], -1)[..., 0])
+        has &= behaviour != NO_FORMATION
+        return np.where(has, site, self.pos), has
+
+    def site_error(self, behaviour: np.ndarray) -> np.ndarray:
+        """(B, N) distance from each robot to the nearest site offered by another robot in
+        range, counting the robot itself as not occupying it (0 when it sits on one)."""
+        site, has = self.formation_targets(behaviour)
+        return np.where(has, np.abs(site - self.pos), np.nan)
+
+    def _static_away(self) -> tuple[np.ndarray, np.ndarray]:
+        """Vectors from the closest point of each wall and obstacle to each robot and the
+        surface gaps: (B, N, 4 + K) complex, (B, N, 4 + K)."""
+        p = self.p
+        w, h = p.arena
+        x, y = self.pos.real[..., None], self.pos.imag[..., None]
+        walls = np.concatenate((x + 0j, x - w, 1j * y, 1j * (y - h)), -1)
+        from_centre = self.pos[..., None] - self._centre
+        d = np.abs(from_centre)
+        d = np.where(np.isfinite(d), d, 1e9)
+        discs = from_centre * ((d - self._radius) / np.where(d > 0.0, d, 1.0))
+        discs = np.where(np.isfinite(discs), discs, 1e9 + 0j)
+        away = np.concatenate((walls, discs), axis=-1)
+        return away, np.abs(away) - p.robot_radius
+
+    def schema_vectors(self, behaviour: np.ndarray) -> np.ndarray:
+        """Every schema of SCHEMAS for every robot: (B, N, 6) complex."""
+        p = self.p
+        away, gap = self._static_away()
+        between = self.pos[:, :, None] - self.pos[:, None, :]
+        centres = np.where(self._eye, np.inf, np.abs(between))
+        self._gap = gap
+        self._fine = (gap < self._horizon).any(axis=(1, 2)) | (
+            centres - 2 * p.robot_radius < self._horizon).any(axis=(1, 2))
+        site, has = self.formation_targets(behaviour)
+        in_range = centres <= p.sensor_range
+        members = in_range | self._eye
+        centroid = (members * self.pos[:, None, :]).sum(-1) / members.sum(-1)
+        noise_k = np.minimum(self.step_index // self._noise_period, len(self._noise) - 1)
+        noise = self._noise[noise_k, np.arange(self.B)]
+        return np.stack(
+            (
+                schemas.avoid(away, gap + p.robot_radius, p.avoid_obstacle_sphere,
+                              p.avoid_obstacle_margin),
+                schemas.avoid(between, centres - p.robot_radius, p.avoid_robot_sphere,
+                              p.avoid_robot_margin),
+                schemas.attract(self._goal - self.pos, p.goal_controlled, p.goal_dead),
+                np.where(has, schemas.attract(site - self.pos, p.formation_controlled,
+                                              p.formation_dead), 0.0),
+                schemas.attract(centroid - self.pos, p.unit_controlled, p.unit_dead),
+                noise,
+            ),
+            axis=-1,
+        )
+
+    # --- one cycle --------------------------------------------------------------------------
+
+    def step(self, behaviour: np.ndarray) -> StepEvents:
+        """One control cycle with the behaviours (B, N); worlds already done stand still."""
+        p = self.p
+        live = ~self.done
+        behaviour = np.where(live[:, None], behaviour, self.behaviour)
+        self.behaviour = behaviour.copy()
+        velocity = schemas.combine(self.schema_vectors(np.maximum(behaviour, 0)),
+                                   GAINS[np.maximum(behaviour, 0)], p.speed)
+        velocity = np.where(live[:, None], velocity, 0.0)
+        speed = np.abs(velocity)
+        self.heading = np.where(speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0),
+                                self.heading)
+        before = self.pos
+        self.physics.drive(velocity, p.dt, self._fine & live)
+        after = self.physics.read()
+        self.pos = np.where(live[:, None], after, before)
+        t0 = self.step_index * p.dt
+        self.step_index += live
+
+        # Collisions: contact onsets with obstacles (not walls).
+        if self._touching.shape[-1]:
+            touching = self._static_away()[1][..., 4:] <= p.contact_gap
+            onset = touching & ~self._touching & live[:, None, None]
+            self.collisions += onset.sum(axis=(1, 2))
+            self._touching = np.where(live[:, None, None], touching, self._touching)
+
+        fx = p.finish_x
+        crossed = live[:, None] & ~np.isfinite(self.crossing_ms) & (self.pos.real >= fx)
+        x0, x1 = before.real, self.pos.real
+        frac = np.clip((fx - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0, 1.0)
+        when = (t0[:, None] + frac * p.dt) * 1000.0
+        self.crossing_ms = np.where(crossed, when, self.crossing_ms)
+        all_in = np.isfinite(self.crossing_ms).all(-1)
+        capped = live & ~all_in & (self.step_index >= self._max_steps)
+        ended = live & (all_in | capped)
+        self.timed_out |= capped
+        self.done |= ended
+        team = np.where(ended, self.team_ms(), np.inf)
+        own = np.minimum(self.crossing_ms, self._cap_ms)
+        return StepEvents(crossed, self.crossing_ms.copy(), ended, team, own)
+
+    def team_ms(self) -> np.ndarray:
+        """(B,) the team time so far: the last crossing, the cap where some robot has not."""
+        return np.where(np.isfinite(self.crossing_ms).all(-1), self.crossing_ms.max(-1),
+                        self._cap_ms)
+
+    # --- the uniform task surface (pipeline.tasks) -----------------------------------------
+
+    @property
+    def n_robots(self) -> int:
+        return self.N
+
+    def performance(self) -> np.ndarray:
+        """(B,) -(team time) in ms (eq. 8.1); a timeout's team time is the cap."""
+        return -self.team_ms()
+
+    def trial_metrics(self) -> list[dict[str, float]]:
+        """Per world: team time (ms), timeout (0/1), obstacle collisions, robots that crossed."""
+        team = self.team_ms()
+        crossed = np.isfinite(self.crossing_ms).sum(-1)
+        return [{"team_time_ms": float(team[b]), "timeouts": float(self.timed_out[b]),
+                 "collisions": float(self.collisions[b]), "crossed": float(crossed[b])}
+                for b in range(self.B)]
+
+    def robot_metrics(self) -> list[dict[str, np.ndarray]]:
+        """Per world: each robot's crossing time in ms (-1: did not cross) and the formation it
+        used (index into BEHAVIOURS; the learners' choices)."""
+        ms = np.where(np.isfinite(self.crossing_ms), self.crossing_ms, -1.0)
+        return [{"crossing_ms": ms[b].copy(), "formation": self.behaviour[b].copy()}
+                for b in range(self.B)]
+
+    def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
+                                                        np.ndarray, np.ndarray]]:
+        """Crossings as ("crossing", world, robot, time in ms (rounded), place (0 = first))."""
+        if not ev.crossed.any():
+            return []
+        bi, ni = np.nonzero(ev.crossed)
+        ms = ev.crossing_ms[bi, ni]
+        # Place: robots of the world that crossed before, or earlier within this cycle.
+        before = (ev.crossing_ms[bi] < ms[:, None]).sum(-1)
+        ties = (ev.crossed[bi] & (ev.crossing_ms[bi] == ms[:, None])
+                & (np.arange(self.N)[None, :] < ni[:, None])).sum(-1)
+        return [("crossing", bi, ni, np.rint(ms).astype(np.int64), before + ties)]
+
+    def robot_xy(self) -> np.ndarray:
+        return np.stack((self.pos.real, self.pos.imag), -1)
+
+    def heading_angle(self) -> np.ndarray:
+        return np.angle(self.heading)
+
+    def object_xy(self) -> np.ndarray:
+        return np.zeros((self.B, 0, 2))
+
+    def object_active(self) -> np.ndarray:
+        return np.zeros((self.B, 0), dtype=bool)
+
+    def object_kinds(self) -> np.ndarray:
+        return np.zeros((self.B, 0), dtype=np.int64)
+
+
+Worlds = MovementWorlds
+"""The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
