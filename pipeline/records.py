@@ -114,11 +114,13 @@ class TrialTrace:
 
 
 EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change", "goal", "own_goal",
-               "kick", "shot_clock_reset", "stall_reset")
+               "kick", "shot_clock_reset", "stall_reset", "crossing")
 """Event kinds. Columns a, b mean: pickup/drop/delivery: attractor index, attractor colour;
 switch: old behaviour, new behaviour; policy_change: state, new greedy action; goal / own_goal
 (robot: the scorer's team-mate closest to the ball, -1 if none): +1 scored / -1 conceded by the
-experimental team, 0; kick: 0, 0; shot_clock_reset / stall_reset (robot -1): 0, 0."""
+experimental team, 0; kick: 0, 0; shot_clock_reset / stall_reset (robot -1): 0, 0; crossing
+(movement: the robot crossed the finish line): its crossing time in ms (rounded), its place
+(0 = first across)."""
 
 
 @dataclass

@@ -52,6 +52,10 @@ TRIAL_METRICS: dict[str, pa.DataType] = {
     "shot_clock_resets": pa.int32(),
     "stall_resets": pa.int32(),
     "capped": pa.int32(),
+    "team_time_ms": pa.float64(),
+    "timeouts": pa.int32(),
+    "collisions": pa.int32(),
+    "crossed": pa.int32(),
     "reward_mean": pa.float64(),
 }
 """The per-trial scalar measures `TrialRecord.metrics` may carry, each one column of `trials`.

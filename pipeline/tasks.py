@@ -48,8 +48,10 @@ from typing import Any
 
 import analysis.soccer
 import learners.foraging
+import learners.movement
 import learners.soccer
 import sim.tasks.foraging
+import sim.tasks.movement
 import sim.tasks.soccer
 
 
@@ -92,6 +94,7 @@ class Task:
 TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging),
     "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
+    "movement": Task(sim.tasks.movement, learners.movement),
 }
 """Every task, by name."""
 

@@ -40,7 +40,8 @@ def test_studies_lists_the_builtins_with_trial_counts() -> None:
     for name in studies.builtin_names():
         assert name in output
         assert f"{studies.load(name).total_trials():,}" in output
-    assert "69,500" in output  # foraging 51,100 + soccer 18,000 (+ 400 control vs control)
+    # foraging 51,100 + soccer 18,000 (+ 400 control vs control) + movement 8,000 + 24,000
+    assert "101,500" in output
 
 
 def test_query_answers_and_refuses_writes(planned: Path) -> None:

@@ -27,9 +27,11 @@ def test_runs_expand_every_condition_size_and_world() -> None:
     runs = [r for g in groups for r in g]
     foraging = 3 * 8 * 5 + 3 * 8 * 5 + 2 * 2 * 5
     soccer = 2 * 10 + 10 * 10 + 3 * 10 + 10 + 10  # simplified, gamma, human, 2 x control
-    assert len(runs) == foraging + soccer
+    movement = 4 * 8 * 5 + 2 * 8 * 5  # fixed formations, local and global learners (8.4, 8.5)
+    assert len(runs) == foraging + soccer + movement
     assert len({r.run_id for r in runs}) == len(runs)
-    assert sum(r.trials for r in runs) == s.total_trials() == 69_500
+    # 69,500 foraging and soccer trials + 8,000 fixed and 24,000 learning movement trials
+    assert sum(r.trials for r in runs) == s.total_trials() == 101_500
     for g in groups:
         assert len({(r.experiment, r.variant, r.team_size, r.trials, r.params) for r in g}) == 1
         assert [r.world for r in g] == list(range(len(g)))
@@ -59,7 +61,8 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     assert plan.trials() == s.total_trials()
     whole = make_plan(s, 5)
     assert all(len(b.runs) == 5 for b in whole.batches)
-    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2 + 2 * (2 + 10 + 3 + 1 + 1)
+    # foraging, soccer, then movement: 4 formations and 2 rewards x 8 sizes, 5 worlds a batch
+    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2 + 2 * (2 + 10 + 3 + 1 + 1) + 6 * 8
 
 
 def test_batch_size_leaves_several_tasks_per_cpu() -> None:

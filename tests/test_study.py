@@ -64,6 +64,14 @@ def test_full_study_matches_spec_section_9() -> None:
     human = by_name["soccer-robocup-human"]
     assert dict(human.sweep)["opponent"] == ("brispec", "dteam", "kechze")
     assert dict(human.params)["touch_gamma"] == 1.0 and human.total_trials() == 6_000
+    # Thesis 8.4 / 8.5: movement, 8,000 fixed and 24,000 learning trials.
+    fixed, moving = by_name["movement-fixed"], by_name["movement-learning"]
+    assert fixed.teams == ("diamond", "line", "column", "no_formation")
+    assert fixed.team_sizes == tuple(range(1, 9)) and fixed.worlds == 5 and fixed.trials == 50
+    assert fixed.total_trials() == 8_000
+    assert moving.rewards == ("local", "global") and moving.trials == 300
+    assert moving.team_sizes == tuple(range(1, 9)) and moving.total_trials() == 24_000
+    assert s.total_trials() == 101_500  # SPEC.md section 9: about 101,000
 
 
 def test_params_resolve_every_default_and_accept_int_for_float() -> None:
