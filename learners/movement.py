@@ -89,3 +89,9 @@ REWARD_FUNCTIONS: dict[str, RewardFn] = {"local": reward_local, "global": reward
 
 REWARD_CLASSIFICATION = {name: REWARDS[("movement", name)] for name in REWARD_FUNCTIONS}
 """Table 4.2 classification of each reward function (8.5.1, Table 9.1)."""
+
+
+def policy_name(policy) -> str:
+    """A learned policy by name: the formation its one state chooses (8.5, 8.6: the team's
+    composition is the formations its robots settle on)."""
+    return LEARNING_ACTIONS[int(np.asarray(policy).reshape(-1)[0])]

@@ -46,6 +46,7 @@ from dataclasses import dataclass, fields
 from types import ModuleType
 from typing import Any
 
+import analysis.movement
 import analysis.soccer
 import learners.foraging
 import learners.movement
@@ -94,7 +95,7 @@ class Task:
 TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging),
     "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
-    "movement": Task(sim.tasks.movement, learners.movement),
+    "movement": Task(sim.tasks.movement, learners.movement, analysis.movement),
 }
 """Every task, by name."""
 
