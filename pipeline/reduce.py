@@ -60,8 +60,6 @@ from pipeline.store import Store
 FAMILY = {False: "hand-coded", True: "learning"}
 """Family of a condition by RunSpec.learning."""
 
-LAST_TRIALS = {"movement": 50}
-"""Tasks whose performance is the mean of the last K trials of each run (SPEC.md section 5)."""
 
 PART_TABLES = ("performance", "learning_curve", "convergence", "diversity")
 """Tables computed per experiment; the rest of `schemas.RESULT_TABLES` are cross-experiment."""
@@ -336,7 +334,8 @@ def _window(run: dict[str, Any]) -> tuple[int, str]:
     evaluation = int(json.loads(run["params_json"]).get("evaluation_trials", 0))
     if evaluation > 0:
         return trials - evaluation, f"evaluation: last {_trials(evaluation)}"
-    last = LAST_TRIALS.get(run["task"])
+    task = tasks.TASKS.get(run["task"])
+    last = getattr(task.sim, "PERFORMANCE_LAST_TRIALS", None) if task else None
     if last is not None and last < trials:
         return trials - last, f"last {_trials(last)}"
     return 0, f"all {_trials(trials)}"

@@ -13,6 +13,8 @@ A simulation module provides:
     classification(p) -> analysis.taxonomy.TaskClass
     max_steps(p) -> int                         control cycles a trial may last
     expected_steps(p) -> int                    ... and typically lasts (for cost estimates)
+    PERFORMANCE_LAST_TRIALS                     optional: performance is the mean of each run's
+                                                last K trials (movement), else of all trials
     steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
     robots_per_world(team_size) -> int          every robot of a world, opponents included
     make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run

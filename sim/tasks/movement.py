@@ -55,6 +55,9 @@ from sim import schemas
 from sim.physics import PhysicsBatch, PhysicsParams
 
 NAME = "movement"
+
+PERFORMANCE_LAST_TRIALS = 50
+"""A run's performance is the mean of its last 50 trials (8.5.2, SPEC.md section 5)."""
 CLASSIFICATION = TASKS[NAME]
 
 BEHAVIOURS = ("diamond", "line", "column", "no_formation")
