@@ -350,6 +350,7 @@ class _Trace:
         self.reward = np.zeros((T, B, R))
         self.obj_xy = np.zeros((T, B, M, 2))
         self.obj_active = np.zeros((T, B, M), dtype=bool)
+        self.target: np.ndarray | None = None
 
     def record(self, t: int, worlds: Any, behaviour: np.ndarray, state: np.ndarray,
                reward: np.ndarray) -> None:
@@ -362,6 +363,10 @@ class _Trace:
         self.reward[t, :, : reward.shape[1]] = reward
         self.obj_xy[t] = worlds.object_xy()
         self.obj_active[t] = worlds.object_active()
+        if hasattr(worlds, "robot_targets"):  # optional surface: what each robot steers to
+            if self.target is None:
+                self.target = np.full(self.xy.shape, np.nan)
+            self.target[t] = worlds.robot_targets()
 
     def trace(self, w: int, dt: float, worlds: Any, scene: Scene,
               behaviour_names: tuple[str, ...], steps: int) -> TrialTrace:
@@ -378,4 +383,5 @@ class _Trace:
             worlds.object_kinds()[w].copy(),
             scene,
             behaviour_names,
+            self.target[:steps, w].copy() if self.target is not None else None,
         )

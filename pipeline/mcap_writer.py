@@ -7,7 +7,9 @@ Channels (all JSON messages; schemas with encoding `jsonschema`):
   the zones and bins (flat, translucent cylinders, or flat cubes for square zones such as
   foraging's delivery areas), every robot (a cylinder of its radius coloured
   by its active behaviour, an arrow along its heading, a label "robot: behaviour") and every
-  object still in play (spheres coloured by kind; objects out of play are not drawn). Each message
+  object still in play (spheres coloured by kind; objects out of play are not drawn), and where
+  the trace has them each robot's target point (movement's attachment sites) as a small marker
+  in the robot's colour. Each message
   is a complete picture, so seeking in Foxglove shows the right scene at once.
 - `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose,
   behaviour (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
@@ -229,6 +231,20 @@ def _object_colour(kind: int, kind_names: Sequence[str]) -> tuple[float, ...]:
     return NAMED_COLOURS.get(name, BEHAVIOUR_COLOURS[kind % len(BEHAVIOUR_COLOURS)])
 
 
+def _targets(ns: int, targets: np.ndarray, behaviour: np.ndarray,
+             robot_r: float) -> dict[str, Any]:
+    """Entity `targets`: a small flat marker at each robot's target point (movement's attachment
+    site), in its robot's behaviour colour; robots without one (NaN) get none."""
+    spheres = []
+    for (x, y), b in zip(np.asarray(targets, float), behaviour, strict=True):
+        if np.isfinite(x) and np.isfinite(y):
+            rgb = BEHAVIOUR_COLOURS[int(b) % len(BEHAVIOUR_COLOURS)]
+            spheres.append({"pose": _pose(float(x), float(y), 0.02),
+                            "size": _size(0.4 * robot_r, 0.4 * robot_r, 0.04),
+                            "color": _colour(rgb, alpha=0.8)})
+    return _entity("targets", ns, spheres=spheres)
+
+
 def _behaviour_name(index: int, names: Sequence[str]) -> str:
     """Name of behaviour `index`, or its number when the names are not known."""
     return names[index] if 0 <= index < len(names) else str(index)
@@ -393,6 +409,8 @@ def write_trial(
             in_play = np.flatnonzero(active & (object_kind == kind))
             spheres = ",".join(spheres_json.get(j, trace.object_xy[k, j]) for j in in_play)
             dynamic.append(_with_primitives(_entity(f"objects/{label}", ns), "spheres", spheres))
+        if trace.robot_target is not None:
+            dynamic.append(_targets(ns, trace.robot_target[k], trace.behaviour[k], robot_r))
         entities = ",".join([static] * bool(static) + [
             e if isinstance(e, str) else json.dumps(e, separators=(",", ":")) for e in dynamic
         ])

@@ -98,6 +98,8 @@ class TrialTrace:
     object_kind: (M,) int index into Scene.object_kind_names.
     scene: the world's static layout and behaviour_names: the names of the behaviour indices,
     so a replay can be drawn from the trace alone.
+    robot_target: (T, N, 2) float, where a task has them (movement's attachment sites), the
+    point each robot steers to, NaN where none; None otherwise.
     """
 
     dt: float
@@ -111,6 +113,7 @@ class TrialTrace:
     object_kind: np.ndarray
     scene: Scene | None = None
     behaviour_names: tuple[str, ...] = ()
+    robot_target: np.ndarray | None = None
 
 
 EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change", "goal", "own_goal",

@@ -23,7 +23,8 @@ A simulation module provides:
         n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
         step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
         trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
-        robot_xy(), heading_angle(), object_xy(), object_active(), object_kinds()
+        robot_xy(), heading_angle(), object_xy(), object_active(), object_kinds(), and
+        optionally robot_targets() -> (B, R, 2) the point each robot steers to (replays)
 
 and a team module provides:
 

@@ -184,3 +184,28 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
         r["arrows"][0]["color"]["r"] for r in robots[5:]}
     assert arrows == ({1.0}, {0.0})
     assert len(entities["objects/ball"]["spheres"]) == 1
+
+
+def test_a_movement_replay_marks_each_robots_attachment_site():
+    """A traced column team of 3: the `targets` entity holds one marker per robot steering to a
+    site (8.3), none for a lone no_formation robot."""
+    from test_engine import Collect
+
+    from pipeline.engine import Batch, run_batch
+    from pipeline.records import RunSpec
+
+    def first_scene(condition: str, size: int) -> dict:
+        runs = (RunSpec("movement", "t", condition, False, size, 0, 1, (("cap_s", 4.0),)),)
+        sink = Collect()
+        run_batch(Batch(runs, 0), sink, 0, 1, trace=lambda k: True)
+        record = sink.trials[0]
+        buffer = io.BytesIO()
+        mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
+        buffer.seek(0)
+        messages = [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
+            topics=["/scene"])]
+        return {e["id"]: e for e in messages[-1]["entities"]}
+
+    column = first_scene("column", 3)
+    assert len(column["targets"]["spheres"]) == 3
+    assert not first_scene("no_formation", 1)["targets"]["spheres"]

@@ -437,6 +437,7 @@ class MovementWorlds:
         self._fine = (gap < self._horizon).any(axis=(1, 2)) | (
             centres - 2 * p.robot_radius < self._horizon).any(axis=(1, 2))
         site, has = self.formation_targets(behaviour)
+        self._targets = np.where(has, site, np.nan + 1j * np.nan)
         in_range = centres <= p.sensor_range
         members = in_range | self._eye
         centroid = (members * self.pos[:, None, :]).sum(-1) / members.sum(-1)
@@ -542,6 +543,12 @@ class MovementWorlds:
         ties = (ev.crossed[bi] & (ev.crossing_ms[bi] == ms[:, None])
                 & (np.arange(self.N)[None, :] < ni[:, None])).sum(-1)
         return [("crossing", bi, ni, np.rint(ms).astype(np.int64), before + ties)]
+
+    def robot_targets(self) -> np.ndarray:
+        """(B, N, 2) the attachment site each robot steered to this cycle (NaN where none: in
+        no_formation, or no free site in range), for replays (8.3)."""
+        targets = getattr(self, "_targets", np.full((self.B, self.N), np.nan + 1j * np.nan))
+        return np.stack((targets.real, targets.imag), -1)
 
     def robot_xy(self) -> np.ndarray:
         return np.stack((self.pos.real, self.pos.imag), -1)
