@@ -39,6 +39,7 @@ import numpy as np
 
 from analysis.taxonomy import TASKS
 from sim import schemas
+from sim.params import bound_problems
 from sim.physics import PhysicsBatch, PhysicsParams
 
 NAME = "foraging"
@@ -208,16 +209,7 @@ _AT_LEAST_ONE = ("trial_steps", "physics_substeps")
 
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible foraging parameter value."""
-    out = []
-    for name in _POSITIVE:
-        if values[name] <= 0:
-            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
-    for name in _NON_NEGATIVE:
-        if values[name] < 0:
-            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
-    for name in _AT_LEAST_ONE:
-        if values[name] < 1:
-            out.append((name, f"must be at least 1, got {values[name]!r}", "use 1 or more"))
+    out = bound_problems(values, _POSITIVE, _NON_NEGATIVE, _AT_LEAST_ONE)
     if values["field_of_view"] > 2 * np.pi:
         out.append(("field_of_view", "is more than a full turn (radians)", "use at most 6.2832"))
     if values["avoid_margin"] >= values["avoid_sphere"]:

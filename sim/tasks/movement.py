@@ -52,6 +52,7 @@ import numpy as np
 
 from analysis.taxonomy import TASKS
 from sim import schemas
+from sim.params import bound_problems, choice_problems
 from sim.physics import PhysicsBatch, PhysicsParams
 
 NAME = "movement"
@@ -161,19 +162,8 @@ _NON_NEGATIVE = (
 
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible movement parameter value."""
-    out = []
-    for name in _POSITIVE:
-        if values[name] <= 0:
-            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
-    for name in _NON_NEGATIVE:
-        if values[name] < 0:
-            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
-    if values["physics_substeps"] < 1:
-        out.append(("physics_substeps", f"must be at least 1, got {values['physics_substeps']!r}",
-                    "use 1 or more"))
-    if values["site_frame"] not in ("goal", "heading"):
-        out.append(("site_frame", f"must be 'goal' or 'heading', got {values['site_frame']!r}",
-                    "use 'goal' or 'heading'"))
+    out = bound_problems(values, _POSITIVE, _NON_NEGATIVE, ("physics_substeps",))
+    out += choice_problems(values, {"site_frame": ("goal", "heading")})
     if not isinstance(values["rerandomize_worlds"], bool):
         out.append(("rerandomize_worlds", "must be true or false", "use true or false"))
     if values["obstacle_zone_end"] > values["field_length"]:

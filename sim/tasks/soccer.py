@@ -68,6 +68,7 @@ import pymunk.batch as pb
 
 from analysis.taxonomy import TASKS
 from sim import schemas
+from sim.params import bound_problems, choice_problems
 
 NAME = "soccer"
 
@@ -393,29 +394,9 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
 
     values: every field of SoccerParams (defaults filled in).
     """
-    out = []
-    for name, choices in (
-        ("domain", DOMAINS),
-        ("opponent", OPPONENTS),
-        ("touch_time_unit", TIME_UNITS),
-    ):
-        if values[name] not in choices:
-            out.append(
-                (
-                    name,
-                    f"must be one of {', '.join(choices)}, got {values[name]!r}",
-                    f"use one of {', '.join(choices)}",
-                )
-            )
-    for name in _POSITIVE:
-        if not values[name] > 0:
-            out.append((name, f"must be positive, got {values[name]!r}", "use a value above 0"))
-    for name in _NON_NEGATIVE:
-        if not values[name] >= 0:
-            out.append((name, f"must not be negative, got {values[name]!r}", "use 0 or more"))
-    for name in _AT_LEAST_ONE:
-        if not values[name] >= 1:
-            out.append((name, f"must be at least 1, got {values[name]!r}", "use 1 or more"))
+    out = choice_problems(values, {"domain": DOMAINS, "opponent": OPPONENTS,
+                                   "touch_time_unit": TIME_UNITS})
+    out += bound_problems(values, _POSITIVE, _NON_NEGATIVE, _AT_LEAST_ONE)
     if values["touch_gamma"] > 1:
         out.append(
             (
