@@ -54,16 +54,15 @@ def _study_folder(folder: Path) -> Store:
     return store
 
 
-def _readable_folder(folder: Path, reads: tuple[str, ...]) -> Store:
-    """A study folder that its records say is intact: every recorded file present with its
-    size, and the files under the folders `reads` (what the command reads) with their hashes.
-    Exit 2 naming the damage otherwise."""
+def _readable_folder(folder: Path, reads: tuple[str, ...]) -> tuple[Store, integrity.Inspection]:
+    """A study folder that its records say is intact, and its inspection: every recorded file
+    present with its size, and the files under the folders `reads` (what the command reads) with
+    their hashes. Exit 2 naming the damage otherwise."""
     store = _study_folder(folder)
     try:
-        integrity.check_readable(store, hashes=tuple(f"{r}/" for r in reads))
+        return store, integrity.check_readable(store, hashes=tuple(f"{r}/" for r in reads))
     except StoreError as e:
         raise _fail(str(e), e.exit_code) from None
-    return store
 
 
 def _read_failure(store: Store, error: Exception) -> typer.Exit:
@@ -170,9 +169,9 @@ def query(
 
     if fmt not in FORMATS:
         raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
-    store = _readable_folder(folder, _tables_named(sql))
+    store, found = _readable_folder(folder, _tables_named(sql))
     try:
-        print(run_query(str(store.root), sql, fmt))
+        print(run_query(str(store.root), sql, fmt, found))
     except QueryError as e:
         if isinstance(e.__cause__, duckdb_read_errors()):
             raise _read_failure(store, e) from None
@@ -182,7 +181,7 @@ def query(
 @app.command()
 def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
     """Print the study's final tables."""
-    store = _readable_folder(folder, ("tables",))
+    store, _ = _readable_folder(folder, ("tables",))
     from pipeline.reduce import render_tables
 
     try:

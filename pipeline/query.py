@@ -42,14 +42,16 @@ def _quote(text: str) -> str:
     return "'" + text.replace("'", "''") + "'"
 
 
-def connect(store_root: str) -> duckdb.DuckDBPyConnection:
-    """An in-memory, sandboxed DuckDB connection with a view per table of the store."""
+def connect(store_root: str,
+            found: integrity.Inspection | None = None) -> duckdb.DuckDBPyConnection:
+    """An in-memory, sandboxed DuckDB connection with a view per table of the store; `found`:
+    the store's inspection if the caller has one (else it is made here)."""
     if "://" in store_root:
         raise QueryError(f"queries need a local store, not {store_root}")
     fs, base = schemas.resolve_store(store_root)
     if not os.path.isdir(base):
         raise QueryError(f"no study folder at {store_root}")
-    found = integrity.inspect(Store(base), hashes=False, strays=False)
+    found = found or integrity.inspect(Store(base), hashes=False, strays=False)
     con = duckdb.connect(":memory:")
     for table in schemas.SHARD_TABLES:
         files = [f"{base}/{entry['path']}" for entry in found.recorded_files(table)]
@@ -90,14 +92,16 @@ def _swept(con: duckdb.DuckDBPyConnection, source: str) -> str:
     return out
 
 
-def run_query(store_root: str, sql: str, fmt: str = "table") -> str:
-    """Run one read-only query over the store and render its result as table, CSV or JSON.
+def run_query(store_root: str, sql: str, fmt: str = "table",
+              found: integrity.Inspection | None = None) -> str:
+    """Run one read-only query over the store and render its result as table, CSV or JSON;
+    `found` as for `connect`.
 
     Raises QueryError for anything but a single query, or when DuckDB rejects it.
     """
     if fmt not in FORMATS:
         raise QueryError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
-    con = connect(store_root)
+    con = connect(store_root, found)
     try:
         statements = con.extract_statements(sql)
     except duckdb.Error as error:

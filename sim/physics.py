@@ -22,10 +22,22 @@ import numpy as np
 import pymunk
 import pymunk.batch as pb
 
-_POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
-_VEL = pb.BodyFields.VELOCITY
-_GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
-_SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
+POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+VEL = pb.BodyFields.VELOCITY
+GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
+SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
+"""pymunk.batch's body fields and C iterators, for worlds that drive `cpSpaceEachBody` with a
+request block of `batched_request` (here and in sim.tasks.soccer)."""
+
+
+def batched_request(buf: pb.Buffer, fields: pb.BodyFields):
+    """The request block `pymunk.batch.get/set_space_bodies` build on every call, built once per
+    world and buffer (the same C structure through pymunk.batch's own ffi)."""
+    data = pb.ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray = buf._float_arr
+    data.intArray = buf._int_arr
+    return data
 
 
 @dataclass(frozen=True)
@@ -72,7 +84,7 @@ class PhysicsBatch:
         self.n_worlds, self.n_robots = starts.shape[:2]
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
         self._get = [pb.Buffer() for _ in self.spaces]
-        self._get_data = [self._batched(buf, _POS_VEL) for buf in self._get]
+        self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
         self._rows: np.ndarray | None = None
         self.read()
         # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
@@ -84,17 +96,7 @@ class PhysicsBatch:
             buf = pb.Buffer()
             buf.set_float_buf(self._out[b].reshape(-1))
             self._set.append(buf)
-            self._set_data.append(self._batched(buf, _VEL))
-
-    @staticmethod
-    def _batched(buf: pb.Buffer, fields: pb.BodyFields):
-        """The request block `pymunk.batch.get/set_space_bodies` build on every call, built
-        once per world and buffer (the same C structure through pymunk.batch's own ffi)."""
-        data = pb.ffi.new("pmBatchedData *")
-        data.fields = fields.value
-        data.floatArray = buf._float_arr
-        data.intArray = buf._int_arr
-        return data
+            self._set_data.append(batched_request(buf, VEL))
 
     def _build(
         self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray
@@ -140,7 +142,7 @@ class PhysicsBatch:
         rows = []
         for space, buf, data in zip(self.spaces, self._get, self._get_data, strict=True):
             buf.clear()
-            pb.lib.cpSpaceEachBody(space._space, _GET_ITERATOR, data)
+            pb.lib.cpSpaceEachBody(space._space, GET_ITERATOR, data)
             rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64))
         self._rows = np.stack(rows).reshape(self.n_worlds, -1, 4)
         xy = self._rows[:, : self.n_robots, :2]
@@ -166,7 +168,7 @@ class PhysicsBatch:
             # What pymunk.batch.set_space_bodies does: iterate from row 0, then restore num.
             full = buf._float_arr.num
             buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space._space, _SET_ITERATOR, data)
+            pb.lib.cpSpaceEachBody(space._space, SET_ITERATOR, data)
             buf._float_arr.num = full
             if fine is None or fine[b]:
                 for _ in range(k):

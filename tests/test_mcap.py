@@ -156,23 +156,29 @@ def test_untraced_trial_is_refused():
         mcap_writer.write_trial(io.BytesIO(), f.trial(f.spec(), 0, 1.0))
 
 
-def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
-    """A traced soccer trial from the engine: walls around SoccerBots' centred field, ten robots
-    labelled by team with white (west) and black (east) heading arrows, the ball."""
+def _engine_replay(run) -> list[dict]:
+    """The `/scene` messages of one traced trial of `run` (a RunSpec) through the engine."""
     from test_engine import Collect
 
     from pipeline.engine import Batch, run_batch
-    from pipeline.records import RunSpec
 
-    runs = (RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),)),)
     sink = Collect()
-    run_batch(Batch(runs, 0), sink, 0, 1, trace=lambda k: True)
+    run_batch(Batch((run,), 0), sink, 0, 1, trace=lambda k: True)
     record = sink.trials[0]
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
     buffer.seek(0)
-    scene = next(json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
-        topics=["/scene"]))
+    return [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
+        topics=["/scene"])]
+
+
+def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
+    """A traced soccer trial from the engine: walls around SoccerBots' centred field, ten robots
+    labelled by team with white (west) and black (east) heading arrows, the ball."""
+    from pipeline.records import RunSpec
+
+    run = RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),))
+    scene = _engine_replay(run)[0]
     entities = {e["id"]: e for e in scene["entities"]}
     walls = [c["pose"]["position"] for c in entities["walls"]["cubes"]]
     assert [round(w["x"], 3) for w in walls[2:]] == [-1.395, 1.395]  # west and east walls
@@ -189,23 +195,12 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
 def test_a_movement_replay_marks_each_robots_attachment_site():
     """A traced column team of 3: the `targets` entity holds one marker per robot steering to a
     site (8.3), none for a lone no_formation robot."""
-    from test_engine import Collect
-
-    from pipeline.engine import Batch, run_batch
     from pipeline.records import RunSpec
 
-    def first_scene(condition: str, size: int) -> dict:
-        runs = (RunSpec("movement", "t", condition, False, size, 0, 1, (("cap_s", 4.0),)),)
-        sink = Collect()
-        run_batch(Batch(runs, 0), sink, 0, 1, trace=lambda k: True)
-        record = sink.trials[0]
-        buffer = io.BytesIO()
-        mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
-        buffer.seek(0)
-        messages = [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
-            topics=["/scene"])]
-        return {e["id"]: e for e in messages[-1]["entities"]}
+    def last_scene(condition: str, size: int) -> dict:
+        run = RunSpec("movement", "t", condition, False, size, 0, 1, (("cap_s", 4.0),))
+        return {e["id"]: e for e in _engine_replay(run)[-1]["entities"]}
 
-    column = first_scene("column", 3)
+    column = last_scene("column", 3)
     assert len(column["targets"]["spheres"]) == 3
-    assert not first_scene("no_formation", 1)["targets"]["spheres"]
+    assert not last_scene("no_formation", 1)["targets"]["spheres"]

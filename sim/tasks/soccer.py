@@ -69,6 +69,7 @@ import pymunk.batch as pb
 from analysis.taxonomy import TASKS
 from sim import schemas
 from sim.params import bound_problems, choice_problems
+from sim.physics import GET_ITERATOR, POS_VEL, SET_ITERATOR, VEL, batched_request
 
 NAME = "soccer"
 
@@ -546,21 +547,6 @@ class SoccerEvents:
     bumped: np.ndarray
 
 
-_POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
-_VEL = pb.BodyFields.VELOCITY
-_GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
-_SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
-
-
-def _batched(buf: pb.Buffer, fields_: pb.BodyFields):
-    """pymunk.batch's request block, built once per world and buffer (as sim.physics does)."""
-    data = pb.ffi.new("pmBatchedData *")
-    data.fields = fields_.value
-    data.floatArray = buf._float_arr
-    data.intArray = buf._int_arr
-    return data
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """z-component of a x b for complex 2-vectors."""
     return (a.conjugate() * b).imag
@@ -637,7 +623,7 @@ class SoccerWorlds:
         for b in range(B):
             self._build(b, starts[b])
         self._get = [pb.Buffer() for _ in self.spaces]
-        self._get_data = [_batched(buf, _POS_VEL) for buf in self._get]
+        self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
         self._rows = np.zeros((B, 2 * N + 2, 4))
         for b in range(B):
             self._read(b)
@@ -648,7 +634,7 @@ class SoccerWorlds:
             buf = pb.Buffer()
             buf.set_float_buf(self._out[b].reshape(-1))
             self._set.append(buf)
-            self._set_data.append(_batched(buf, _VEL))
+            self._set_data.append(batched_request(buf, VEL))
 
         self.pos = self._rows[:, :N, 0] + 1j * self._rows[:, :N, 1]
         self.vel = np.zeros((B, N), dtype=np.complex128)
@@ -793,7 +779,7 @@ class SoccerWorlds:
     def _read(self, b: int) -> None:
         buf = self._get[b]
         buf.clear()
-        pb.lib.cpSpaceEachBody(self.spaces[b]._space, _GET_ITERATOR, self._get_data[b])
+        pb.lib.cpSpaceEachBody(self.spaces[b]._space, GET_ITERATOR, self._get_data[b])
         self._rows[b] = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
 
     def _place_ball(self, b: int) -> None:
@@ -1022,7 +1008,7 @@ class SoccerWorlds:
             space, buf = self.spaces[b], self._set[b]
             full = buf._float_arr.num
             buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space._space, _SET_ITERATOR, self._set_data[b])
+            pb.lib.cpSpaceEachBody(space._space, SET_ITERATOR, self._set_data[b])
             buf._float_arr.num = full
             for _ in range(p.physics_substeps):
                 space.step(h)
