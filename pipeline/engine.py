@@ -255,34 +255,35 @@ def run_batch(
             active = ~worlds.done
             if not active.any():
                 break
+            playing = None if active.all() else active  # None: no mask to apply this step
             observed = worlds.observe()
             s = team_module.learning_state(observed[:, :N])
-            states[t] = np.where(active[:, None], s, -1)
+            states[t] = _held(playing, s, -1)
             if learners is not None:
-                chosen, changes = learners.act(t, s, reward, active)
+                chosen, changes = learners.act(t, s, reward, playing)
                 if changes is not None:
                     log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
-                new = actions[chosen]
+                new = _held(playing, actions[chosen], behaviour)
             else:
-                new = team.act(behaviour, observed[:, :N])
-            new = np.where(active[:, None], new, behaviour)
+                new = _held(playing, team.act(behaviour, observed[:, :N]), behaviour)
             switched = new != behaviour
             if t > 0 and switched.any():
                 bi, ni = np.nonzero(switched)
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
+            commands = behaviour
             if opponent is not None:
-                rivals = np.where(active[:, None], opponent.act(rivals, observed[:, N:]), rivals)
-            ev = worlds.step(np.concatenate((behaviour, rivals), axis=1))
+                rivals = _held(playing, opponent.act(rivals, observed[:, N:]), rivals)
+                commands = np.concatenate((behaviour, rivals), axis=1)
+            ev = worlds.step(commands)
             played += active
             for kind, bi, ni, ai, vi in worlds.step_events(ev):
                 log.add(t, kind, bi, ni, ai, vi)
             if reward_fn is not None:
-                reward = np.where(active[:, None], reward_fn(ev, N, p), reward)
-                reward_sum += np.where(active, reward.sum(-1), 0.0)
+                reward = _held(playing, reward_fn(ev, N, p), reward)
+                reward_sum += reward.sum(-1) * active
             if rec is not None:
-                rec.record(t, worlds, np.concatenate((behaviour, rivals), axis=1), observed,
-                           reward)
+                rec.record(t, worlds, commands, observed, reward)
         if learners is not None:
             changes = learners.end_trial(reward)
             if changes is not None:  # at each world's last step
@@ -336,6 +337,12 @@ def run_batch(
                 )
             )
     return state
+
+
+def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) -> np.ndarray:
+    """(B, N) `new` in the worlds still playing (`playing`: (B,) bool, None for all), `old`
+    where the world's trial has ended."""
+    return new if playing is None else np.where(playing[:, None], new, old)
 
 
 class _Trace:
