@@ -16,8 +16,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline import engine, tasks
-from pipeline.records import RunRecord, RunSpec, TrialRecord
+from pipeline import tasks
+from pipeline.contract import RunRecord, RunSpec, TrialRecord
+from pipeline.simulate import engine
 
 
 class _NullSink:
@@ -31,7 +32,7 @@ class _NullSink:
 
 
 def _condition(task: str, team: str) -> tuple[str, bool]:
-    known = engine.conditions(task)
+    known = tasks.get(task).conditions()
     if team == "learning":
         team = next(name for name, learning in known.items() if learning)
     elif team == "hand-coded":
@@ -99,9 +100,9 @@ def bench(
     ] = False,
 ) -> None:
     """Simulation throughput (robot-steps per second per core)."""
-    if task not in engine.TASKS:
+    if task not in tasks.TASKS:
         raise typer.BadParameter(
-            f"unknown task {task!r}; known: {', '.join(engine.TASKS)}", param_hint="--task"
+            f"unknown task {task!r}; known: {', '.join(tasks.TASKS)}", param_hint="--task"
         )
     _condition(task, team)
     _pin_one_core()

@@ -16,11 +16,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline import integrity
-from pipeline import status as status_report
-from pipeline import study as studies
 from pipeline.bench import bench
-from pipeline.store import Store, StoreError
+from pipeline.results import status as status_report
+from pipeline.store import integrity
+from pipeline.store.folder import Store, StoreError
+from pipeline.study import spec as studies
 
 app = typer.Typer(
     help="Re-run the experiments of Balch's 'Behavioral Diversity in Learning Robot Teams'.",
@@ -118,7 +118,7 @@ def run(
         store.release()
         raise _fail(f"{store.root}: cannot write the study folder: {e}. Fix: free space or "
                     "choose another --out, then run the same command.", 1) from None
-    from pipeline.runner import run_study
+    from pipeline.run.runner import run_study
 
     resume = ["pipeline", "run", study, "--out", str(out)]
     resume += ["--scale", str(scale)] if scale != 1.0 else []
@@ -165,7 +165,7 @@ def query(
     fmt: Annotated[str, typer.Option("--format", help="table, csv or json.")] = "table",
 ) -> None:
     """Query the study's tables with SQL (DuckDB); a bad or writing query exits 2."""
-    from pipeline.query import FORMATS, QueryError, run_query
+    from pipeline.results.query import FORMATS, QueryError, run_query
 
     if fmt not in FORMATS:
         raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
@@ -182,7 +182,7 @@ def query(
 def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
     """Print the study's final tables."""
     store, _ = _readable_folder(folder, ("tables",))
-    from pipeline.reduce import render_tables
+    from pipeline.results.reduce import render_tables
 
     try:
         text = render_tables(str(store.root))
@@ -194,11 +194,12 @@ def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> N
 def _tables_named(sql: str) -> tuple[str, ...]:
     """The folders of the store a query may read: each shard table whose name occurs in it as a
     word, and `tables` if any result table does (an over-estimate is harmless)."""
-    from pipeline import schemas, tasks
+    from pipeline import tasks
+    from pipeline.store import arrow_schemas
 
     words = set(re.findall(r"[a-z_]+", sql.lower()))
-    named = tuple(t for t in schemas.SHARD_TABLES if t in words)
-    results = {*schemas.RESULT_TABLES, *tasks.result_tables()}
+    named = tuple(t for t in arrow_schemas.SHARD_TABLES if t in words)
+    results = {*arrow_schemas.RESULT_TABLES, *tasks.result_tables()}
     return named + (("tables",) if words & results else ())
 
 

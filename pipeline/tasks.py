@@ -18,7 +18,7 @@ A simulation module provides:
     steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
     robots_per_world(team_size) -> int          every robot of a world, opponents included
     make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
-    scene(p, layout) -> dict                    the fields of `pipeline.records.Scene`
+    scene(p, layout) -> dict                    the fields of `pipeline.contract.Scene`
     Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
         n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
         step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
@@ -57,6 +57,7 @@ import learners.soccer
 import sim.tasks.foraging
 import sim.tasks.movement
 import sim.tasks.soccer
+from learners import qlearning
 
 
 @dataclass(frozen=True)
@@ -113,3 +114,24 @@ def get(name: str) -> Task:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
     return TASKS[name]
+
+
+ENGINE_PARAMS = {"evaluation_trials": 0}
+"""Run-level parameters: the last `evaluation_trials` trials of a learning run act greedily
+with learning frozen (the lab calibration of SPEC.md section 9: train 300 trials, evaluate 5)."""
+
+
+def task_defaults(task: str) -> dict[str, Any]:
+    """Every parameter a study may override for this task, with its default value: the task's,
+    the Q-learner's (`learners.qlearning.QParams`) and the engine's (`ENGINE_PARAMS`)."""
+    q_defaults = {f.name: f.default for f in fields(qlearning.QParams)}
+    return {**get(task).defaults(), **q_defaults, **ENGINE_PARAMS}
+
+
+def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(name, what is wrong, the fix) for each impossible value among a task's resolved
+    parameters (every name of `task_defaults`), for study validation before anything runs."""
+    out = get(task).sim.parameter_problems(params) + qlearning.parameter_problems(params)
+    if params["evaluation_trials"] < 0:
+        out.append(("evaluation_trials", "must not be negative", "use 0 or more"))
+    return out

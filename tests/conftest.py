@@ -104,7 +104,8 @@ def _rows(table: Any) -> list[tuple[tuple[str, str], ...]]:
 
 def study_content(folder: Path) -> dict[str, Any]:
     """What a finished study folder holds: every shard table's rows, every final table's rows
-    and the names of the MCAP replays. No table holds wall-clock values (pipeline.reduce)."""
+    and the names of the MCAP replays. No table holds wall-clock values
+    (pipeline.results.reduce)."""
     content: dict[str, Any] = {}
     for table in SHARD_TABLES:
         path = folder / table

@@ -1,14 +1,14 @@
 """Real TrialRecord / RunRecord objects with realistic shapes, built by hand for the sink, MCAP,
 reduction and query tests (foraging-like: N robots, T steps, M attractors, S states, A
-behaviours; pipeline.records)."""
+behaviours; pipeline.contract)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, TrialRecord, TrialTrace
-from pipeline.sinks import ShardSink
-from pipeline.store import Store
+from pipeline.contract import EVENT_KINDS, RunRecord, RunSpec, Scene, TrialRecord, TrialTrace
+from pipeline.store.folder import Store
+from pipeline.store.sinks import ShardSink
 
 BEHAVIOURS = ["wander", "stay_near_home", "acquire_red", "acquire_blue", "deliver_red",
               "deliver_blue"]

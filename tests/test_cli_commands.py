@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipeline import study as studies
 from pipeline.cli import app
-from pipeline.plan import make_plan
-from pipeline.store import Store
+from pipeline.store.folder import Store
+from pipeline.study import spec as studies
+from pipeline.study.plan import make_plan
 
 
 @pytest.fixture

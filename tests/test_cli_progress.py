@@ -7,8 +7,8 @@ import io
 
 import pytest
 
-from pipeline import progress as progress_module
-from pipeline.progress import Progress, format_duration
+from pipeline.run import progress as progress_module
+from pipeline.run.progress import Progress, format_duration
 
 
 @pytest.mark.parametrize(

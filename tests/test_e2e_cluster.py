@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 from conftest import cli_env, run_pipeline
 
-from pipeline import study as studies
+from pipeline.study import spec as studies
 
 pytestmark = pytest.mark.slow
 

@@ -1,4 +1,4 @@
-"""Store integrity end to end (ARCHITECTURE.md, "Store"; `pipeline.integrity`): each kind of
+"""Store integrity end to end (ARCHITECTURE.md, "Store"; `pipeline.store.integrity`): each kind of
 damage to a finished study folder is named by `pipeline status`, refused by `pipeline query` and
 `pipeline tables` (exit 2, no traceback), and rebuilt by `pipeline run` to exactly the bits of an
 undamaged run; a disk that fills up fails a run cleanly and the same command finishes it once
@@ -16,9 +16,9 @@ from typing import Any
 import pytest
 from conftest import run_pipeline, study_content
 
-from pipeline import integrity
-from pipeline import study as studies
-from pipeline.store import Store
+from pipeline.store import integrity
+from pipeline.store.folder import Store
+from pipeline.study import spec as studies
 
 pytestmark = pytest.mark.slow
 

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 from conftest import kill_group, run_pipeline, start_pipeline, study_content
 
-from pipeline.store import Store
+from pipeline.store.folder import Store
 
 pytestmark = pytest.mark.slow
 

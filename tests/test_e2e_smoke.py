@@ -10,8 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import run_pipeline
 
-from pipeline import study as studies
-from pipeline.plan import run_groups
+from pipeline.study import spec as studies
+from pipeline.study.plan import run_groups
 
 pytestmark = pytest.mark.slow
 

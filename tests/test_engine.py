@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pipeline.engine import Batch, run_batch, visit_window
-from pipeline.records import EVENT_KINDS, RunSpec
+from pipeline.contract import EVENT_KINDS, RunSpec
+from pipeline.simulate.engine import Batch, run_batch, visit_window
 
 
 class Collect:

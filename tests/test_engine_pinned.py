@@ -10,8 +10,8 @@ import hashlib
 import numpy as np
 from test_engine import Collect
 
-from pipeline.engine import Batch, run_batch
-from pipeline.records import RunSpec
+from pipeline.contract import RunSpec
+from pipeline.simulate.engine import Batch, run_batch
 
 PINNED = "a323d3a4b911782ce4feb7379209b536f746fde984fcb8340033d1d01874a281"
 

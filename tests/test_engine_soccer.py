@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from test_engine import Collect, go, same
 
-from pipeline.engine import Batch, run_batch
-from pipeline.records import EVENT_KINDS, RunSpec
+from pipeline.contract import EVENT_KINDS, RunSpec
+from pipeline.simulate.engine import Batch, run_batch
 
 
 def soccer_runs(condition: str, learning: bool, size: int, worlds, trials: int,

@@ -1,14 +1,14 @@
-"""Integrity checks on a hand-made store, and which segments a repair runs (`pipeline.integrity`,
-`pipeline.executor.segments_to_run`)."""
+"""Integrity checks on a hand-made store, and which segments a repair runs
+(`pipeline.store.integrity`, `pipeline.run.executor.segments_to_run`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline import integrity
-from pipeline.executor import segments_to_run
-from pipeline.integrity import SegmentHealth
-from pipeline.store import Store
+from pipeline.run.executor import segments_to_run
+from pipeline.store import integrity
+from pipeline.store.folder import Store
+from pipeline.store.integrity import SegmentHealth
 
 
 def _health(done: str, state: str) -> list[SegmentHealth]:

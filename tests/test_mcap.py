@@ -10,8 +10,8 @@ import pytest
 import record_factory as f
 from mcap.reader import make_reader
 
-from pipeline import mcap_writer
-from pipeline.records import EVENT_KINDS, Scene
+from pipeline.contract import EVENT_KINDS, Scene
+from pipeline.store import mcap_writer
 from sim.tasks import foraging
 
 
@@ -160,7 +160,7 @@ def _engine_replay(run) -> list[dict]:
     """The `/scene` messages of one traced trial of `run` (a RunSpec) through the engine."""
     from test_engine import Collect
 
-    from pipeline.engine import Batch, run_batch
+    from pipeline.simulate.engine import Batch, run_batch
 
     sink = Collect()
     run_batch(Batch((run,), 0), sink, 0, 1, trace=lambda k: True)
@@ -175,7 +175,7 @@ def _engine_replay(run) -> list[dict]:
 def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
     """A traced soccer trial from the engine: walls around SoccerBots' centred field, ten robots
     labelled by team with white (west) and black (east) heading arrows, the ball."""
-    from pipeline.records import RunSpec
+    from pipeline.contract import RunSpec
 
     run = RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),))
     scene = _engine_replay(run)[0]
@@ -195,7 +195,7 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
 def test_a_movement_replay_marks_each_robots_attachment_site():
     """A traced column team of 3: the `targets` entity holds one marker per robot steering to a
     site (8.3), none for a lone no_formation robot."""
-    from pipeline.records import RunSpec
+    from pipeline.contract import RunSpec
 
     def last_scene(condition: str, size: int) -> dict:
         run = RunSpec("movement", "t", condition, False, size, 0, 1, (("cap_s", 4.0),))

@@ -11,8 +11,8 @@ from test_engine import Collect, go, same
 from typer.testing import CliRunner
 
 from pipeline.cli import app
-from pipeline.engine import Batch, run_batch
-from pipeline.records import EVENT_KINDS, RunSpec
+from pipeline.contract import EVENT_KINDS, RunSpec
+from pipeline.simulate.engine import Batch, run_batch
 from sim.tasks import movement as m
 
 SHORT = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,

@@ -57,7 +57,7 @@ def test_worlds_in_a_batch_are_independent():
 def test_no_robot_sinks_into_anything_during_a_crowded_trial():
     """Eight foragers for a full 10-minute trial: every gap stays above -1 cm."""
     from learners.foraging import HandCodedTeam
-    from pipeline import seeding
+    from pipeline.simulate import seeding
     from sim.tasks import foraging
 
     p = foraging.ForagingParams()

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline import study as studies
-from pipeline.plan import (
+from pipeline.study import spec as studies
+from pipeline.study.plan import (
     TASKS_PER_CPU,
     batch_size_for,
     make_plan,

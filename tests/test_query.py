@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import record_factory as f
 
-from pipeline import query, reduce
-from pipeline.records import EVENT_KINDS
-from pipeline.sinks import ShardSink
+from pipeline.contract import EVENT_KINDS
+from pipeline.results import query, reduce
+from pipeline.store.sinks import ShardSink
 
 
 @pytest.fixture(scope="module")

@@ -14,9 +14,9 @@ import pytest
 import record_factory as f
 from scipy import stats as scipy_stats
 
-from pipeline import query, reduce
-from pipeline.records import RunSpec
-from pipeline.sinks import ShardSink
+from pipeline.contract import RunSpec
+from pipeline.results import query, reduce
+from pipeline.store.sinks import ShardSink
 
 HAND = {"homogeneous": 30.0, "territorial": 20.0, "colour": 10.0}
 LEARN = {"local": 25.0, "shaped": 24.5, "global": 10.0}

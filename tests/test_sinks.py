@@ -13,9 +13,10 @@ import pytest
 import record_factory as f
 from mcap.reader import make_reader
 
-from pipeline import engine, schemas
-from pipeline.records import EVENT_KINDS, RunSpec
-from pipeline.sinks import ShardSink
+from pipeline.contract import EVENT_KINDS, RunSpec
+from pipeline.simulate import engine
+from pipeline.store import arrow_schemas
+from pipeline.store.sinks import ShardSink
 
 
 def _files(root) -> list[str]:
@@ -46,13 +47,13 @@ def test_commit_writes_every_table_in_hive_layout(tmp_path):
                                "policies": 2 * 4 * 512}
     parquet = [p for p in _files(tmp_path) if p.endswith(".parquet")]
     assert parquet == sorted(f"{t}/task=foraging/b0007-s00000.parquet"
-                             for t in schemas.SHARD_TABLES)
+                             for t in arrow_schemas.SHARD_TABLES)
     mcaps = [p for p in _files(tmp_path) if p.endswith(".mcap")]
     assert mcaps == [f"mcap/foraging.learning.local.n4.w{w}/trial-0.mcap" for w in (0, 1)]
     assert sorted(summary["files"]) == sorted(parquet + mcaps)
     assert summary["bytes"] == sum(os.path.getsize(tmp_path / p) for p in parquet + mcaps)
     assert not [p for p in _files(tmp_path) if os.path.basename(p).startswith(".")]
-    for table, schema in schemas.SHARD_TABLES.items():
+    for table, schema in arrow_schemas.SHARD_TABLES.items():
         path = tmp_path / table / "task=foraging" / "b0007-s00000.parquet"
         meta = pq.ParquetFile(path).metadata
         assert pq.read_schema(path).equals(schema, check_metadata=False)
@@ -155,7 +156,7 @@ def test_refuses_unknown_metrics_and_foreign_tasks(tmp_path):
     sink = ShardSink(str(tmp_path), "x", 0, "foraging")
     record = f.trial(f.spec(), 0, 1.0)
     record.metrics["made_up"] = 1.0
-    with pytest.raises(schemas.UnknownMetricError, match="made_up"):
+    with pytest.raises(arrow_schemas.UnknownMetricError, match="made_up"):
         sink.trial(record)
     with pytest.raises(ValueError, match="soccer"):
         sink.trial(f.trial(f.spec(task="soccer"), 0, 1.0))
@@ -164,7 +165,7 @@ def test_refuses_unknown_metrics_and_foreign_tasks(tmp_path):
 
 
 def test_a_real_engine_batch_streams_into_the_store(tmp_path):
-    """pipeline.engine.run_batch -> ShardSink, two segments of one trial, trial 1 traced."""
+    """pipeline.simulate.engine.run_batch -> ShardSink: two segments, one trial, trial 1 traced."""
     runs = tuple(RunSpec("foraging", "learning", "local", True, 2, w, 2, (("trial_steps", 60),))
                  for w in (0, 1))
     batch = engine.Batch(runs, study_seed=7)

@@ -13,15 +13,15 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipeline import study as studies
 from pipeline.cli import app
-from pipeline.plan import make_plan
-from pipeline.store import STUDY_FILE, CorruptRecord, Store, StoreError
+from pipeline.store.folder import STUDY_FILE, CorruptRecord, Store, StoreError
+from pipeline.study import spec as studies
+from pipeline.study.plan import make_plan
 
 HOLD_LOCK = """
 import sys, time
-from pipeline import study
-from pipeline.store import Store
+from pipeline.study import spec as study
+from pipeline.store.folder import Store
 Store(sys.argv[1]).open_for_run(study.load("smoke"), fresh=False)
 print("locked", flush=True)
 time.sleep(600)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline import engine
-from pipeline import study as studies
-from pipeline.plan import make_plan
+from pipeline import tasks
+from pipeline.study import spec as studies
+from pipeline.study.plan import make_plan
 
 GOOD = """
 [study]
@@ -77,7 +77,7 @@ def test_full_study_matches_spec_section_9() -> None:
 def test_params_resolve_every_default_and_accept_int_for_float() -> None:
     s = studies.parse(GOOD, "good.toml")
     params = dict(s.experiments[0].params)
-    assert set(params) == set(engine.task_defaults("foraging"))
+    assert set(params) == set(tasks.task_defaults("foraging"))
     assert params["trial_steps"] == 50
     assert params["speed"] == 1.0 and isinstance(params["speed"], float)
 

@@ -270,7 +270,7 @@ class Layout:
 
 
 def scene(p: ForagingParams, layout: Layout) -> dict:
-    """The static scene of a world for replays (the fields of `pipeline.records.Scene`): the
+    """The static scene of a world for replays (the fields of `pipeline.contract.Scene`): the
     arena, disc obstacles, the home zone (a disc) and the two delivery areas (squares of side
     bin_side, zone "shape": "square"; Figure 6.1's "color-coded squares")."""
     home, bins = p.home, p.bins

@@ -1113,7 +1113,7 @@ class SoccerWorlds:
     def step_events(self, ev: SoccerEvents) -> list[tuple[str, np.ndarray, np.ndarray,
                                                           np.ndarray, np.ndarray]]:
         """The cycle's discrete events as (kind, world, robot, a, b) arrays
-        (`pipeline.records.EVENT_KINDS`): goals and own goals (robot: the experimental team's
+        (`pipeline.contract.EVENT_KINDS`): goals and own goals (robot: the experimental team's
         robot closest to the ball, a: +1 scored / -1 conceded), kicks, and the shot-clock and
         stall resets (robot -1). Bumps, dozens per robot per game while it dribbles, are counted
         per robot in `robot_metrics` instead of logged one by one."""

@@ -5,7 +5,7 @@ datasets hive-partitioned by task, one file per (table, task, batch, segment):
 
     <store>/<table>/task=<task>/<batch_id>-s<segment:05d>.parquet      (zstd)
 
-`tables/` holds the reductions (`pipeline.reduce`), whose schemas are also here. Nothing is
+`tables/` holds the reductions (`pipeline.results.reduce`), whose schemas are also here. Nothing is
 inferred from data: a record that does not fit its schema is an error, not a new column.
 
 Column conventions: every per-trial table (`trials`, `events`, `steps`) carries `run_id` and
@@ -30,7 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
 
-from pipeline.records import EVENT_KINDS, RunRecord, Scene, TrialRecord
+from pipeline.contract import EVENT_KINDS, RunRecord, Scene, TrialRecord
 
 COMPRESSION = "zstd"
 """Parquet compression of every shard and table."""
@@ -120,7 +120,7 @@ EVENTS = pa.schema(
         pa.field("b", pa.int32(), nullable=False),
     ]
 )
-"""Discrete events of every trial; `kind` is one of `pipeline.records.EVENT_KINDS`, whose
+"""Discrete events of every trial; `kind` is one of `pipeline.contract.EVENT_KINDS`, whose
 docstring says what `a` and `b` mean."""
 
 STEPS = pa.schema(
@@ -387,7 +387,7 @@ def trials_rows(record: TrialRecord) -> pa.Table:
     if unknown:
         raise UnknownMetricError(
             f"trial metrics {unknown} of {record.run.run_id} are not in "
-            "pipeline.schemas.TRIAL_METRICS; add them there with their Arrow type"
+            "pipeline.store.arrow_schemas.TRIAL_METRICS; add them there with their Arrow type"
         )
     row = _run_values(record)
     row.update(trial=record.trial, performance=float(record.performance))

@@ -3,7 +3,7 @@
 
 `connect` opens an in-memory DuckDB with one view per table that exists in the store: the shard
 tables `runs`, `trials`, `events`, `steps`, `policies` (the shards that committed segments
-recorded, `pipeline.integrity`; hive-partitioned by task, so every view has a `task` column)
+recorded, `pipeline.store.integrity`; hive-partitioned by task, so every view has a `task` column)
 and the reductions `performance`, `learning_curve`, `convergence`, `diversity`, `ranking`,
 `correlation`, `summary` from `tables/*.parquet`.
 
@@ -24,8 +24,9 @@ from typing import Any
 
 import duckdb
 
-from pipeline import integrity, schemas, tasks
-from pipeline.store import Store
+from pipeline import tasks
+from pipeline.store import integrity, arrow_schemas
+from pipeline.store.folder import Store
 
 FORMATS = ("table", "csv", "json")
 """Output formats of `run_query`."""
@@ -48,18 +49,18 @@ def connect(store_root: str,
     the store's inspection if the caller has one (else it is made here)."""
     if "://" in store_root:
         raise QueryError(f"queries need a local store, not {store_root}")
-    fs, base = schemas.resolve_store(store_root)
+    fs, base = arrow_schemas.resolve_store(store_root)
     if not os.path.isdir(base):
         raise QueryError(f"no study folder at {store_root}")
     found = found or integrity.inspect(Store(base), hashes=False, strays=False)
     con = duckdb.connect(":memory:")
-    for table in schemas.SHARD_TABLES:
+    for table in arrow_schemas.SHARD_TABLES:
         files = [f"{base}/{entry['path']}" for entry in found.recorded_files(table)]
         if files:
             listed = ", ".join(_quote(path) for path in files)
             source = f"read_parquet([{listed}], hive_partitioning = true)"
             con.execute(f"CREATE VIEW {table} AS SELECT *{_swept(con, source)} FROM {source}")
-    for table in [*schemas.RESULT_TABLES, *tasks.result_tables()]:
+    for table in [*arrow_schemas.RESULT_TABLES, *tasks.result_tables()]:
         path = f"{base}/tables/{table}.parquet"
         if os.path.isfile(path):
             con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({_quote(path)})")
@@ -74,7 +75,7 @@ _SQL_TYPES = {bool: "BOOLEAN", int: "BIGINT", float: "DOUBLE", str: "VARCHAR"}
 
 def _swept(con: duckdb.DuckDBPyConnection, source: str) -> str:
     """`, <expr> AS <name>` for each parameter swept in `source`'s `sweep` column (JSON), typed
-    from its values, as in the final tables (`schemas.swept_columns`); "" when there is none."""
+    from its values, as in the final tables (`arrow_schemas.swept_columns`); "" when there is none."""
     if "sweep" not in [d[0] for d in con.execute(f"SELECT * FROM {source} LIMIT 0").description]:
         return ""
     kinds: dict[str, set[type]] = {}

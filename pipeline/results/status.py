@@ -1,7 +1,7 @@
 """`pipeline status`: what a study folder holds, what is left, the time left, and what is damaged.
 
 Reads manifest.json and the checkpoint records (ARCHITECTURE.md, "Store") and checks every
-recorded file's presence and size, or with `verify` its sha256 too (`pipeline.integrity`); takes
+recorded file's presence and size, or with `verify` its sha256 too (`pipeline.store.integrity`); takes
 no lock, so it can watch a running driver (whose files in the making are then not strays).
 """
 
@@ -9,9 +9,20 @@ from __future__ import annotations
 
 from typing import Any
 
-from pipeline import integrity
-from pipeline.progress import format_duration
-from pipeline.store import Store
+from pipeline.store import integrity
+from pipeline.store.folder import Store
+
+
+def format_duration(seconds: float | None) -> str:
+    """`1h 02m`, `4m 05s`, `12s`, or `?` when unknown."""
+    if seconds is None:
+        return "?"
+    s = int(round(seconds))
+    if s >= 3600:
+        return f"{s // 3600}h {s % 3600 // 60:02d}m"
+    if s >= 60:
+        return f"{s // 60}m {s % 60:02d}s"
+    return f"{s}s"
 
 
 def report(store: Store, verify: bool = False) -> dict[str, Any]:

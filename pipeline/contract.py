@@ -1,8 +1,12 @@
 """What the simulation hands to the sinks: plain dataclasses of numpy arrays.
 
-This is the contract between the engine (`pipeline.engine`, which wires a task, a team and the
-sinks together) and the sinks and reductions (`pipeline.sinks`, `pipeline.reduce`). Nothing here
-depends on Ray, Parquet or MCAP.
+The records of a run (`RunRecord`, `TrialRecord`: what a simulated trial produced) are not the
+store's sealed checkpoint records (`pipeline.store.folder`): these live in memory only.
+
+This is the contract between the planner (`pipeline.study.plan`, which hands `RunSpec`s out), the
+engine (`pipeline.simulate.engine`, which wires a task, a team and the sinks together) and the
+sinks and reductions (`pipeline.store.sinks`, `pipeline.results.reduce`). Nothing here depends on
+Ray, Parquet or MCAP.
 
 Shapes use T = steps in a trial, N = robots, M = objects (attractors, ball), S = perceptual
 states, A = actions (behaviours).

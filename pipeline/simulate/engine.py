@@ -1,7 +1,7 @@
 """The engine: runs a batch of runs of one task and team in lockstep and feeds a sink.
 
 Wires a task (`pipeline.tasks`: its world from `sim.tasks`, its teams and rewards from
-`learners`) and a sink (`pipeline.records.Sink`) together (ARCHITECTURE.md, "The simulation
+`learners`) and a sink (`pipeline.contract.Sink`) together (ARCHITECTURE.md, "The simulation
 core"); it names no task. Contract used by the executor:
 
     batch = Batch(runs=(RunSpec, ...), study_seed=...)   # same task/condition/size/trials/params
@@ -29,41 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from learners import qlearning
 from learners.qlearning import QLearners, QParams
-from pipeline import seeding, tasks
-from pipeline.records import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
-
-TASKS = tuple(tasks.TASKS)
+from pipeline import tasks
+from pipeline.contract import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
+from pipeline.simulate import seeding
 
 _KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
-
-ENGINE_PARAMS = {"evaluation_trials": 0}
-"""Run-level parameters: the last `evaluation_trials` trials of a learning run act greedily
-with learning frozen (the lab calibration of SPEC.md section 9: train 300 trials, evaluate 5)."""
-
-
-def _defaults(cls) -> dict[str, Any]:
-    return {f.name: f.default for f in fields(cls)}
-
-
-def task_defaults(task: str) -> dict[str, Any]:
-    """Every parameter a study may override for this task, with its default value."""
-    return {**tasks.get(task).defaults(), **_defaults(QParams), **ENGINE_PARAMS}
-
-
-def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, str]]:
-    """(name, what is wrong, the fix) for each impossible value among a task's resolved
-    parameters (every name of `task_defaults`), for study validation before anything runs."""
-    out = tasks.get(task).sim.parameter_problems(params) + qlearning.parameter_problems(params)
-    if params["evaluation_trials"] < 0:
-        out.append(("evaluation_trials", "must not be negative", "use 0 or more"))
-    return out
-
-
-def conditions(task: str) -> dict[str, bool]:
-    """Condition names of a task -> whether the condition is a learning team (reward name)."""
-    return tasks.get(task).conditions()
 
 
 @dataclass(frozen=True)
@@ -122,13 +93,14 @@ def _split_params(task: tasks.Task, run: RunSpec) -> tuple[Any, QParams, dict[st
     """The task's parameters, the learner's and the engine's, from a run's overrides."""
     given = dict(run.params)
     task_names = set(task.defaults())
-    q_names = set(_defaults(QParams))
-    unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
+    q_names = {f.name for f in fields(QParams)}
+    unknown = set(given) - task_names - q_names - set(tasks.ENGINE_PARAMS)
     if unknown:
         raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
     task_p = task.make_params(given)
     q_p = QParams(**{k: v for k, v in given.items() if k in q_names})
-    engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
+    engine_p = {**tasks.ENGINE_PARAMS,
+                **{k: v for k, v in given.items() if k in tasks.ENGINE_PARAMS}}
     return task_p, q_p, engine_p
 
 

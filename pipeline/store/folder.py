@@ -16,7 +16,7 @@ ARCHITECTURE.md, "The pipeline": Store. Layout of ``DIR/<study name>/``:
 Only the driver writes here (workers hand a segment's files back through Ray's object store), so
 the lock and the renames stay on one local disk. Every file is written under a dot-prefixed
 temporary name, fsynced and renamed into place; a write that fails (a full disk) removes its
-temporary. `pipeline.integrity` checks the folder against the records.
+temporary. `pipeline.store.integrity` checks the folder against the records.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from pipeline.study import Study
+from pipeline.study.spec import Study
 
 STUDY_FILE = "study.toml"
 MANIFEST_FILE = "manifest.json"

@@ -54,15 +54,16 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 from analysis import convergence, diversity, stats, taxonomy
-from pipeline import integrity, schemas, tasks
-from pipeline.store import Store
+from pipeline import tasks
+from pipeline.store import integrity, arrow_schemas
+from pipeline.store.folder import Store
 
 FAMILY = {False: "hand-coded", True: "learning"}
 """Family of a condition by RunSpec.learning."""
 
 
 PART_TABLES = ("performance", "learning_curve", "convergence", "diversity")
-"""Tables computed per experiment; the rest of `schemas.RESULT_TABLES` are cross-experiment."""
+"""Tables computed per experiment; the rest of `arrow_schemas.RESULT_TABLES` are cross-experiment."""
 
 SIGNIFICANCE = 0.05
 """p below which a correlation counts as found (thesis Appendix B)."""
@@ -101,7 +102,7 @@ def reduce_experiment(store_root: str, experiment: str) -> list[str]:
     Safe to call while other experiments are still running, and concurrently for different
     experiments. Raises ValueError when the experiment has no finished runs.
     """
-    fs, base = schemas.resolve_store(store_root)
+    fs, base = arrow_schemas.resolve_store(store_root)
     sources = _sources(fs, base)
     if experiment not in sources:
         raise ValueError(f"experiment {experiment!r} has no finished runs in {store_root}")
@@ -111,7 +112,7 @@ def reduce_experiment(store_root: str, experiment: str) -> list[str]:
 def reduce_study(store_root: str) -> list[str]:
     """Bring every experiment's part up to date, then write the final tables and `index.md`;
     returns the final tables' files, relative to the store."""
-    fs, base = schemas.resolve_store(store_root)
+    fs, base = arrow_schemas.resolve_store(store_root)
     sources = _sources(fs, base)
     for experiment, source in sorted(sources.items()):
         if _stored_fingerprint(fs, base, experiment) != source["fingerprint"]:
@@ -119,7 +120,7 @@ def reduce_study(store_root: str) -> list[str]:
     tables = _study_tables(fs, base, sorted(sources))
     written = []
     for name, table in tables.items():
-        table = schemas.swept_columns(table)
+        table = arrow_schemas.swept_columns(table)
         for suffix, data in (("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
                              ("md", to_markdown(name, table).encode())):
             written.append(f"tables/{name}.{suffix}")
@@ -131,13 +132,13 @@ def reduce_study(store_root: str) -> list[str]:
 
 def render_tables(store_root: str) -> str:
     """Markdown of every table reduced so far (`pipeline tables`), from the experiments' parts."""
-    fs, base = schemas.resolve_store(store_root)
+    fs, base = arrow_schemas.resolve_store(store_root)
     experiments = [e for e in sorted(_sources(fs, base))
                    if _stored_fingerprint(fs, base, e) is not None]
     if not experiments:
         return "No tables yet: no experiment of this study has been reduced.\n"
     tables = _study_tables(fs, base, experiments)
-    return "\n".join(to_markdown(name, schemas.swept_columns(table))
+    return "\n".join(to_markdown(name, arrow_schemas.swept_columns(table))
                      for name, table in tables.items())
 
 
@@ -159,7 +160,7 @@ def domain_of(task: str, experiment: str) -> str:
 def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
     """Per experiment with finished runs: its shard files per table and their fingerprint.
 
-    Only the shards that committed segments recorded count (`pipeline.integrity`), so a stray
+    Only the shards that committed segments recorded count (`pipeline.store.integrity`), so a stray
     file never enters a table. A batch's shards share its batch id; the batches of an experiment
     are those whose `runs` shards hold a run of it. fingerprint: sorted [path relative to the
     store, size, sha256].
@@ -169,13 +170,13 @@ def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
     for entry in found.recorded_files("runs"):
         path = f"{base}/{entry['path']}"
         column = pq.read_table(path, filesystem=fs, columns=["experiment"])["experiment"]
-        batch = schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
+        batch = arrow_schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
         batches[batch].update(column.to_pylist())
     sources: dict[str, dict[str, Any]] = {}
     for table in ("runs", "trials", "policies"):
         for entry in found.recorded_files(table):
             path = f"{base}/{entry['path']}"
-            batch = schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
+            batch = arrow_schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
             for experiment in sorted(batches.get(batch, ())):
                 source = sources.setdefault(
                     experiment, {"files": {"runs": [], "trials": [], "policies": []},
@@ -190,7 +191,7 @@ def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
 def _read(fs: pafs.FileSystem, paths: list[str], table: str,
           where: ds.Expression) -> pa.Table:
     """Rows of a shard table from these files that satisfy `where`."""
-    schema = schemas.SHARD_TABLES[table]
+    schema = arrow_schemas.SHARD_TABLES[table]
     if not paths:
         return schema.empty_table()
     return ds.dataset(paths, schema=schema, filesystem=fs, format="parquet").to_table(
@@ -239,7 +240,7 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
 def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
     """`performance`, `learning_curve`, `convergence` and `diversity` of finished runs.
 
-    runs, trials, policies: rows of the shard tables (`schemas.RUNS`, `TRIALS`, `POLICIES`) of the
+    runs, trials, policies: rows of the shard tables (`arrow_schemas.RUNS`, `TRIALS`, `POLICIES`) of the
     runs to reduce; every run in `runs` must have exactly its trials 0 .. trials-1.
     """
     meta = {row["run_id"]: row for row in runs.to_pylist()}
@@ -273,7 +274,7 @@ def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> d
         divers.append(_diversity_row(meta[run_id], policy_rows.get(run_id)))
     rows = {"performance": performance, "learning_curve": curve, "convergence": converge,
             "diversity": divers}
-    out = {name: pa.Table.from_pylist(rows[name], schema=schemas.RESULT_TABLES[name])
+    out = {name: pa.Table.from_pylist(rows[name], schema=arrow_schemas.RESULT_TABLES[name])
            .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     return {**out, **_task_tables(meta, trials, divers)}
 
@@ -452,13 +453,13 @@ def _study_tables(fs: pafs.FileSystem, base: str,
         for name in PART_TABLES:
             path = f"{_part_dir(base, experiment)}/{name}.parquet"
             parts[name].append(pq.read_table(path, filesystem=fs,
-                                             schema=schemas.RESULT_TABLES[name]))
+                                             schema=arrow_schemas.RESULT_TABLES[name]))
         for name, results in own.items():
             path = f"{_part_dir(base, experiment)}/{name}.parquet"
             if fs.get_file_info(path).type == pafs.FileType.File:
                 extra[name].append(pq.read_table(path, filesystem=fs,
                                                  schema=task_schema(results)))
-    tables = {name: pa.concat_tables(parts[name] or [schemas.RESULT_TABLES[name].empty_table()])
+    tables = {name: pa.concat_tables(parts[name] or [arrow_schemas.RESULT_TABLES[name].empty_table()])
               .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     tables["ranking"] = ranking_table(tables["performance"], tables["diversity"])
     tables["correlation"] = correlation_table(tables["ranking"])
@@ -467,7 +468,7 @@ def _study_tables(fs: pafs.FileSystem, base: str,
     for name, found in sorted(extra.items()):
         tables[name] = pa.concat_tables(found).sort_by(
             [(k, "ascending") for k in own[name].SORT])
-    return {name: tables[name] for name in [*schemas.RESULT_TABLES, *sorted(extra)]}
+    return {name: tables[name] for name in [*arrow_schemas.RESULT_TABLES, *sorted(extra)]}
 
 
 def ranking_table(performance: pa.Table, diversity_runs: pa.Table) -> pa.Table:
@@ -501,7 +502,7 @@ def ranking_table(performance: pa.Table, diversity_runs: pa.Table) -> pa.Table:
                                          [_nan(m["diversity_ci95"]) for m in members])
         for member, p, d in zip(members, perf_rank, div_rank, strict=True):
             rows.append({**member, "performance_rank": float(p), "diversity_rank": float(d)})
-    return pa.Table.from_pylist(rows, schema=schemas.RANKING).sort_by(
+    return pa.Table.from_pylist(rows, schema=arrow_schemas.RANKING).sort_by(
         [(k, "ascending") for k in ("task", "domain", "family", "experiment", "team_size",
                                     "condition")])
 
@@ -524,7 +525,7 @@ def correlation_table(ranking: pa.Table) -> pa.Table:
         rows.append({"task": task, "domain": domain, "family": family, "pairs": len(members),
                      "team_sizes": ",".join(map(str, sizes)), "r": _finite(r), "p": _finite(p),
                      "finding": correlation_finding(r, p)})
-    return pa.Table.from_pylist(rows, schema=schemas.CORRELATION)
+    return pa.Table.from_pylist(rows, schema=arrow_schemas.CORRELATION)
 
 
 def correlation_finding(r: float, p: float) -> str:
@@ -594,7 +595,7 @@ def summary_table(performance: pa.Table, ranking: pa.Table, correlation: pa.Tabl
                 add("best fixed strategy", ", ".join(best), "-")
         if thesis:
             add("thesis findings", "-", f"{thesis.summary} ({thesis.reference})")
-    return pa.Table.from_pylist(rows, schema=schemas.SUMMARY)
+    return pa.Table.from_pylist(rows, schema=arrow_schemas.SUMMARY)
 
 
 def _condition_means(cells: list[dict]) -> dict[tuple[str, str], tuple[float, float, float]]:
@@ -627,7 +628,7 @@ def _write_file(fs: pafs.FileSystem, path: str, data: bytes) -> None:
 def _parquet_bytes(table: pa.Table) -> bytes:
     """A table as zstd Parquet."""
     sink = io.BytesIO()
-    pq.write_table(table, sink, compression=schemas.COMPRESSION)
+    pq.write_table(table, sink, compression=arrow_schemas.COMPRESSION)
     return sink.getvalue()
 
 

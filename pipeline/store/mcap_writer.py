@@ -14,7 +14,7 @@ Channels (all JSON messages; schemas with encoding `jsonschema`):
 - `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose,
   behaviour (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
 - `/events`, `foxglove.Log`, one message per event (pickups, drops, deliveries, behaviour
-  switches, policy changes: `pipeline.records.EVENT_KINDS`) at the step it happened.
+  switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
 
 Everything is in frame `world` (metres, x right, y up; the arena's lower-left corner at the
 scene's `origin`). Where a world holds two teams (soccer) each robot's heading arrow and label
@@ -34,7 +34,7 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import Writer
 
-from pipeline.records import EVENT_KINDS, Scene, TrialRecord
+from pipeline.contract import EVENT_KINDS, Scene, TrialRecord
 
 FRAME = "world"
 """The one coordinate frame of every entity."""
@@ -110,8 +110,8 @@ _LOG_INFO = 2
 
 
 def _packaged_schema(name: str) -> bytes:
-    """A Foxglove JSON schema shipped in `pipeline/foxglove_schemas/`."""
-    return (resources.files("pipeline") / "foxglove_schemas" / f"{name}.json").read_bytes()
+    """A Foxglove JSON schema shipped in `pipeline/store/foxglove_schemas/`."""
+    return (resources.files("pipeline.store") / "foxglove_schemas" / f"{name}.json").read_bytes()
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -251,7 +251,7 @@ def _behaviour_name(index: int, names: Sequence[str]) -> str:
 
 
 def _event_text(kind: str, a: int, b: int, behaviours: Sequence[str], kinds: Sequence[str]) -> str:
-    """Human-readable text of one event (column meanings: `pipeline.records.EVENT_KINDS`)."""
+    """Human-readable text of one event (column meanings: `pipeline.contract.EVENT_KINDS`)."""
     if kind in ("pickup", "drop", "delivery"):
         colour = kinds[b] if 0 <= b < len(kinds) else str(b)
         return f"{kind} object {a} ({colour})"
@@ -324,7 +324,7 @@ def write_trial(
     kinds_present = sorted(set(object_kind.tolist()))
 
     writer = Writer(output)
-    writer.start(profile="", library="balch-teams pipeline.mcap_writer")
+    writer.start(profile="", library="balch-teams pipeline.store.mcap_writer")
     writer.add_metadata(
         "trial",
         {

@@ -25,8 +25,8 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from pipeline import mcap_writer, schemas
-from pipeline.records import RunRecord, TrialRecord
+from pipeline.contract import RunRecord, TrialRecord
+from pipeline.store import arrow_schemas, mcap_writer
 
 BUFFER_ROWS = 65_536
 """Rows a table buffers before they are written as one Parquet row group."""
@@ -44,10 +44,10 @@ def _temporary(path: str) -> str:
 
 
 class ShardSink:
-    """A `pipeline.records.Sink` writing one segment of one batch into the store.
+    """A `pipeline.contract.Sink` writing one segment of one batch into the store.
 
     store_root: the study folder (local path, or a URI `pyarrow.fs` understands).
-    batch_id, segment: name the shard files (`schemas.shard_path`). task: the partition; every
+    batch_id, segment: name the shard files (`arrow_schemas.shard_path`). task: the partition; every
     record must be of this task. A traced trial's replay draws the scene and behaviour names its
     trace carries.
 
@@ -62,17 +62,18 @@ class ShardSink:
         segment: int,
         task: str,
     ) -> None:
-        self._fs, self._base = schemas.resolve_store(store_root)
+        self._fs, self._base = arrow_schemas.resolve_store(store_root)
         self._batch_id, self._segment, self._task = batch_id, segment, task
         self._final = {
-            table: schemas.shard_path(self._base, table, task, batch_id, segment)
-            for table in schemas.SHARD_TABLES
+            table: arrow_schemas.shard_path(self._base, table, task, batch_id, segment)
+            for table in arrow_schemas.SHARD_TABLES
         }
         self._writers: dict[str, pq.ParquetWriter] = {}
         self._streams: dict[str, Any] = {}
-        self._buffers: dict[str, list[pa.Table]] = {table: [] for table in schemas.SHARD_TABLES}
-        self._buffered = dict.fromkeys(schemas.SHARD_TABLES, 0)
-        self._rows = dict.fromkeys(schemas.SHARD_TABLES, 0)
+        self._buffers: dict[str, list[pa.Table]] = {
+            table: [] for table in arrow_schemas.SHARD_TABLES}
+        self._buffered = dict.fromkeys(arrow_schemas.SHARD_TABLES, 0)
+        self._rows = dict.fromkeys(arrow_schemas.SHARD_TABLES, 0)
         self._mcaps: list[str] = []
         self._committed: list[str] = []
         self._closed = False
@@ -93,10 +94,10 @@ class ShardSink:
         """Append a trial's `trials` and `events` rows; a traced trial also gets `steps` rows
         and its MCAP replay."""
         self._check(record.run.task)
-        self._append("trials", schemas.trials_rows(record))
-        self._append("events", schemas.events_rows(record))
+        self._append("trials", arrow_schemas.trials_rows(record))
+        self._append("events", arrow_schemas.events_rows(record))
         if record.trace is not None:
-            self._append("steps", schemas.steps_rows(record))
+            self._append("steps", arrow_schemas.steps_rows(record))
             final = mcap_path(self._base, record.run.run_id, record.trial)
             self._fs.create_dir(final.rpartition("/")[0], recursive=True)
             self._mcaps.append(final)
@@ -108,8 +109,8 @@ class ShardSink:
     def run_end(self, record: RunRecord) -> None:
         """Append a finished run's `runs` row and its `policies` rows."""
         self._check(record.run.task)
-        self._append("runs", schemas.runs_rows(record))
-        self._append("policies", schemas.policies_rows(record))
+        self._append("runs", arrow_schemas.runs_rows(record))
+        self._append("policies", arrow_schemas.policies_rows(record))
 
     def commit(self) -> dict[str, Any]:
         """Close every writer and rename every temporary into place.
@@ -119,7 +120,7 @@ class ShardSink:
         table, the files (relative to the store) and their total bytes.
         """
         self._open_check()
-        for table in schemas.SHARD_TABLES:
+        for table in arrow_schemas.SHARD_TABLES:
             self._flush(table)
         self._close_writers()
         files = []
@@ -151,7 +152,7 @@ class ShardSink:
             table = path[len(self._base) + 1:].split("/", 1)[0]
             with self._fs.open_input_stream(path) as stream:
                 data = stream.read()
-            rows = self._rows[table] if table in schemas.SHARD_TABLES else None
+            rows = self._rows[table] if table in arrow_schemas.SHARD_TABLES else None
             out.append((path[len(self._base) + 1:], data, rows))
         return out
 
@@ -197,7 +198,7 @@ class ShardSink:
             stream = self._fs.open_output_stream(_temporary(final))
             self._streams[table] = stream
             self._writers[table] = pq.ParquetWriter(
-                stream, schemas.SHARD_TABLES[table], compression=schemas.COMPRESSION
+                stream, arrow_schemas.SHARD_TABLES[table], compression=arrow_schemas.COMPRESSION
             )
         self._writers[table].write_table(pa.concat_tables(self._buffers[table]))
         self._buffers[table] = []

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from pipeline import tasks
-from pipeline.records import RunSpec
-from pipeline.study import Study, trace_selector
+from pipeline.contract import RunSpec
+from pipeline.study.spec import Study, trace_selector
 
 TASKS_PER_CPU = 4
 """Batches wanted per CPU, so that long and short batches even out across the workers."""

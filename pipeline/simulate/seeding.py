@@ -10,7 +10,7 @@ import hashlib
 
 import numpy as np
 
-from pipeline.records import RunSpec
+from pipeline.contract import RunSpec
 
 
 def name_key(name: str) -> int:

@@ -15,20 +15,10 @@ from rich.console import Console
 from rich.progress import BarColumn, TaskID, TextColumn
 from rich.progress import Progress as RichProgress
 
+from pipeline.results.status import format_duration
+
 PLAIN_EVERY_S = 30.0
 """Seconds between plain progress lines (when stdout is not a terminal)."""
-
-
-def format_duration(seconds: float | None) -> str:
-    """`1h 02m`, `4m 05s`, `12s`, or `?` when unknown."""
-    if seconds is None:
-        return "?"
-    s = int(round(seconds))
-    if s >= 3600:
-        return f"{s // 3600}h {s % 3600 // 60:02d}m"
-    if s >= 60:
-        return f"{s // 60}m {s % 60:02d}s"
-    return f"{s}s"
 
 
 class Progress:

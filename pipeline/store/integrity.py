@@ -2,7 +2,8 @@
 
 ARCHITECTURE.md, "Store". Every committed segment's record (`checkpoints/<batch>/segment-<k>.json`)
 and every finished reduction's record (`checkpoints/reduced/<stage>`) names each file it wrote
-with its size, rows and sha256, and is sealed with a hash of itself (`pipeline.store.sealed`).
+with its size, rows and sha256, and is sealed with a hash of itself
+(`pipeline.store.folder.sealed`).
 `inspect` compares the folder with them:
 
 - a *problem* is damage to something recorded: a record that cannot be read, a recorded file
@@ -27,8 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline import schemas
-from pipeline.store import (
+from pipeline.store import arrow_schemas
+from pipeline.store.folder import (
     LOCK_FILE,
     MANIFEST_FILE,
     STUDY_FILE,
@@ -39,7 +40,7 @@ from pipeline.store import (
     unseal,
 )
 
-DATA_DIRS = (*schemas.SHARD_TABLES, "mcap", "tables")
+DATA_DIRS = (*arrow_schemas.SHARD_TABLES, "mcap", "tables")
 """Top-level folders holding recorded data files."""
 
 HASH_CHUNK = 1 << 22

@@ -11,7 +11,7 @@ window of tasks in flight with `ray.wait` (`plan.next_batches` says which), and 
 experiment in a thread of its own as soon as the experiment's batches are done; the study's
 reduction runs last.
 
-Repairs (`pipeline.integrity`): a segment that is not done is run again from the state the
+Repairs (`pipeline.store.integrity`): a segment that is not done is run again from the state the
 segment before it stored; where that state is lost too, from the nearest earlier one that is
 stored (`segments_to_run`), and the segments re-run only to rebuild a state rewrite their files
 with the same bits.
@@ -32,14 +32,14 @@ from typing import Any
 
 import ray
 
-from pipeline import engine
-from pipeline.integrity import Inspection, SegmentHealth
-from pipeline.plan import BatchPlan, Plan, next_batches
-from pipeline.progress import Progress
-from pipeline.reduce import reduce_experiment, reduce_study
-from pipeline.sinks import ShardSink
-from pipeline.store import Store
-from pipeline.study import trace_selector
+from pipeline.results.reduce import reduce_experiment, reduce_study
+from pipeline.run.progress import Progress
+from pipeline.simulate import engine
+from pipeline.store.folder import Store
+from pipeline.store.integrity import Inspection, SegmentHealth
+from pipeline.store.sinks import ShardSink
+from pipeline.study.plan import BatchPlan, Plan, next_batches
+from pipeline.study.spec import trace_selector
 
 OBJECT_STORE_BYTES = 256 * 1024**2
 """The embedded Ray's object store: tasks exchange only small summaries (ARCHITECTURE)."""

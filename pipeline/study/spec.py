@@ -22,8 +22,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pipeline import engine
-from pipeline.toml_text import dumps
+from pipeline import tasks
+from pipeline.study.toml_text import dumps
 
 DEFAULT_TRACE = "first-last"
 DEFAULT_SEGMENT_TRIALS = 25
@@ -178,8 +178,8 @@ class Study:
 
 
 def builtin_names() -> list[str]:
-    """Names of the built-in studies shipped in `pipeline/studies/`."""
-    folder = resources.files("pipeline") / "studies"
+    """Names of the built-in studies shipped in `pipeline/study/studies/`."""
+    folder = resources.files("pipeline.study") / "studies"
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -190,7 +190,7 @@ def load(ref: str, scale: float = 1.0, trace: str | None = None) -> Study:
     """
     if ref in builtin_names():
         source = f"{ref} (built-in)"
-        text = (resources.files("pipeline") / "studies" / f"{ref}.toml").read_text()
+        text = (resources.files("pipeline.study") / "studies" / f"{ref}.toml").read_text()
     else:
         path = Path(ref)
         source = str(path)
@@ -364,10 +364,10 @@ class _Validator:
         self.unknown_keys(row, EXPERIMENT_KEYS, path)
         name = self.name(row, path)
         task = self.string(row, "task", path)
-        known_task = task in engine.TASKS
+        known_task = task in tasks.TASKS
         if task and not known_task:
-            self.error(f"{path}.task", f"unknown task {task!r}", _choose(task, engine.TASKS))
-        conditions = engine.conditions(task) if known_task else {}
+            self.error(f"{path}.task", f"unknown task {task!r}", _choose(task, tuple(tasks.TASKS)))
+        conditions = tasks.get(task).conditions() if known_task else {}
         teams = self.conditions(row, "teams", path, conditions, learning=False)
         rewards = self.conditions(row, "rewards", path, conditions, learning=True)
         if not row.get("teams") and not row.get("rewards"):
@@ -454,7 +454,7 @@ class _Validator:
     def params(self, row: dict[str, Any], path: str, task: str) -> tuple[tuple[str, Any], ...]:
         """Every task parameter: the task's default unless the experiment overrides it with a
         value of the default's type (an int is accepted where a float is expected)."""
-        defaults = engine.task_defaults(task)
+        defaults = tasks.task_defaults(task)
         overrides = row.get("params", {})
         where = f"{path}.params"
         if not isinstance(overrides, dict):
@@ -486,7 +486,7 @@ class _Validator:
                 self.error(f"{where}.{key}", f"must be finite, got {value!r}", "write a number")
                 continue
             resolved[key] = converted
-        for key, problem, fix in engine.param_problems(task, resolved):
+        for key, problem, fix in tasks.param_problems(task, resolved):
             self.error(f"{where}.{key}", problem, fix)
         return tuple(sorted(resolved.items()))
 
@@ -501,7 +501,7 @@ class _Validator:
             self.error(where, "must be a table of parameter = [values]",
                        f"write [{path.split('[')[0]}.sweep] with name = [v1, v2] lines")
             return ()
-        defaults = engine.task_defaults(task)
+        defaults = tasks.task_defaults(task)
         overridden = row.get("params", {}) if isinstance(row.get("params"), dict) else {}
         out = []
         for key, values in sorted(given.items()):
@@ -532,7 +532,7 @@ class _Validator:
                 elif converted in kept:
                     self.error(f"{at}[{i}]", f"{value!r} is listed twice", "list it once")
                 else:
-                    problems = engine.param_problems(task, {**resolved, key: converted})
+                    problems = tasks.param_problems(task, {**resolved, key: converted})
                     mine = [(p, f) for k, p, f in problems if k == key]
                     for problem, fix in mine:
                         self.error(f"{at}[{i}]", problem, fix)

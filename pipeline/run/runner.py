@@ -4,7 +4,7 @@ execute, report.
 ARCHITECTURE.md, "The pipeline". The store is already open and locked (`Store.open_for_run`).
 A study keeps the plan of its first start (manifest.json), so resuming with another number of
 workers finds the same batches and checkpoints. Before anything runs, a resumed folder is checked
-against its records, hashes included (`pipeline.integrity`): stray files are removed, damaged
+against its records, hashes included (`pipeline.store.integrity`): stray files are removed, damaged
 segments and reductions are forgotten, and the driver rebuilds them.
 """
 
@@ -17,13 +17,13 @@ from types import FrameType
 
 import ray
 
-from pipeline import integrity
-from pipeline.executor import ClusterUnreachable, Driver, ReductionFailed, ray_session
-from pipeline.integrity import Inspection
-from pipeline.plan import Plan, batch_size_for, make_plan
-from pipeline.progress import Progress, format_duration
-from pipeline.store import Store, StoreError
-from pipeline.study import Study
+from pipeline.run.executor import ClusterUnreachable, Driver, ReductionFailed, ray_session
+from pipeline.run.progress import Progress, format_duration
+from pipeline.store import integrity
+from pipeline.store.folder import Store, StoreError
+from pipeline.store.integrity import Inspection
+from pipeline.study.plan import Plan, batch_size_for, make_plan
+from pipeline.study.spec import Study
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
