@@ -3,9 +3,11 @@
 Q(s,a) <- (1 - alpha) Q(s,a) + alpha (r + gamma max_u Q(s',u)). Greedy actions break ties to the
 lowest index; with probability epsilon a random action is taken instead, epsilon starting at 0.1
 and multiplied by 0.99 at every query, never reset (SPEC.md section 6). As in Clay's learning
-selector, a robot's learner is queried when its perceptual state changes (or at every step, the
-`every` option), with the reward of that step. A trial ends with a terminal update
-Q(s,a) <- (1 - alpha) Q(s,a) + alpha r using the last reward.
+selector, a robot's learner is queried when its perceptual state changes, with the reward of that
+step. A trial ends with a terminal update Q(s,a) <- (1 - alpha) Q(s,a) + alpha r using the last
+reward. Where the thesis leaves the driving of the learner open (SPEC.md section 7, "Where the
+thesis is silent"), each reading is a parameter of `QParams`; the `sensitivity` study measures
+what each changes.
 
 A *policy change* is an update that changes the greedy action of the updated state.
 
@@ -21,23 +23,54 @@ import numpy as np
 
 @dataclass(frozen=True)
 class QParams:
-    """Learner parameters. query: "change" (Clay's selector) or "every" (query every step).
+    """Learner parameters (thesis 2.3.2, 6.4; Clay's `i_QLearner_id` and selector nodes).
 
+    query: when a robot's learner is queried (given the reward and state, it updates and picks
+    an action); between queries the robot keeps its behaviour.
+      "change" (default): when the perceptual state changes, as Clay's `i_Learner_id`.
+      "step": when the state changes, the reward changes, or the robot has spent
+        `query_max_steps` cycles since its last query, as Clay's `i_StepLearner_id` ("calls the
+        learner each step"; the thesis: "at each step the learning module is provided the
+        current reward and perceptual state", 7.3, and "feedback at each movement step", 6.4).
+      "every": at every control cycle.
+    "change" stays the default: it is the selector of the foraging code the thesis's Q-learner
+    comes from (Clay's `i_Learner_id`), and no variant reproduces the thesis better (the
+    `sensitivity` study; README "Modelling choices").
+    query_reward: the reward a query sees: "step" (that cycle's, as both Clay nodes do) or
+      "accumulated" (the sum since the robot's last query; SPEC.md 7 names it as a reading).
+    terminal: the update at the end of a trial, Clay's `endTrial(Vn, r)`: "zero" (default,
+      Vn = 0: target r, as the code this follows does), "bootstrap" (Vn = max_u Q(s_T, u) of the
+      robot's current state: a trial ends on a clock, not in a goal state, so its end is not
+      terminal) or "none" (no update at the end of a trial).
+    epsilon_decay_per: "query" (default, Clay's x 0.99 per query) or "trial" (x epsilon_decay
+      once at the end of each learning trial).
     q_init: "uniform" (uniform in [-1, 1)) or "zero". Uniform is the default because the thesis
-    starts its foraging learners "with random Q-tables, thus random, poorly performing policies"
-    so that "the teams are initially maximally diverse" (6.4), and its RoboCup and movement
-    learners uniform in [-1, 1) (7.4, 8.4); simplified soccer starts at zero (SPEC.md 4).
+      starts its foraging learners "with random Q-tables, thus random, poorly performing
+      policies" so that "the teams are initially maximally diverse" (6.4), and its RoboCup and
+      movement learners uniform in [-1, 1) (7.4, 8.4); simplified soccer starts at zero (SPEC.md 4).
     """
 
     alpha: float = 0.2
     gamma: float = 0.8
     epsilon: float = 0.1
     epsilon_decay: float = 0.99
+    epsilon_decay_per: str = "query"
     query: str = "change"
+    query_max_steps: int = 50
+    """"step" selector only: the most control cycles between two queries (Clay's
+    `max_in_one_state`, whose value the thesis does not give; 50 cycles are 10 s at 200 ms)."""
+    query_reward: str = "step"
+    terminal: str = "zero"
     q_init: str = "uniform"
 
 
-_CHOICES = {"query": ("change", "every"), "q_init": ("uniform", "zero")}
+_CHOICES = {
+    "query": ("change", "step", "every"),
+    "query_reward": ("step", "accumulated"),
+    "terminal": ("zero", "bootstrap", "none"),
+    "epsilon_decay_per": ("query", "trial"),
+    "q_init": ("uniform", "zero"),
+}
 
 
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
@@ -62,6 +95,9 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
         if not ((0 < v) if low_open else (0 <= v)) or v > 1:
             interval = "(0, 1]" if low_open else "[0, 1]"
             out.append((name, f"must lie in {interval}, got {v!r}", f"use a value in {interval}"))
+    if not isinstance(values["query_max_steps"], int) or values["query_max_steps"] < 1:
+        out.append(("query_max_steps", f"must be a whole number >= 1, got "
+                    f"{values['query_max_steps']!r}", "use 1 or more control cycles"))
     return out
 
 
@@ -116,11 +152,15 @@ class QLearners:
         self.prev_state = np.full((B, N), -1, dtype=np.int64)
         self.action = np.zeros((B, N), dtype=np.int64)
         self.changes = np.zeros((B, N), dtype=np.int64)
+        self.last_reward = np.full((B, N), np.nan)  # "step": the reward of the previous cycle
+        self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": cycle of the last query
+        self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
 
     def _update(
         self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None
     ) -> PolicyChanges:
-        """Q update of (prev_state, action) for robots in mask (B, N); terminal if no next_state."""
+        """Q update of (prev_state, action) for robots in mask (B, N) towards reward (B, N) plus
+        gamma max Q(next_state) (B, N); towards the reward alone if next_state is None."""
         bi, ni = self._bi[mask], self._ni[mask]
         s, a = self.prev_state[mask], self.action[mask]
         p = self.params
@@ -145,12 +185,21 @@ class QLearners:
         queried; default: all). Returns the active actions (B, N) and the policy changes of this
         step's updates (None if no update ran).
         """
-        if self.params.query == "every":
+        p = self.params
+        if p.query == "every":
             query = np.ones(state.shape, bool)
         else:
             query = state != self.prev_state
+            if p.query == "step":  # Clay's i_StepLearner_id
+                query |= (reward != self.last_reward) | (step > self.last_query + p.query_max_steps)
         if active is not None:
             query &= active[:, None]
+        if p.query == "step":
+            self.last_reward = reward if active is None else np.where(
+                active[:, None], reward, self.last_reward)
+        if p.query_reward == "accumulated":
+            self.reward_since += reward if active is None else reward * active[:, None]
+            reward = self.reward_since
         if not query.any():
             return self.action, None
         changes = None
@@ -162,19 +211,35 @@ class QLearners:
         if self.learning:
             explore = self._u[step] < self.epsilon
             chosen = np.where(explore, self._a[step], greedy)
-            self.epsilon = np.where(query, self.epsilon * self.params.epsilon_decay, self.epsilon)
+            if p.epsilon_decay_per == "query":
+                self.epsilon = np.where(query, self.epsilon * p.epsilon_decay, self.epsilon)
         else:
             chosen = greedy
         self.action = np.where(query, chosen, self.action)
         self.prev_state = np.where(query, state, self.prev_state)
+        if p.query == "step":
+            self.last_query = np.where(query, step, self.last_query)
+        if p.query_reward == "accumulated":
+            self.reward_since = np.where(query, 0.0, self.reward_since)
         return self.action, changes
 
     def end_trial(self, reward: np.ndarray) -> PolicyChanges | None:
-        """Terminal update with the last reward (B, N) for every robot that acted this trial."""
-        mask = self.prev_state >= 0
-        if not self.learning or not mask.any():
+        """The end-of-trial update (`QParams.terminal`) with the last reward (B, N) (or, with
+        "accumulated", the rewards since each robot's last query) for every robot that acted this
+        trial; with epsilon_decay_per = "trial", epsilon decays once here."""
+        p = self.params
+        if not self.learning:
             return None
-        return self._update(mask, reward, None)
+        if p.epsilon_decay_per == "trial":
+            self.epsilon = self.epsilon * p.epsilon_decay
+        mask = self.prev_state >= 0
+        if p.terminal == "none" or not mask.any():
+            return None
+        if p.query_reward == "accumulated":
+            reward = self.reward_since
+        # bootstrap: s_T is the robot's current state, the state its last query saw (a robot is
+        # queried whenever its state changes, so no later state goes unseen)
+        return self._update(mask, reward, self.prev_state if p.terminal == "bootstrap" else None)
 
     def greedy_policy(self) -> np.ndarray:
         """Greedy action per state, ties to the lowest index: (B, N, S)."""

@@ -76,12 +76,22 @@ def noise(angle: np.ndarray) -> np.ndarray:
     return np.exp(1j * angle)
 
 
-def combine(vectors: np.ndarray, gains: np.ndarray, speed: float) -> np.ndarray:
-    """An assemblage's output: sum_i gain_i * v_i, clipped to length 1, times the speed.
+VECTOR_SUMS = ("clip", "normalise")
+"""How an assemblage's summed vector becomes a command: "clip" (SPEC.md 2, Clay's weighted sum:
+a sum longer than 1 is cut to length 1) or "normalise" (every non-zero sum scaled to length 1:
+chapter 2's "the vectors are summed and normalized", read literally)."""
+
+
+def combine(vectors: np.ndarray, gains: np.ndarray, speed: float,
+            vector_sum: str = "clip") -> np.ndarray:
+    """An assemblage's output: sum_i gain_i * v_i, clipped (or normalised, `VECTOR_SUMS`) to
+    length 1, times the speed.
 
     vectors: (..., K) complex schema outputs; gains: (..., K) the active behaviour's row of the
     gains table. Returns the commanded velocity (...) complex.
     """
     total = (vectors * gains).sum(axis=-1)
     length = np.abs(total)
+    if vector_sum == "normalise":
+        return total * (speed / np.where(length > 0.0, length, 1.0))
     return total * (speed / np.where(length > 1.0, length, 1.0))

@@ -82,7 +82,7 @@ BROKEN = {
             "trial_steps = 20", 'trial_steps = 20\nquery = "bogus"\nspeed = -0.1\nalpha = 0'
         ),
         [
-            "experiment[0].params.query: must be one of change, every, got 'bogus'",
+            "experiment[0].params.query: must be one of change, step, every, got 'bogus'",
             "experiment[0].params.speed: must be positive, got -0.1",
             "experiment[0].params.alpha: must lie in (0, 1], got 0.0",
         ],

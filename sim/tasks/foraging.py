@@ -39,7 +39,7 @@ import numpy as np
 
 from analysis.taxonomy import TASKS
 from sim import schemas
-from sim.params import bound_problems
+from sim.params import bound_problems, choice_problems
 from sim.physics import PhysicsBatch, PhysicsParams
 
 NAME = "foraging"
@@ -148,6 +148,9 @@ class ForagingParams:
     collision_slop: float = 0.002
     physics_substeps: int = 3
     drive_force: float = 2.0
+    vector_sum: str = "clip"
+    """How the active assemblage's summed vector becomes a command (`sim.schemas.VECTOR_SUMS`):
+    "clip" as SPEC.md section 2 and Clay's code, "normalise" as chapter 2's words."""
 
     @classmethod
     def from_overrides(cls, overrides: dict) -> ForagingParams:
@@ -210,6 +213,7 @@ _AT_LEAST_ONE = ("trial_steps", "physics_substeps")
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible foraging parameter value."""
     out = bound_problems(values, _POSITIVE, _NON_NEGATIVE, _AT_LEAST_ONE)
+    out += choice_problems(values, {"vector_sum": schemas.VECTOR_SUMS})
     if values["field_of_view"] > 2 * np.pi:
         out.append(("field_of_view", "is more than a full turn (radians)", "use at most 6.2832"))
     if values["avoid_margin"] >= values["avoid_sphere"]:
@@ -582,7 +586,7 @@ class ForagingWorlds:
             self.holding[bi, ni] = -1
             self.held_colour[bi, ni] = -1
 
-        velocity = schemas.combine(self.schema_vectors(), GAINS[behaviour], p.speed)
+        velocity = schemas.combine(self.schema_vectors(), GAINS[behaviour], p.speed, p.vector_sum)
         speed = np.abs(velocity)
         self.heading = np.where(
             speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading
