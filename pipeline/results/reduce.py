@@ -55,6 +55,7 @@ import pyarrow.parquet as pq
 
 from analysis import convergence, diversity, stats, taxonomy
 from pipeline import tasks
+from pipeline.results import findings
 from pipeline.store import integrity, arrow_schemas
 from pipeline.store.folder import Store
 
@@ -83,6 +84,7 @@ TITLES = {
     "ranking": "Ranks by diversity and performance per team size (ties: overlapping CIs)",
     "correlation": "Spearman's diversity-performance correlation",
     "summary": "Summary in the form of thesis Table 9.2",
+    "findings": "The thesis's findings judged from the data (verdicts computed, never typed)",
 }
 """Headings of the rendered tables."""
 
@@ -468,6 +470,7 @@ def _study_tables(fs: pafs.FileSystem, base: str,
     for name, found in sorted(extra.items()):
         tables[name] = pa.concat_tables(found).sort_by(
             [(k, "ascending") for k in own[name].SORT])
+    tables["findings"] = findings.evaluate(tables)
     return {name: tables[name] for name in [*arrow_schemas.RESULT_TABLES, *sorted(extra)]}
 
 

@@ -270,6 +270,24 @@ SUMMARY = pa.schema(
 )
 """Table 9.2 of the thesis, one row per (domain, item), measured beside the thesis's entry."""
 
+FINDINGS = pa.schema(
+    [
+        pa.field("id", pa.string(), nullable=False),
+        pa.field("task", pa.string(), nullable=False),
+        pa.field("section", pa.string(), nullable=False),
+        pa.field("claim", pa.string(), nullable=False),
+        pa.field("thesis_value", pa.string(), nullable=True),
+        pa.field("measured", pa.string(), nullable=False),
+        pa.field("test", pa.string(), nullable=False),
+        pa.field("verdict", pa.string(), nullable=False),
+        pa.field("reason", pa.string(), nullable=False),
+    ]
+)
+"""One row per testable claim of the thesis (`pipeline.results.findings`): its statement and
+section, the number it gives (null where it gives none), what the study measured (means with
+95 % half widths), the test applied, and the verdict computed from the data (reproduced, not
+reproduced, undetermined) with its reason."""
+
 RESULT_TABLES: dict[str, pa.Schema] = {
     "performance": PERFORMANCE,
     "learning_curve": LEARNING_CURVE,
@@ -278,6 +296,7 @@ RESULT_TABLES: dict[str, pa.Schema] = {
     "ranking": RANKING,
     "correlation": CORRELATION,
     "summary": SUMMARY,
+    "findings": FINDINGS,
 }
 """The reduction tables under `<store>/tables/`, in the order they are listed and rendered."""
 
