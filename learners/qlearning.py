@@ -16,6 +16,7 @@ Shapes: Q (B, N, S, A); states, actions, rewards, epsilon (B, N).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,13 +121,39 @@ class QLearners:
 
     q: (B, N, S, A) float64 tables, carried across the trials of a run (thesis 6.4).
     epsilon: (B, N) current exploration rates.
+    params: one QParams for every world, or one per world (B,): the worlds of a batch may run
+    different learner variants side by side (the `sensitivity` study); each world's numbers are
+    those it would have alone.
     """
 
-    def __init__(self, q: np.ndarray, epsilon: np.ndarray, params: QParams) -> None:
+    def __init__(self, q: np.ndarray, epsilon: np.ndarray,
+                 params: QParams | Sequence[QParams]) -> None:
         self.q = q
         self.epsilon = epsilon
-        self.params = params
         B, N = epsilon.shape
+        per_world = [params] * B if isinstance(params, QParams) else list(params)
+        if len(per_world) != B:
+            raise ValueError(f"{len(per_world)} QParams for {B} worlds")
+        self.params = per_world
+
+        def column(values: list) -> np.ndarray:
+            return np.array(values)[:, None]  # (B, 1)
+
+        self._alpha = np.array([p.alpha for p in per_world])  # (B,)
+        self._gamma = np.array([p.gamma for p in per_world])  # (B,)
+        self._decay = column([p.epsilon_decay for p in per_world])
+        self._max_steps = column([p.query_max_steps for p in per_world])
+        mode = {name: column([getattr(p, name) for p in per_world])
+                for name in ("query", "query_reward", "terminal", "epsilon_decay_per")}
+        self._every = mode["query"] == "every"  # (B, 1) bool, and so on
+        self._step = mode["query"] == "step"
+        self._accumulate = mode["query_reward"] == "accumulated"
+        self._decay_per_query = mode["epsilon_decay_per"] == "query"
+        self._decay_per_trial = ~self._decay_per_query
+        self._terminal = mode["terminal"]
+        self._any = {name: bool(flags.any()) for name, flags in (
+            ("every", self._every), ("step", self._step), ("accumulate", self._accumulate),
+            ("decay_per_trial", self._decay_per_trial))}
         self._bi = np.broadcast_to(np.arange(B)[:, None], (B, N))
         self._ni = np.broadcast_to(np.arange(N)[None, :], (B, N))
         self.learning = True
@@ -134,14 +161,20 @@ class QLearners:
 
     @staticmethod
     def initial_tables(
-        rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str
+        rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str | Sequence[str]
     ) -> np.ndarray:
-        """Fresh Q-tables for B runs: (B, N, S, A), one Generator per run for uniform init."""
-        if q_init == "zero":
-            return np.zeros((len(rngs), n, s, a))
-        if q_init == "uniform":
-            return np.stack([rng.uniform(-1.0, 1.0, size=(n, s, a)) for rng in rngs])
-        raise ValueError(f"q_init must be 'zero' or 'uniform', not {q_init!r}")
+        """Fresh Q-tables for B runs: (B, N, S, A), one Generator per run for uniform init;
+        q_init for every run or one per run."""
+        inits = [q_init] * len(rngs) if isinstance(q_init, str) else list(q_init)
+        tables = []
+        for rng, init in zip(rngs, inits, strict=True):
+            if init == "zero":
+                tables.append(np.zeros((n, s, a)))
+            elif init == "uniform":
+                tables.append(rng.uniform(-1.0, 1.0, size=(n, s, a)))
+            else:
+                raise ValueError(f"q_init must be 'zero' or 'uniform', not {init!r}")
+        return np.stack(tables)
 
     def begin_trial(self, explore_u: np.ndarray, explore_a: np.ndarray) -> None:
         """Start a trial. explore_u (T, B, N) uniform [0, 1) draws for the epsilon test and
@@ -163,13 +196,13 @@ class QLearners:
         gamma max Q(next_state) (B, N); towards the reward alone if next_state is None."""
         bi, ni = self._bi[mask], self._ni[mask]
         s, a = self.prev_state[mask], self.action[mask]
-        p = self.params
+        alpha = self._alpha[bi]
         row = self.q[bi, ni, s]  # (K, A)
         before = row.argmax(-1)
         target = reward[mask]
         if next_state is not None:
-            target = target + p.gamma * self.q[bi, ni, next_state[mask]].max(-1)
-        self.q[bi, ni, s, a] = (1.0 - p.alpha) * row[np.arange(len(a)), a] + p.alpha * target
+            target = target + self._gamma[bi] * self.q[bi, ni, next_state[mask]].max(-1)
+        self.q[bi, ni, s, a] = (1.0 - alpha) * row[np.arange(len(a)), a] + alpha * target
         after = self.q[bi, ni, s].argmax(-1)
         changed = after != before
         np.add.at(self.changes, (bi[changed], ni[changed]), 1)
@@ -178,28 +211,27 @@ class QLearners:
     def act(
         self, step: int, state: np.ndarray, reward: np.ndarray, active: np.ndarray | None = None
     ) -> tuple[np.ndarray, PolicyChanges | None]:
-        """Query the learners whose state changed (or all, with query="every") at this step.
+        """Query the learners that `QParams.query` says to query at this step.
 
         state: (B, N) perceptual states; reward: (B, N) reward of this step; active: (B,) bool,
         the worlds still playing (the learners of a world whose trial has ended are not
         queried; default: all). Returns the active actions (B, N) and the policy changes of this
         step's updates (None if no update ran).
         """
-        p = self.params
-        if p.query == "every":
-            query = np.ones(state.shape, bool)
-        else:
-            query = state != self.prev_state
-            if p.query == "step":  # Clay's i_StepLearner_id
-                query |= (reward != self.last_reward) | (step > self.last_query + p.query_max_steps)
+        query = state != self.prev_state
+        if self._any["step"]:  # Clay's i_StepLearner_id
+            again = (reward != self.last_reward) | (step > self.last_query + self._max_steps)
+            query |= self._step & again
+        if self._any["every"]:
+            query |= self._every
         if active is not None:
             query &= active[:, None]
-        if p.query == "step":
+        if self._any["step"]:
             self.last_reward = reward if active is None else np.where(
                 active[:, None], reward, self.last_reward)
-        if p.query_reward == "accumulated":
+        if self._any["accumulate"]:
             self.reward_since += reward if active is None else reward * active[:, None]
-            reward = self.reward_since
+            reward = np.where(self._accumulate, self.reward_since, reward)
         if not query.any():
             return self.action, None
         changes = None
@@ -211,15 +243,15 @@ class QLearners:
         if self.learning:
             explore = self._u[step] < self.epsilon
             chosen = np.where(explore, self._a[step], greedy)
-            if p.epsilon_decay_per == "query":
-                self.epsilon = np.where(query, self.epsilon * p.epsilon_decay, self.epsilon)
+            self.epsilon = np.where(query & self._decay_per_query, self.epsilon * self._decay,
+                                    self.epsilon)
         else:
             chosen = greedy
         self.action = np.where(query, chosen, self.action)
         self.prev_state = np.where(query, state, self.prev_state)
-        if p.query == "step":
+        if self._any["step"]:
             self.last_query = np.where(query, step, self.last_query)
-        if p.query_reward == "accumulated":
+        if self._any["accumulate"]:
             self.reward_since = np.where(query, 0.0, self.reward_since)
         return self.action, changes
 
@@ -227,19 +259,27 @@ class QLearners:
         """The end-of-trial update (`QParams.terminal`) with the last reward (B, N) (or, with
         "accumulated", the rewards since each robot's last query) for every robot that acted this
         trial; with epsilon_decay_per = "trial", epsilon decays once here."""
-        p = self.params
         if not self.learning:
             return None
-        if p.epsilon_decay_per == "trial":
-            self.epsilon = self.epsilon * p.epsilon_decay
-        mask = self.prev_state >= 0
-        if p.terminal == "none" or not mask.any():
-            return None
-        if p.query_reward == "accumulated":
-            reward = self.reward_since
+        if self._any["decay_per_trial"]:
+            self.epsilon = np.where(self._decay_per_trial, self.epsilon * self._decay,
+                                    self.epsilon)
+        if self._any["accumulate"]:
+            reward = np.where(self._accumulate, self.reward_since, reward)
+        acted = self.prev_state >= 0
+        out = []
         # bootstrap: s_T is the robot's current state, the state its last query saw (a robot is
         # queried whenever its state changes, so no later state goes unseen)
-        return self._update(mask, reward, self.prev_state if p.terminal == "bootstrap" else None)
+        for terminal, next_state in (("zero", None), ("bootstrap", self.prev_state)):
+            mask = acted & (self._terminal == terminal)
+            if mask.any():
+                out.append(self._update(mask, reward, next_state))
+        if not out:
+            return None
+        if len(out) == 1:
+            return out[0]
+        return PolicyChanges(*(np.concatenate([getattr(c, f) for c in out])
+                               for f in ("b", "n", "state", "action")))
 
     def greedy_policy(self) -> np.ndarray:
         """Greedy action per state, ties to the lowest index: (B, N, S)."""

@@ -135,3 +135,27 @@ def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, st
     if params["evaluation_trials"] < 0:
         out.append(("evaluation_trials", "must not be negative", "use 0 or more"))
     return out
+
+
+def split_params(run: Any) -> tuple[Any, qlearning.QParams, dict[str, Any]]:
+    """A run's (`pipeline.contract.RunSpec`) overrides as the task's Params, the learner's
+    QParams and the engine's parameters (`ENGINE_PARAMS`); ValueError on an unknown name."""
+    task = get(run.task)
+    given = dict(run.params)
+    task_names = set(task.defaults())
+    q_names = {f.name for f in fields(qlearning.QParams)}
+    unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
+    if unknown:
+        raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
+    q_p = qlearning.QParams(**{k: v for k, v in given.items() if k in q_names})
+    engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
+    return task.make_params(given), q_p, engine_p
+
+
+def batch_key(run: Any) -> tuple:
+    """What runs stepped in one batch must share (`pipeline.simulate.engine.Batch`): task,
+    experiment, learning or not, team size, trials, the task's parameters and the engine's.
+    Conditions (teams, rewards) and learner parameters may differ within a batch."""
+    task_p, _, engine_p = split_params(run)
+    return (run.task, run.experiment, run.learning, run.team_size, run.trials, task_p,
+            tuple(sorted(engine_p.items())))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from pipeline import tasks
 from pipeline.study import spec as studies
 from pipeline.study.plan import (
     TASKS_PER_CPU,
@@ -32,9 +33,15 @@ def test_runs_expand_every_condition_size_and_world() -> None:
     assert len({r.run_id for r in runs}) == len(runs)
     # 69,500 foraging and soccer trials + 8,000 fixed and 24,000 learning movement trials
     assert sum(r.trials for r in runs) == s.total_trials() == 101_500
-    for g in groups:
-        assert len({(r.experiment, r.variant, r.team_size, r.trials, r.params) for r in g}) == 1
-        assert [r.world for r in g] == list(range(len(g)))
+    for g in groups:  # one experiment, size, kind and world parameters; all its conditions
+        assert len({tasks.batch_key(r) for r in g}) == 1
+        assert len({(r.variant, r.world) for r in g}) == len(g)
+    learning8 = next(g for g in groups if g[0].experiment == "learning" and g[0].team_size == 8)
+    assert [(r.condition, r.world) for r in learning8] == [
+        (c, w) for c in ("local", "global", "shaped") for w in range(5)]
+    # the gamma sweep sets a reward parameter of the task's: one group per value
+    gamma = [g for g in groups if g[0].experiment == "soccer-robocup-gamma"]
+    assert len(gamma) == 10 and all(len({r.condition for r in g}) == 1 for g in gamma)
 
 
 def test_plan_is_deterministic_and_json_stable() -> None:
@@ -48,32 +55,37 @@ def test_plan_is_deterministic_and_json_stable() -> None:
 
 def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     s = studies.load("full-study")
-    plan = make_plan(s, 2)
-    first = [
-        b for b in plan.batches if b.batch_id.startswith("foraging.hand-coded.homogeneous.n1.")
+    plan = make_plan(s, 6)
+    first = [b for b in plan.batches if b.batch_id.startswith("foraging.hand-coded.n1.")]
+    assert [b.batch_id for b in first] == [  # 3 teams x 5 worlds in 3 batches of 5
+        "foraging.hand-coded.n1.r0-4",
+        "foraging.hand-coded.n1.r5-9",
+        "foraging.hand-coded.n1.r10-14",
     ]
-    assert [b.batch_id for b in first] == [
-        "foraging.hand-coded.homogeneous.n1.w0-1",
-        "foraging.hand-coded.homogeneous.n1.w2-3",
-        "foraging.hand-coded.homogeneous.n1.w4-4",
-    ]
+    assert [(r.condition, r.world) for r in first[1].runs] == [
+        ("territorial", w) for w in range(5)]
     assert len({b.batch_id for b in plan.batches}) == len(plan.batches)
     assert plan.trials() == s.total_trials()
-    whole = make_plan(s, 5)
-    assert all(len(b.runs) == 5 for b in whole.batches)
-    # foraging, soccer, then movement: 4 formations and 2 rewards x 8 sizes, 5 worlds a batch
-    assert len(whole.batches) == 3 * 8 + 3 * 8 + 2 * 2 + 2 * (2 + 10 + 3 + 1 + 1) + 6 * 8
+    whole = make_plan(s, 20)
+    # foraging: hand-coded and learning 8 sizes each, the lab's 2 kinds x 2 sizes; soccer:
+    # simplified, 10 gamma values and 3 human-designed opponents (task parameters), 2 control
+    # rows; movement: fixed and learning x 8 sizes; a batch per group
+    assert len(whole.batches) == 8 + 8 + 4 + (1 + 10 + 3 + 2) + 2 * 8
+    assert {len(b.runs) for b in whole.batches if b.experiment == "learning"} == {15}
+    lab = [b.batch_id for b in whole.batches if b.experiment == "lab"]
+    assert lab == ["foraging.lab.n1.g0.r0-4", "foraging.lab.n1.g1.r0-4",
+                   "foraging.lab.n2.g0.r0-4", "foraging.lab.n2.g1.r0-4"]
 
 
 def test_batch_size_leaves_several_tasks_per_cpu() -> None:
     s = studies.load("full-study")
     runs = sum(len(g) for g in run_groups(s))
-    assert batch_size_for(s, 1) == 10  # the largest group: a soccer condition's 10 runs
+    assert batch_size_for(s, 1) == 20  # the largest groups: 2 soccer rewards x 10, 4 formations x 5
     for cpus in (1, 2, 16, 64, 1000):
         size = batch_size_for(s, cpus)
         batches = len(make_plan(s, size).batches)
         assert batches >= min(TASKS_PER_CPU * cpus, runs)
-        if size < 10:
+        if size < 20:
             assert len(make_plan(s, size + 1).batches) < TASKS_PER_CPU * cpus
     assert batch_size_for(s, 1000) == 1
 
@@ -82,18 +94,22 @@ def test_segments_follow_segment_trials_and_training() -> None:
     s = studies.load("full-study")
     plan = make_plan(s, 5)
     by_id = {b.batch_id: b for b in plan.batches}
-    hand = by_id["foraging.hand-coded.colour.n3.w0-4"]
+    hand = by_id["foraging.hand-coded.n3.r10-14"]
+    assert {r.condition for r in hand.runs} == {"colour"}
     assert hand.segments == ((0, 25), (25, 50), (50, 75), (75, 100))
-    lab = by_id["foraging.lab.local.n2.w0-4"]
+    lab = by_id["foraging.lab.n2.g1.r0-4"]
+    assert {r.condition for r in lab.runs} == {"local"}
     assert lab.segments[-1] == (300, 305) and len(lab.segments) == 13
     assert dict(lab.runs[0].params)["evaluation_trials"] == 5
-    assert by_id["foraging.lab.homogeneous.n1.w0-4"].segments == ((0, 5),)
+    assert by_id["foraging.lab.n1.g0.r0-4"].segments == ((0, 5),)
 
 
 def test_scale_shrinks_the_plan() -> None:
     small = make_plan(studies.load("full-study", scale=0.2), 5)
-    assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {1}
-    assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2}
+    # one world: 3 conditions a group, 1 in the lab's (hand-coded and learning groups apart)
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {1, 3}
+    # 2 runs, or simplified soccer's 2 rewards x 2 runs
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2, 4}
     hand = next(b for b in small.batches if b.experiment == "hand-coded")
     assert hand.segments == ((0, 20),)
     assert small.trials() == studies.load("full-study", scale=0.2).total_trials()
@@ -102,8 +118,8 @@ def test_scale_shrinks_the_plan() -> None:
 def test_cost_grows_with_team_and_batch_size() -> None:
     plan = make_plan(studies.load("full-study"), 5)
     by_id = {b.batch_id: b for b in plan.batches}
-    one = by_id["foraging.hand-coded.colour.n1.w0-4"]
-    eight = by_id["foraging.hand-coded.colour.n8.w0-4"]
+    one = by_id["foraging.hand-coded.n1.r10-14"]
+    eight = by_id["foraging.hand-coded.n8.r10-14"]
     assert 0 < one.cost() < eight.cost()
     assert sum(one.cost(k) for k in range(len(one.segments))) == pytest.approx(one.cost())
     traced, untraced = one.cost(0), one.cost(1)
@@ -117,8 +133,8 @@ def test_next_batches_keep_started_ones_going_then_costliest_first() -> None:
     done = {b.batch_id: 0 for b in plan.batches}
     first = next_batches(plan, done, set(), 2)
     assert [b.batch_id for b in first] == [
-        "foraging.learning.local.n8.w0-4",
-        "foraging.learning.global.n8.w0-4",
+        "foraging.learning.n8.r0-4",
+        "foraging.learning.n8.r5-9",
     ]
     done[first[0].batch_id] = 1
     again = next_batches(plan, done, {first[1].batch_id}, 1)

@@ -1,10 +1,10 @@
-"""The engine: runs a batch of runs of one task and team in lockstep and feeds a sink.
+"""The engine: runs a batch of runs of one task and team size in lockstep and feeds a sink.
 
 Wires a task (`pipeline.tasks`: its world from `sim.tasks`, its teams and rewards from
 `learners`) and a sink (`pipeline.contract.Sink`) together (ARCHITECTURE.md, "The simulation
 core"); it names no task. Contract used by the executor:
 
-    batch = Batch(runs=(RunSpec, ...), study_seed=...)   # same task/condition/size/trials/params
+    batch = Batch(runs=(RunSpec, ...), study_seed=...)   # same task/size/trials/world params
     state = run_batch(batch, sink, start=0, stop=K, state=None, trace=lambda trial: bool)
     state = run_batch(batch, sink, start=K, stop=2K, state=state, trace=...)
 
@@ -12,6 +12,12 @@ core"); it names no task. Contract used by the executor:
 only thing carried between trials, so a batch committed at a segment boundary resumes with the
 same bits. Every random draw comes from `numpy.random.SeedSequence` keyed by the study seed,
 the run key and the trial index, so results do not depend on which batch a run is in.
+
+A batch's runs share the task, experiment, team size, trial count, kind (learning or
+hand-coded) and the world's and engine's parameters; their conditions (hand-coded team or
+reward) and learner parameters (`learners.qlearning.QParams`, e.g. the variants of a sweep) may
+differ from world to world: each world is stepped with its own team or reward and learner
+settings, and its numbers are those it would have in a batch of its own.
 
 One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query, and the
 opponent's FSA where the task has one) -> motor schemas, physics and task rules (the task's
@@ -24,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,33 +45,18 @@ _KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
 
 @dataclass(frozen=True)
 class Batch:
-    """Runs stepped in lockstep: same task, experiment, condition, team size, trials, params."""
+    """Runs stepped in lockstep: same task, experiment, kind, team size, trials, and world and
+    engine parameters (`batch_key`); conditions and learner parameters may differ."""
 
     runs: tuple[RunSpec, ...]
     study_seed: int
 
     def __post_init__(self) -> None:
-        first = self.runs[0]
+        first = tasks.batch_key(self.runs[0])
         for run in self.runs[1:]:
-            same = (
-                run.task,
-                run.experiment,
-                run.condition,
-                run.learning,
-                run.team_size,
-                run.trials,
-                run.params,
-            )
-            if same != (
-                first.task,
-                first.experiment,
-                first.condition,
-                first.learning,
-                first.team_size,
-                first.trials,
-                first.params,
-            ):
-                raise ValueError(f"run {run.run_id} cannot share a batch with {first.run_id}")
+            if tasks.batch_key(run) != first:
+                raise ValueError(f"run {run.run_id} cannot share a batch with "
+                                 f"{self.runs[0].run_id}")
 
 
 @dataclass
@@ -87,21 +78,6 @@ class BatchState:
 def visit_window(trials: int) -> int:
     """Trials counted in the visit profile: the last 10 %, at least one (SPEC.md section 6)."""
     return max(1, math.ceil(0.1 * trials))
-
-
-def _split_params(task: tasks.Task, run: RunSpec) -> tuple[Any, QParams, dict[str, Any]]:
-    """The task's parameters, the learner's and the engine's, from a run's overrides."""
-    given = dict(run.params)
-    task_names = set(task.defaults())
-    q_names = {f.name for f in fields(QParams)}
-    unknown = set(given) - task_names - q_names - set(tasks.ENGINE_PARAMS)
-    if unknown:
-        raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
-    task_p = task.make_params(given)
-    q_p = QParams(**{k: v for k, v in given.items() if k in q_names})
-    engine_p = {**tasks.ENGINE_PARAMS,
-                **{k: v for k, v in given.items() if k in tasks.ENGINE_PARAMS}}
-    return task_p, q_p, engine_p
 
 
 class _EventLog:
@@ -142,14 +118,15 @@ class _EventLog:
         return out
 
 
-def _fresh_state(batch: Batch, n_states: int, n_actions: int, q_p: QParams) -> BatchState:
+def _fresh_state(batch: Batch, n_states: int, n_actions: int,
+                 q_ps: list[QParams]) -> BatchState:
     runs = batch.runs
     B, N = len(runs), runs[0].team_size
     q = eps = None
     if runs[0].learning:
         rngs = [seeding.run_rng(batch.study_seed, r) for r in runs]
-        q = QLearners.initial_tables(rngs, N, n_states, n_actions, q_p.q_init)
-        eps = np.full((B, N), q_p.epsilon)
+        q = QLearners.initial_tables(rngs, N, n_states, n_actions, [qp.q_init for qp in q_ps])
+        eps = np.repeat(np.array([qp.epsilon for qp in q_ps])[:, None], N, axis=1)
     return BatchState(
         tuple(r.run_id for r in runs), 0, q, eps, np.zeros((B, N, n_states), dtype=np.int64)
     )
@@ -172,7 +149,9 @@ def run_batch(
     first = runs[0]
     task = tasks.get(first.task)
     world, team_module = task.sim, task.team
-    p, q_p, engine_p = _split_params(task, first)
+    splits = [tasks.split_params(r) for r in runs]
+    p, _, engine_p = splits[0]
+    q_ps = [q_p for _, q_p, _ in splits]
     B, N, T = len(runs), first.team_size, world.max_steps(p)
     S, actions = task.learning_states, np.array(task.learning_actions)
     if not 0 <= start <= stop <= first.trials:
@@ -180,7 +159,7 @@ def run_batch(
     if state is None:
         if start != 0:
             raise ValueError("a batch resumed after trial 0 needs its state")
-        state = _fresh_state(batch, S, len(actions), q_p)
+        state = _fresh_state(batch, S, len(actions), q_ps)
     if state.next_trial != start or state.run_ids != tuple(r.run_id for r in runs):
         raise ValueError(f"state is for trial {state.next_trial} of {state.run_ids}, not {start}")
 
@@ -196,11 +175,15 @@ def run_batch(
     ]
     scenes = [Scene(**world.scene(p, layout)) for layout in layouts]
     names = (world.BEHAVIOURS, world.FEATURES)
-    learners = QLearners(state.q, state.epsilon, q_p) if first.learning else None
-    team = None if first.learning else team_module.make_team(first.condition, N, p, *names)
+    learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
+    worlds_of = _Conditions([r.condition for r in runs])
+    teams = None if first.learning else {
+        c: team_module.make_team(c, N, p, *names) for c in worlds_of.names}
     opponent = team_module.opponent(p, N, *names)
-    options = team_module.world_options(p, N, team)
-    reward_fn = team_module.REWARD_FUNCTIONS[first.condition] if first.learning else None
+    options = _world_options(team_module, p, N, [None if teams is None else teams[r.condition]
+                                                 for r in runs])
+    reward_fns = {c: team_module.REWARD_FUNCTIONS[c] for c in worlds_of.names} \
+        if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
 
@@ -210,7 +193,7 @@ def run_batch(
         R = worlds.n_robots
         log = _EventLog()
         rec = _Trace(T, B, R, worlds.object_xy().shape[1]) if trace(trial) else None
-        states = np.zeros((T, B, N), dtype=np.int64)
+        states = np.full((T, B, N), -1, dtype=np.int64)  # -1: not played (uncounted)
         played = np.zeros(B, dtype=np.int64)
         reward = np.zeros((B, N))
         reward_sum = np.zeros(B)
@@ -221,7 +204,7 @@ def run_batch(
             learners.begin_trial(u, a)
             behaviour = np.full((B, N), -1, dtype=np.int64)
         else:
-            behaviour = team.initial(B)
+            behaviour = worlds_of.initial(teams, N)
         rivals = opponent.initial(B) if opponent is not None else np.zeros((B, 0), np.int64)
         for t in range(T):
             active = ~worlds.done
@@ -237,7 +220,7 @@ def run_batch(
                     log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
                 new = _held(playing, actions[chosen], behaviour)
             else:
-                new = _held(playing, team.act(behaviour, observed[:, :N]), behaviour)
+                new = _held(playing, worlds_of.act(teams, behaviour, observed[:, :N]), behaviour)
             switched = new != behaviour
             if t > 0 and switched.any():
                 bi, ni = np.nonzero(switched)
@@ -251,8 +234,8 @@ def run_batch(
             played += active
             for kind, bi, ni, ai, vi in worlds.step_events(ev):
                 log.add(t, kind, bi, ni, ai, vi)
-            if reward_fn is not None:
-                reward = _held(playing, reward_fn(ev, N, p), reward)
+            if reward_fns is not None:
+                reward = _held(playing, worlds_of.reward(reward_fns, ev, N, p), reward)
                 reward_sum += reward.sum(-1) * active
             if rec is not None:
                 rec.record(t, worlds, commands, observed, reward)
@@ -302,13 +285,65 @@ def run_batch(
                     run,
                     final_policy=policy[w].copy() if policy is not None else None,
                     visits=state.visits[w].copy(),
-                    roles=None if team is None else team.roles.copy(),
+                    roles=None if teams is None else teams[run.condition].roles.copy(),
                     behaviour_names=list(team_module.LEARNING_ACTIONS if first.learning
                                          else world.BEHAVIOURS),
                     scene=scenes[w],
                 )
             )
     return state
+
+
+class _Conditions:
+    """The worlds of a batch by condition (hand-coded team or reward), in batch order."""
+
+    def __init__(self, conditions: list[str]) -> None:
+        self.names = list(dict.fromkeys(conditions))
+        labels = np.array(conditions)
+        self.index = {c: np.flatnonzero(labels == c) for c in self.names}  # (K,) each
+        self.B = len(conditions)
+
+    def initial(self, teams: dict[str, Any], N: int) -> np.ndarray:
+        """Starting behaviours (B, N), each world's from its hand-coded team."""
+        return self._rows(lambda c, idx: teams[c].initial(len(idx)), N)
+
+    def act(self, teams: dict[str, Any], behaviour: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Next behaviours (B, N) from behaviours and perceptual states (B, N), each world's
+        from its hand-coded team (a team acts on each world's rows alone)."""
+        return self._rows(lambda c, idx: teams[c].act(behaviour[idx], state[idx]), state.shape[1],
+                          whole=lambda c: teams[c].act(behaviour, state))
+
+    def reward(self, fns: dict[str, Callable], ev: Any, N: int, p: Any) -> np.ndarray:
+        """Rewards (B, N), each world's from its reward function (which reads the whole batch's
+        events; each condition's own rows are kept)."""
+        return self._rows(lambda c, idx: fns[c](ev, N, p)[idx], N, whole=lambda c: fns[c](ev, N, p))
+
+    def _rows(self, part: Callable[[str, np.ndarray], np.ndarray], N: int,
+              whole: Callable[[str], np.ndarray] | None = None) -> np.ndarray:
+        """(B, N) rows, each condition's from part(condition, worlds) (K, N); with one
+        condition, whole(condition) (or part) as it is."""
+        if len(self.names) == 1:
+            c = self.names[0]
+            return whole(c) if whole is not None else part(c, self.index[c])
+        out = None
+        for c, idx in self.index.items():
+            rows = part(c, idx)
+            if out is None:
+                out = np.zeros((self.B, N), dtype=rows.dtype)
+            out[idx] = rows
+        return out
+
+
+def _world_options(team_module: Any, p: Any, N: int, teams: list[Any]) -> dict[str, Any]:
+    """The task's world options (`world_options`) for each world's team; an option that differs
+    between worlds is passed stacked, one row per world ((B, ...) arrays)."""
+    per_world = [team_module.world_options(p, N, t) for t in teams]
+    merged = {}
+    for key, first in per_world[0].items():
+        values = [o[key] for o in per_world]
+        same = all(np.array_equal(v, first) for v in values[1:])
+        merged[key] = first if same else np.stack([np.asarray(v) for v in values])
+    return merged
 
 
 def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) -> np.ndarray:

@@ -1,9 +1,12 @@
 """Plan: a study expands to runs, runs group into batches, batches cut into segments.
 
 ARCHITECTURE.md, "The pipeline": Plan. A *run* is one team in one world for its whole sequence of
-trials (thesis 3.7, 6.4). Runs of one experiment, condition and team size share everything but
-the world, so they are stepped in lockstep as one *batch*; the batch size follows the cluster
-size so that there are several tasks per CPU. A batch's trials are cut into *segments* of K
+trials (thesis 3.7, 6.4). Runs of one experiment and team size that share their kind (learning
+or hand-coded), trial count and world parameters (`pipeline.tasks.batch_key`) form a *group*:
+every condition (hand-coded team or reward) and every learner variant of a sweep, all worlds.
+A group's runs are stepped in lockstep in *batches* (a wide batch pays the fixed cost of a
+control cycle once for many worlds); the batch size follows the cluster size so that there are
+several tasks per CPU. A batch's trials are cut into *segments* of K
 trials, its commit points. Results do not depend on the grouping (ARCHITECTURE.md, "Randomness
 and determinism"), so the plan only trades vectorisation against parallelism; but checkpoints
 name batches, so a study keeps the batch size it started with (the store records it).
@@ -66,8 +69,7 @@ class BatchPlan:
             "id": self.batch_id,
             "task": r.task,
             "experiment": r.experiment,
-            "condition": r.condition,
-            **({"sweep": dict(r.sweep)} if r.sweep else {}),
+            "conditions": [run.variant for run in self.runs],
             "learning": r.learning,
             "team_size": r.team_size,
             "worlds": [run.world for run in self.runs],
@@ -113,30 +115,37 @@ class Plan:
 
 
 def run_groups(study: Study) -> list[list[RunSpec]]:
-    """The study's runs, grouped by (experiment, condition, swept combination, team size);
-    worlds 0..W-1 in each."""
+    """The study's runs in groups that may share a batch (`pipeline.tasks.batch_key`): per
+    experiment, team size and kind, every condition and swept combination with the same world
+    parameters. Groups in order of first appearance; runs in (condition, swept combination,
+    world) order within each."""
     groups = []
     for e in study.experiments:
+        by_key: dict[tuple, list[RunSpec]] = {}
         for condition, learning in e.conditions():
             for variant in e.variants():
                 for size in e.team_sizes:
-                    groups.append(
-                        [
-                            RunSpec(
-                                e.task,
-                                e.name,
-                                condition,
-                                learning,
-                                size,
-                                world,
-                                e.run_trials(learning),
-                                e.run_params(learning, variant),
-                                variant,
-                            )
-                            for world in range(e.worlds)
-                        ]
-                    )
+                    for world in range(e.worlds):
+                        run = RunSpec(e.task, e.name, condition, learning, size, world,
+                                      e.run_trials(learning), e.run_params(learning, variant),
+                                      variant)
+                        by_key.setdefault(tasks.batch_key(run), []).append(run)
+        groups.extend(sorted(by_key.values(), key=lambda g: g[0].team_size))
     return groups
+
+
+def group_names(groups: list[list[RunSpec]]) -> list[str]:
+    """`task.experiment.n<size>` per group, with `.g<k>` (k = 0, 1, ...) where an experiment has
+    several groups of one team size (hand-coded and learning runs, or a swept world
+    parameter)."""
+    base = [f"{g[0].task}.{g[0].experiment}.n{g[0].team_size}" for g in groups]
+    seen: dict[str, int] = {}
+    out = []
+    for name in base:
+        k = seen.get(name, 0)
+        seen[name] = k + 1
+        out.append(f"{name}.g{k}" if base.count(name) > 1 else name)
+    return out
 
 
 def batch_size_for(study: Study, cpus: int) -> int:
@@ -159,18 +168,16 @@ def make_plan(study: Study, batch_size: int) -> Plan:
     and each batch into segments of the experiment's `segment_trials`."""
     every = {e.name: e.segment_trials for e in study.experiments}
     batches = []
-    for group in run_groups(study):
+    groups = run_groups(study)
+    for group, name in zip(groups, group_names(groups), strict=True):
         count = math.ceil(len(group) / batch_size)
         base, extra = divmod(len(group), count)
         start = 0
         for i in range(count):
             runs = tuple(group[start : start + base + (i < extra)])
+            batch_id = f"{name}.r{start}-{start + len(runs) - 1}"
             start += len(runs)
             first = runs[0]
-            batch_id = (
-                f"{first.task}.{first.experiment}.{first.variant}.n{first.team_size}"
-                f".w{runs[0].world}-{runs[-1].world}"
-            )
             batches.append(
                 BatchPlan(
                     batch_id, runs, segments(first.trials, every[first.experiment]), study.trace

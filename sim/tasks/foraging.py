@@ -378,7 +378,8 @@ class ForagingWorlds:
     ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1;
     held_colour (B, N) its colour or -1.
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
-    outside_only, inside_only: optional (N,) bool, the robots that steer to and capture only
+    outside_only, inside_only: optional (N,) bool (every world) or (B, N) bool (one row per world,
+    when the worlds of a batch hold different teams), the robots that steer to and capture only
     attractors outside (territorial roamers) or inside (the sorter) the home zone, thesis 6.2.2;
     None: none of them.
     """
@@ -399,8 +400,10 @@ class ForagingWorlds:
         self._disc_centre = (discs[..., 0] + 1j * discs[..., 1])[:, None, :]  # (B, 1, K)
         self._disc_radius = discs[:, None, :, 2]  # (B, 1, K)
         none = np.zeros(N, dtype=bool)
-        self.outside_only = np.asarray(none if outside_only is None else outside_only, bool)
-        self.inside_only = np.asarray(none if inside_only is None else inside_only, bool)
+        self.outside_only = np.broadcast_to(
+            np.asarray(none if outside_only is None else outside_only, bool), (B, N))
+        self.inside_only = np.broadcast_to(
+            np.asarray(none if inside_only is None else inside_only, bool), (B, N))
         self._scoped = bool((self.outside_only | self.inside_only).any())
         xy = np.stack([lay.attractors for lay in layouts])  # (B, M, 2)
         self.attractors = xy[..., 0] + 1j * xy[..., 1]
@@ -482,13 +485,17 @@ class ForagingWorlds:
         )
         return bits @ _BIT_WEIGHTS
 
-    def _in_scope(self, outside: np.ndarray, robots=slice(None)) -> np.ndarray:
+    def _in_scope(self, outside: np.ndarray,
+                  robots: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Which attractors robots may go for. outside: (B, 1, M) with every robot, or (G, M)
-        with robots (G,) indices, True for attractors outside the zone. Returns (B, N, M) or
-        (G, M): False where a roamer meets an inside one or the sorter an outside one."""
-        return ~(self.outside_only[robots][:, None] & ~outside) & ~(
-            self.inside_only[robots][:, None] & outside
-        )
+        with robots = (worlds, robots) (G,) indices, True for attractors outside the zone.
+        Returns (B, N, M) or (G, M): False where a roamer meets an inside one or the sorter an
+        outside one."""
+        if robots is None:
+            roamer, sorter = self.outside_only[:, :, None], self.inside_only[:, :, None]
+        else:
+            roamer, sorter = self.outside_only[robots][:, None], self.inside_only[robots][:, None]
+        return ~(roamer & ~outside) & ~(sorter & outside)
 
     def _nearest(self, rel: np.ndarray, dist: np.ndarray, seen: np.ndarray) -> np.ndarray:
         """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N)."""
@@ -618,7 +625,7 @@ class ForagingWorlds:
             )
             if self._scoped:
                 outside = np.abs(self.attractors[gb] - self._home) > p.home_zone_radius
-                ok &= self._in_scope(outside, gn)
+                ok &= self._in_scope(outside, (gb, gn))
             k = np.where(ok, d, np.inf).argmin(-1)
             has = ok[np.arange(len(gb)), k]
             gb, gn, k = gb[has], gn[has], k[has]

@@ -1,0 +1,90 @@
+"""Wide batches (issue: performance): the worlds of one batch may hold different conditions and
+learner variants, and each world's records are bit for bit those of the world run alone."""
+
+import numpy as np
+import pytest
+
+from pipeline.contract import RunSpec
+from pipeline.simulate.engine import Batch, run_batch
+from tests.test_engine import Collect, same
+
+
+def spec(task, condition, learning, size, world, trials, **params):
+    return RunSpec(task, "test", condition, learning, size, world, trials,
+                   tuple(sorted(params.items())))
+
+
+def alone_vs_together(specs, seed=11, trials=3):
+    together = Collect()
+    state = run_batch(Batch(specs, seed), together, 0, 2)
+    run_batch(Batch(specs, seed), together, 2, trials, state)  # across a segment boundary too
+    for run in specs:
+        alone = Collect()
+        run_batch(Batch((run,), seed), alone, 0, trials)
+        mine = Collect()
+        mine.trials = [r for r in together.trials if r.run == run]
+        mine.runs = [r for r in together.runs if r.run == run]
+        assert len(mine.trials) == trials
+        same(mine, alone)
+        if run.learning:
+            assert alone.runs[0].final_policy is not None
+        else:
+            assert np.array_equal(mine.runs[0].roles, alone.runs[0].roles)
+    return together
+
+
+FORAGE = {"trial_steps": 150}
+
+
+def test_foraging_hand_coded_teams_share_a_batch():
+    specs = tuple(spec("foraging", team, False, 3, w, 3, **FORAGE)
+                  for team in ("homogeneous", "territorial", "colour") for w in (0, 1))
+    together = alone_vs_together(specs)
+    roles = {r.run.condition: tuple(r.roles) for r in together.runs}
+    assert roles == {"homogeneous": (0, 0, 0), "territorial": (0, 1, 1), "colour": (0, 0, 1)}
+
+
+def test_foraging_rewards_and_learner_variants_share_a_batch():
+    variants = [{}, {"terminal": "bootstrap"}, {"terminal": "none"}, {"query": "step"},
+                {"query": "every"}, {"query_reward": "accumulated"},
+                {"epsilon_decay_per": "trial"}, {"q_init": "zero"}, {"alpha": 0.5}]
+    specs = tuple(spec("foraging", reward, True, 2, w, 3, **FORAGE, **v)
+                  for reward in ("local", "global", "shaped") for w, v in enumerate(variants))
+    together = alone_vs_together(specs)
+    # the variants do differ: not every learner ends with the same policy changes
+    changes = {r.run.params: r.metrics["policy_changes"] for r in together.trials if r.trial == 2}
+    assert len(set(changes.values())) > 3
+
+
+def test_a_world_parameter_cannot_vary_within_a_batch():
+    specs = (spec("foraging", "local", True, 2, 0, 1, **FORAGE),
+             spec("foraging", "local", True, 2, 1, 1, speed=0.2, **FORAGE))
+    with pytest.raises(ValueError, match="cannot share a batch"):
+        Batch(specs, 1)
+
+
+def test_soccer_rewards_share_a_batch_and_games_of_any_length_count_alike():
+    specs = tuple(spec("soccer", reward, True, 2, w, 3, trial_seconds=10.0, domain="simplified")
+                  for reward in ("local", "global") for w in (0, 1))
+    alone_vs_together(specs)
+
+
+def test_movement_formations_share_a_batch():
+    short = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,
+             "obstacles": 12}
+    specs = tuple(spec("movement", formation, False, 3, 0, 3, **short)
+                  for formation in ("line", "column", "diamond", "no_formation"))
+    alone_vs_together(specs)
+
+
+def test_movement_rewards_share_a_batch_and_games_of_any_length_count_alike():
+    """Trials that end at different cycles (the team crossed) count only the cycles played in
+    the visit profile, alone or in a batch."""
+    short = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,
+             "obstacles": 12}
+    specs = tuple(spec("movement", reward, True, 2, w, 3, **short)
+                  for reward in ("local", "global") for w in (0, 1))
+    together = alone_vs_together(specs)
+    for r in together.runs:  # the visit window (the last trial) counts each played cycle once
+        last = next(t for t in together.trials if t.run == r.run and t.trial == 2)
+        assert r.visits.sum() == last.metrics["steps"] * r.run.team_size
