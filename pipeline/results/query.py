@@ -25,7 +25,7 @@ from typing import Any
 import duckdb
 
 from pipeline import tasks
-from pipeline.store import integrity, arrow_schemas
+from pipeline.store import arrow_schemas, integrity
 from pipeline.store.folder import Store
 
 FORMATS = ("table", "csv", "json")
@@ -75,7 +75,8 @@ _SQL_TYPES = {bool: "BOOLEAN", int: "BIGINT", float: "DOUBLE", str: "VARCHAR"}
 
 def _swept(con: duckdb.DuckDBPyConnection, source: str) -> str:
     """`, <expr> AS <name>` for each parameter swept in `source`'s `sweep` column (JSON), typed
-    from its values, as in the final tables (`arrow_schemas.swept_columns`); "" when there is none."""
+    from its values, as in the final tables (`arrow_schemas.swept_columns`); "" when there is
+    none."""
     if "sweep" not in [d[0] for d in con.execute(f"SELECT * FROM {source} LIMIT 0").description]:
         return ""
     kinds: dict[str, set[type]] = {}

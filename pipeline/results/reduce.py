@@ -55,8 +55,8 @@ import pyarrow.parquet as pq
 
 from analysis import convergence, diversity, stats, taxonomy
 from pipeline import tasks
-from pipeline.results import findings
-from pipeline.store import integrity, arrow_schemas
+from pipeline.results import findings, sensitivity
+from pipeline.store import arrow_schemas, integrity
 from pipeline.store.folder import Store
 
 FAMILY = {False: "hand-coded", True: "learning"}
@@ -64,7 +64,8 @@ FAMILY = {False: "hand-coded", True: "learning"}
 
 
 PART_TABLES = ("performance", "learning_curve", "convergence", "diversity")
-"""Tables computed per experiment; the rest of `arrow_schemas.RESULT_TABLES` are cross-experiment."""
+"""Tables computed per experiment; the rest of `arrow_schemas.RESULT_TABLES` are
+cross-experiment."""
 
 SIGNIFICANCE = 0.05
 """p below which a correlation counts as found (thesis Appendix B)."""
@@ -85,6 +86,8 @@ TITLES = {
     "correlation": "Spearman's diversity-performance correlation",
     "summary": "Summary in the form of thesis Table 9.2",
     "findings": "The thesis's findings judged from the data (verdicts computed, never typed)",
+    "sensitivity": "Per variant: early and late performance, trial to 90 %, policy changes, "
+                   "entropy, findings held",
 }
 """Headings of the rendered tables."""
 
@@ -242,8 +245,9 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
 def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
     """`performance`, `learning_curve`, `convergence` and `diversity` of finished runs.
 
-    runs, trials, policies: rows of the shard tables (`arrow_schemas.RUNS`, `TRIALS`, `POLICIES`) of the
-    runs to reduce; every run in `runs` must have exactly its trials 0 .. trials-1.
+    runs, trials, policies: rows of the shard tables (`arrow_schemas.RUNS`, `TRIALS`,
+    `POLICIES`) of the runs to reduce; every run in `runs` must have exactly its trials
+    0 .. trials-1.
     """
     meta = {row["run_id"]: row for row in runs.to_pylist()}
     per_run = _per_run_trials(meta, trials)
@@ -461,7 +465,8 @@ def _study_tables(fs: pafs.FileSystem, base: str,
             if fs.get_file_info(path).type == pafs.FileType.File:
                 extra[name].append(pq.read_table(path, filesystem=fs,
                                                  schema=task_schema(results)))
-    tables = {name: pa.concat_tables(parts[name] or [arrow_schemas.RESULT_TABLES[name].empty_table()])
+    empty = {name: arrow_schemas.RESULT_TABLES[name].empty_table() for name in PART_TABLES}
+    tables = {name: pa.concat_tables(parts[name] or [empty[name]])
               .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     tables["ranking"] = ranking_table(tables["performance"], tables["diversity"])
     tables["correlation"] = correlation_table(tables["ranking"])
@@ -471,6 +476,7 @@ def _study_tables(fs: pafs.FileSystem, base: str,
         tables[name] = pa.concat_tables(found).sort_by(
             [(k, "ascending") for k in own[name].SORT])
     tables["findings"] = findings.evaluate(tables)
+    tables["sensitivity"] = sensitivity.sensitivity_table(tables)
     return {name: tables[name] for name in [*arrow_schemas.RESULT_TABLES, *sorted(extra)]}
 
 

@@ -1,8 +1,8 @@
 """`pipeline status`: what a study folder holds, what is left, the time left, and what is damaged.
 
 Reads manifest.json and the checkpoint records (ARCHITECTURE.md, "Store") and checks every
-recorded file's presence and size, or with `verify` its sha256 too (`pipeline.store.integrity`); takes
-no lock, so it can watch a running driver (whose files in the making are then not strays).
+recorded file's presence and size, or with `verify` its sha256 too (`pipeline.store.integrity`);
+takes no lock, so it can watch a running driver (whose files in the making are then not strays).
 """
 
 from __future__ import annotations

@@ -288,6 +288,33 @@ section, the number it gives (null where it gives none), what the study measured
 95 % half widths), the test applied, and the verdict computed from the data (reproduced, not
 reproduced, undetermined) with its reason."""
 
+SENSITIVITY = pa.schema(
+    [
+        pa.field("task", pa.string(), nullable=False),
+        pa.field("experiment", pa.string(), nullable=False),
+        pa.field("sweep", pa.string(), nullable=False),
+        pa.field("variant", pa.string(), nullable=False),
+        pa.field("condition", pa.string(), nullable=False),
+        pa.field("learning", pa.bool_(), nullable=False),
+        pa.field("team_size", pa.int16(), nullable=False),
+        pa.field("runs", pa.int32(), nullable=False),
+        pa.field("early", pa.float64(), nullable=True),
+        pa.field("early_ci95", pa.float64(), nullable=True),
+        pa.field("late", pa.float64(), nullable=False),
+        pa.field("late_ci95", pa.float64(), nullable=True),
+        pa.field("trial_90", pa.int32(), nullable=True),
+        pa.field("late_policy_changes", pa.float64(), nullable=True),
+        pa.field("hierarchic_entropy", pa.float64(), nullable=True),
+        pa.field("hierarchic_entropy_ci95", pa.float64(), nullable=True),
+        pa.field("findings_reproduced", pa.string(), nullable=True),
+        pa.field("findings_not_reproduced", pa.string(), nullable=True),
+        pa.field("findings_undetermined", pa.string(), nullable=True),
+    ]
+)
+"""Per variant (experiment and swept values), condition and team size: early and late
+performance, the trial reaching 90 % of the late level, late policy changes, hierarchic
+entropy, and the foraging findings that hold under the variant (`pipeline.results.sensitivity`)."""
+
 RESULT_TABLES: dict[str, pa.Schema] = {
     "performance": PERFORMANCE,
     "learning_curve": LEARNING_CURVE,
@@ -297,6 +324,7 @@ RESULT_TABLES: dict[str, pa.Schema] = {
     "correlation": CORRELATION,
     "summary": SUMMARY,
     "findings": FINDINGS,
+    "sensitivity": SENSITIVITY,
 }
 """The reduction tables under `<store>/tables/`, in the order they are listed and rendered."""
 
