@@ -171,11 +171,12 @@ def query(
         raise _fail(f"--format: unknown format {fmt!r}. Fix: use one of {', '.join(FORMATS)}.", 2)
     store, found = _readable_folder(folder, _tables_named(sql))
     try:
-        print(run_query(str(store.root), sql, fmt, found))
+        answer = run_query(str(store.root), sql, fmt, found)
     except QueryError as e:
         if isinstance(e.__cause__, duckdb_read_errors()):
             raise _read_failure(store, e) from None
         raise _fail(f"query refused: {e}", 2) from None
+    print(answer, end="")  # the answer ends with its own newline
 
 
 @app.command()
@@ -189,6 +190,36 @@ def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> N
     except Exception as e:  # a file that changed behind its record: name it, no traceback
         raise _read_failure(store, e) from None
     print(text)
+
+
+@app.command()
+def replay(
+    folder: Annotated[Path, typer.Argument(help="A study folder.")],
+    run_id: Annotated[str, typer.Argument(help="A run id, e.g. foraging.hand-coded.homogeneous"
+                                               ".n4.w0.", metavar="RUN")],
+    trial: Annotated[int | None, typer.Option(help="A traced trial (default: the run's first).",
+                                              show_default=False)] = None,
+    out: Annotated[Path | None, typer.Option(
+        help="A .gif, .mp4 (needs ffmpeg) or .png (a strip of key frames); default "
+             "replays/RUN/trial-K.gif.", show_default=False)] = None,
+    every: Annotated[int | None, typer.Option(
+        min=1, help="Animations: draw every Nth step (default: at most 200 frames).",
+        show_default=False)] = None,
+    fps: Annotated[float, typer.Option(min=0.1, help="Animation frames per second.")] = 10.0,
+    frames: Annotated[int, typer.Option(min=1, help="PNG: key frames in the strip.")] = 6,
+) -> None:
+    """Draw a traced trial from its MCAP replay: a GIF, MP4 or PNG strip.
+
+    Prints the MCAP's path and how to open it in Foxglove. An untraced trial or unknown run
+    exits 2, writing nothing."""
+    from pipeline.results import replay as replays
+
+    store, found = _readable_folder(folder, (f"mcap/{run_id}",))
+    try:
+        done = replays.render_trial(store.root, found, run_id, trial, out, every, fps, frames)
+    except replays.ReplayError as e:
+        raise _fail(f"replay refused: {e}", 2) from None
+    print(replays.summary(done))
 
 
 def _tables_named(sql: str) -> tuple[str, ...]:

@@ -53,6 +53,19 @@ def test_query_answers_and_refuses_writes(planned: Path) -> None:
     assert code == 2 and "nowhere" in output
 
 
+@pytest.mark.parametrize("fmt, expected", [("csv", "answer,word\n42,x\n"),
+                                           ("json", '[\n{"answer": 42, "word": "x"}\n]\n')])
+def test_query_output_ends_with_exactly_one_newline(planned: Path, fmt: str,
+                                                    expected: str) -> None:
+    """What a shell sees on `pipeline query`'s standard output: the answer and one newline, no
+    empty line after it (a CSV file of exactly its rows)."""
+    done = subprocess.run([sys.executable, "-m", "pipeline", "query", str(planned),
+                           "SELECT 6 * 7 AS answer, 'x' AS word", "--format", fmt],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == expected
+
+
 def test_status_of_a_fresh_study(planned: Path) -> None:
     code, output = _invoke("status", str(planned))
     assert code == 0

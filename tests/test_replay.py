@@ -1,0 +1,209 @@
+"""`pipeline replay`: a traced trial drawn from its MCAP file (`pipeline.results.replay`).
+
+The replays are real: a small engine run (no Ray) written by `pipeline.store.mcap_writer` and
+committed as a segment of a planned smoke study, so the command reads them as it reads any study
+folder: through the segment records.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from test_engine import Collect
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+from pipeline.contract import RunSpec
+from pipeline.results import replay
+from pipeline.simulate.engine import Batch, run_batch
+from pipeline.store import mcap_writer
+from pipeline.store.folder import Store
+from pipeline.study import spec as studies
+from pipeline.study.plan import make_plan
+
+FORAGING = RunSpec("foraging", "hand-coded", "homogeneous", False, 2, 0, 3,
+                   (("trial_steps", 60),))
+"""A run of the smoke study, shortened to 60 steps a trial; trials 0 and 2 traced."""
+
+TRACED = (0, 2)
+
+
+def traced_records(run: RunSpec, traced: tuple[int, ...]) -> list:
+    """The trial records of `run` through the engine, those in `traced` with their trace."""
+    sink = Collect()
+    run_batch(Batch((run,), 0), sink, 0, run.trials, trace=lambda k: k in traced)
+    return [r for r in sink.trials if r.trace is not None]
+
+
+def mcap_bytes(record) -> bytes:
+    """One traced trial as MCAP, as the store's sinks write it."""
+    buffer = io.BytesIO()
+    mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
+    return buffer.getvalue()
+
+
+@pytest.fixture(scope="module")
+def records() -> list:
+    return traced_records(FORAGING, TRACED)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory, records) -> Path:
+    """A planned smoke study folder whose one committed segment (the first segment of the plan's
+    first batch: integrity checks records, not what a batch holds) has the two replays."""
+    s = studies.load("smoke")
+    store = Store(tmp_path_factory.mktemp("study") / "smoke")
+    store.open_for_run(s, fresh=False)
+    plan = make_plan(s, 2).to_json()
+    store.record_start(s, plan, "smoke", workers=2, address=None)
+    files = [(f"mcap/{FORAGING.run_id}/trial-{r.trial}.mcap", mcap_bytes(r), None)
+             for r in records]
+    store.commit_segment(plan["batches"][0]["id"], 0, files, b"state", {})
+    store.release()
+    return store.root
+
+
+def _invoke(*args: str | Path) -> tuple[int, str]:
+    result = CliRunner().invoke(app, ["replay", *map(str, args)])
+    return result.exit_code, result.output
+
+
+def _mcap(study: Path, trial: int) -> Path:
+    return study / "mcap" / FORAGING.run_id / f"trial-{trial}.mcap"
+
+
+def test_steps_to_draw_subsample_long_trials_and_keep_the_last():
+    steps = replay.steps_to_draw(3000, ".gif")
+    assert len(steps) <= replay.MAX_FRAMES and steps[:2] == [0, 16] and steps[-1] == 2999
+    assert replay.steps_to_draw(10, ".gif", every=4) == [0, 4, 8, 9]
+    assert replay.steps_to_draw(3000, ".png", frames=6) == [0, 600, 1200, 1799, 2399, 2999]
+    assert replay.steps_to_draw(2, ".png", frames=6) == [0, 1]
+    assert replay.steps_to_draw(1, ".gif") == [0]
+
+
+def test_frames_draw_the_robots_where_the_mcap_has_them(study, records):
+    """Every 7th step of trial 0 and its last; in each drawn frame a disc of the robot's diameter
+    at each robot's position, and its heading line starting there."""
+    from matplotlib.figure import Figure
+
+    record = records[0]
+    shown = replay.read_replay(_mcap(study, 0), ".gif", every=7)
+    assert [f.step for f in shown.frames] == [*range(0, 60, 7), 59] and shown.steps == 60
+    assert shown.metadata["run_id"] == FORAGING.run_id and shown.magnification == 1.0
+    assert set(shown.behaviours) <= set(record.trace.behaviour_names) and not shown.teams
+    assert {p.kind for p in shown.static} == {"rect", "disc"}  # walls, bins; obstacles, home
+    ax = replay.figure(shown)[1][0]
+    diameter = 2 * record.trace.scene.robot_radius
+    for frame in shown.frames:
+        discs, _, lines, title = replay.draw_frame(ax, shown, frame)
+        assert f"step {frame.step + 1} of 60" in title.get_text()
+        centres, widths = discs.get_offsets(), discs.get_widths()
+        starts = [segment[0] for segment in lines.get_segments()]
+        for x, y in record.trace.robot_xy[frame.step]:
+            at = np.flatnonzero(np.hypot(centres[:, 0] - x, centres[:, 1] - y) < 1e-3)
+            assert [widths[i] for i in at] == [pytest.approx(diameter, abs=1e-3)]
+            assert any(np.hypot(*(s - (x, y))) < 1e-3 for s in starts)
+        in_play = int(record.trace.object_active[frame.step].sum())
+        assert len(centres) == len(record.trace.robot_xy[frame.step]) + in_play
+    Figure()  # the drawing needs no pyplot
+
+
+def test_gif_and_png_outputs_decode(study, tmp_path):
+    code, output = _invoke(study, FORAGING.run_id, "--trial", "2", "--every", "5",
+                           "--out", tmp_path / "t.gif")
+    assert code == 0, output
+    assert f"MCAP replay: {_mcap(study, 2).resolve()}" in output and "Foxglove" in output
+    with Image.open(tmp_path / "t.gif") as gif:
+        assert gif.format == "GIF" and gif.n_frames == 13  # 0, 5, ..., 55, 59
+    code, output = _invoke(study, FORAGING.run_id, "--frames", "4", "--out", tmp_path / "t.png")
+    assert code == 0 and "trial 0, 4 frames of 60 steps" in output
+    with Image.open(tmp_path / "t.png") as png:
+        png.verify()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.gif", "t.png"]  # no temporaries
+
+
+def test_default_is_the_first_traced_trial_as_a_gif_under_the_current_folder(study, tmp_path,
+                                                                             monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, output = _invoke(study, FORAGING.run_id)
+    assert code == 0, output
+    with Image.open(tmp_path / "replays" / FORAGING.run_id / "trial-0.gif") as gif:
+        assert gif.n_frames == 60
+
+
+def test_an_untraced_trial_or_unknown_run_is_refused_naming_what_there_is(study, tmp_path):
+    out = tmp_path / "new" / "t.gif"
+    code, output = _invoke(study, FORAGING.run_id, "--trial", "1", "--out", out)
+    assert code == 2 and "trial 1 of foraging.hand-coded.homogeneous.n2.w0 was not traced" in output
+    assert "its traced trials: 0, 2" in output
+    code, output = _invoke(study, "foraging.hand-coded.homogenous.n2.w0", "--out", out)
+    assert code == 2 and f"Did you mean {FORAGING.run_id}?" in output
+    assert f"Runs with replays: {FORAGING.run_id}." in output
+    code, output = _invoke(study, FORAGING.run_id, "--out", tmp_path / "t.avi")
+    assert code == 2 and ".gif, .mp4, .png" in output
+    code, output = _invoke(study, FORAGING.run_id, "--out", study / "replays" / "t.gif")
+    assert code == 2 and "inside the study folder" in output and not (study / "replays").exists()
+    assert not any(tmp_path.iterdir())
+
+
+def test_mp4_without_ffmpeg_says_so_and_suggests_a_gif(study, tmp_path, monkeypatch):
+    from matplotlib import animation
+
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
+    code, output = _invoke(study, FORAGING.run_id, "--out", tmp_path / "t.mp4")
+    assert code == 2 and "needs ffmpeg" in output and f"--out {tmp_path / 't.gif'}" in output
+    assert not any(tmp_path.iterdir())
+
+
+def test_mp4_with_ffmpeg(study, tmp_path):
+    from matplotlib import animation
+
+    if not animation.writers.is_available("ffmpeg"):
+        pytest.skip("ffmpeg is not installed")
+    code, output = _invoke(study, FORAGING.run_id, "--every", "10", "--out", tmp_path / "t.mp4")
+    assert code == 0, output
+    assert (tmp_path / "t.mp4").read_bytes()[4:8] == b"ftyp"
+
+
+def test_a_failed_render_leaves_no_file_and_no_folder(study, tmp_path, monkeypatch):
+    def half_written(shown, partial, fps):
+        partial.write_bytes(b"GIF89a")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(replay, "_gif", half_written)
+    shown = replay.read_replay(_mcap(study, 0))
+    with pytest.raises(OSError):
+        replay.write(shown, tmp_path / "a" / "b" / "t.gif")
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_damaged_replay_is_refused_as_query_refuses_damage(study, tmp_path):
+    copy = tmp_path / "smoke"
+    shutil.copytree(study, copy)
+    path = copy / "mcap" / FORAGING.run_id / "trial-2.mcap"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    code, output = _invoke(copy, FORAGING.run_id, "--trial", "0", "--out", tmp_path / "t.gif")
+    assert code == 2 and "the study folder is damaged" in output
+    assert f"mcap/{FORAGING.run_id}/trial-2.mcap: content differs" in output
+    assert not (tmp_path / "t.gif").exists()
+
+
+def test_a_soccer_replay_tells_the_teams_apart(tmp_path):
+    """Both teams' robots, labelled west and east by their heading colours (white, black)."""
+    run = RunSpec("soccer", "t", "control", False, 2, 0, 1, (("trial_seconds", 1.0),))
+    (record,) = traced_records(run, (0,))
+    path = tmp_path / "trial-0.mcap"
+    path.write_bytes(mcap_bytes(record))
+    shown = replay.read_replay(path, ".png", frames=2)
+    assert [f.step for f in shown.frames] == [0, 9]
+    assert {team: rgba[:3] for team, rgba in shown.teams.items()} == {
+        "west": (1.0, 1.0, 1.0), "east (control)": (0.0, 0.0, 0.0)}
+    assert sum(k.startswith("robot/") for k in shown.frames[0].patches) == 4
+    assert len(shown.frames[0].patches["objects/ball"]) == 1
