@@ -193,6 +193,21 @@ def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> N
 
 
 @app.command()
+def report(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
+    """Write the study's report: FOLDER/report/index.html (one self-contained page: the findings,
+    the thesis's figures redrawn, its tables beside the measured ones) and report.md."""
+    store, _ = _readable_folder(folder, ("tables",))
+    from pipeline.results.report import write_report
+
+    try:
+        written = write_report(str(store.root))
+    except Exception as e:  # a file that changed behind its record: name it, no traceback
+        raise _read_failure(store, e) from None
+    print(f"Report: {written.html}\nMarkdown: {written.markdown} "
+          f"({len(written.figures)} figures in {written.markdown.parent / 'figures'})")
+
+
+@app.command()
 def replay(
     folder: Annotated[Path, typer.Argument(help="A study folder.")],
     run_id: Annotated[str, typer.Argument(help="A run id, e.g. foraging.hand-coded.homogeneous"

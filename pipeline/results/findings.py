@@ -179,7 +179,7 @@ class Data:
         row = self.performance.get(key) if key else None
         if row is None:
             return None
-        return Estimate(label or _name(condition), row["mean"], row["ci95"], row["trials"],
+        return Estimate(label or condition_name(condition), row["mean"], row["ci95"], row["trials"],
                         self.run_trials(key))
 
     def team_time(self, condition: str, size: int, role_family: str) -> Estimate | None:
@@ -189,7 +189,7 @@ class Data:
         perf = self.performance.get(key) if key else None
         if row is None or perf is None or row["team_time_s"] is None:
             return None
-        return Estimate(_name(condition), row["team_time_s"], row["team_time_ci95"],
+        return Estimate(condition_name(condition), row["team_time_s"], row["team_time_ci95"],
                         perf["trials"], self.run_trials(key))
 
     def entropy(self, role: tuple[str, str], condition: str, sizes: Iterable[int],
@@ -202,7 +202,7 @@ class Data:
             if key and key in source:
                 values += source[key]
                 trials = self.run_trials(key) or trials
-        return _estimate(_name(condition), values, trials) if values else None
+        return _estimate(condition_name(condition), values, trials) if values else None
 
     def convergence(self, role: tuple[str, str] | tuple[str, str, str], condition: str,
                     size: int) -> Estimate | None:
@@ -215,7 +215,7 @@ class Data:
             return None
         values = [r["trials"] if r["trials_to_convergence"] is None
                   else r["trials_to_convergence"] for r in runs]
-        return _estimate(_name(condition), values, max(r["trials"] for r in runs))
+        return _estimate(condition_name(condition), values, max(r["trials"] for r in runs))
 
     def final_changes(self, key: Key) -> float | None:
         """Mean policy changes per trial in the last trial of a learning curve."""
@@ -223,7 +223,7 @@ class Data:
         return max(rows, key=lambda r: r["trial"])["policy_changes"] if rows else None
 
 
-def _name(condition: str) -> str:
+def condition_name(condition: str) -> str:
     """A condition as the thesis writes it: R_local for rewards, the strategy's name otherwise."""
     return f"R_{condition}" if condition in ("local", "global", "shaped", "touch") else condition
 
@@ -241,8 +241,8 @@ def f1_hand_coded_order(d: Data) -> Outcome:
     sizes = sorted(set.intersection(*(set(d.sizes(HAND, c)) for c in HAND_CODED_FORAGING)))
     for n in sizes:
         h, t, c = (d.perf(HAND, name, n) for name in HAND_CODED_FORAGING)
-        parts += [(f"{n} robots", order(h, t, FORAGING_HAND)),
-                  (f"{n} robots", order(t, c, FORAGING_HAND))]
+        parts += [(_robots_label(n), order(h, t, FORAGING_HAND)),
+                  (_robots_label(n), order(t, c, FORAGING_HAND))]
     for name in HAND_CODED_FORAGING:
         points = [(n, d.perf(HAND, name, n)) for n in d.sizes(HAND, name)]
         if len(points) >= 2:
@@ -347,7 +347,7 @@ def f5_convergence_order(d: Data) -> Outcome:
     if None in (local, glob, shaped):
         return combine([])
     finals = {c: d.final_changes(d.key(LEARN, c, n)) for c in LEARNING_FORAGING}
-    changes = ", ".join(f"{_name(c)} {v:.3g}" for c, v in finals.items() if v is not None)
+    changes = ", ".join(f"{condition_name(c)} {v:.3g}" for c, v in finals.items() if v is not None)
     outcome = combine([(f"{n} robots, trials to convergence", order(glob, shaped, FORAGING_RUNS)),
                        (f"{n} robots, trials to convergence", order(local, glob, FORAGING_RUNS))])
     return Outcome(outcome.verdict, f"{outcome.measured}; policy changes in the last trial: "
@@ -401,7 +401,7 @@ def l3_lab_two_beat_one(d: Data) -> Outcome:
     for condition, scale in (("homogeneous", LAB), ("local", LAB_LEARN)):
         one, two = d.perf(LABR, condition, 1), d.perf(LABR, condition, 2)
         if one is not None and two is not None:
-            parts.append((_name(condition), order(_relabel(two, "2 robots"),
+            parts.append((condition_name(condition), order(_relabel(two, "2 robots"),
                                                   _relabel(one, "1 robot"), scale)))
     return combine(parts)
 
@@ -421,7 +421,7 @@ def _relabel(e: Estimate, label: str) -> Estimate:
 
 # --- soccer (chapter 7) --------------------------------------------------------------------------
 
-def _soccer_rows(d: Data, domain: str, opponent: Callable[[str], bool], condition: str,
+def soccer_rows(d: Data, domain: str, opponent: Callable[[str], bool], condition: str,
                  learning: bool = True) -> dict[float, dict]:
     """Soccer table rows of a domain, opponent and condition, one per gamma (and opponent):
     the preferred variant (module docstring) where several experiments hold the same one."""
@@ -438,7 +438,7 @@ def _soccer_rows(d: Data, domain: str, opponent: Callable[[str], bool], conditio
     return out
 
 
-def _soccer_perf(d: Data, row: dict, label: str) -> tuple[Estimate, Estimate | None]:
+def soccer_estimates(d: Data, row: dict, label: str) -> tuple[Estimate, Estimate | None]:
     """A soccer row's performance (n: games in its window) and hierarchic entropy (n: runs)."""
     perf_key = next((k for k in d.performance
                      if (k[0], k[1], k[2], k[3]) == ("soccer", row["experiment"],
@@ -452,18 +452,18 @@ def _soccer_perf(d: Data, row: dict, label: str) -> tuple[Estimate, Estimate | N
     return perf, entropy
 
 
-def _simplified(d: Data) -> dict[str, tuple[Estimate, Estimate | None, dict]]:
+def simplified_teams(d: Data) -> dict[str, tuple[Estimate, Estimate | None, dict]]:
     out = {}
     for condition in ("local", "global"):
-        rows = _soccer_rows(d, "simplified", lambda o: o == "control", condition)
+        rows = soccer_rows(d, "simplified", lambda o: o == "control", condition)
         if rows:
             row = rows[min(rows)]
-            out[condition] = (*_soccer_perf(d, row, _name(condition)), row)
+            out[condition] = (*soccer_estimates(d, row, condition_name(condition)), row)
     return out
 
 
 def s1_simplified_performance(d: Data) -> Outcome:
-    teams = _simplified(d)
+    teams = simplified_teams(d)
     parts = []
     if "global" in teams:
         parts.append(("R_global wins", exceeds(teams["global"][0], 0.0, SOCCER)))
@@ -475,14 +475,14 @@ def s1_simplified_performance(d: Data) -> Outcome:
 
 
 def s2_simplified_entropy(d: Data) -> Outcome:
-    teams = _simplified(d)
+    teams = simplified_teams(d)
     if not {"local", "global"} <= set(teams) or None in (teams["local"][1], teams["global"][1]):
         return combine([])
     return combine([("entropy", order(teams["global"][1], teams["local"][1], SOCCER_RUNS))])
 
 
 def s3_simplified_convergence(d: Data) -> Outcome:
-    teams = _simplified(d)
+    teams = simplified_teams(d)
     if not {"local", "global"} <= set(teams):
         return combine([])
     est = {}
@@ -497,15 +497,15 @@ def s3_simplified_convergence(d: Data) -> Outcome:
     return combine([("trials to convergence", order(est["global"], est["local"], SOCCER_RUNS))])
 
 
-def _gamma(d: Data) -> list[tuple[float, Estimate, Estimate | None]]:
-    rows = _soccer_rows(d, "robocup", lambda o: o == "control", "touch")
-    return [(gamma, *_soccer_perf(d, row, f"gamma {gamma:g}"))
+def gamma_points(d: Data) -> list[tuple[float, Estimate, Estimate | None]]:
+    rows = soccer_rows(d, "robocup", lambda o: o == "control", "touch")
+    return [(gamma, *soccer_estimates(d, row, f"gamma {gamma:g}"))
             for (gamma, _), row in sorted(rows.items())]
 
 
 def s4_gamma_performance(d: Data) -> Outcome:
     """7.5.1, Figure 7.4: performance rises with gamma, best at 1.0."""
-    points = _gamma(d)
+    points = gamma_points(d)
     if len(points) < 2:
         return combine([])
     parts = [("largest vs smallest gamma", order(points[-1][1], points[0][1], SOCCER))]
@@ -521,12 +521,13 @@ def s4_gamma_performance(d: Data) -> Outcome:
 
 
 def s5_touch_beats_control(d: Data) -> Outcome:
-    return combine([(f"gamma {g:g}", exceeds(p, 0.0, SOCCER)) for g, p, _ in _gamma(d)])
+    return combine([(f"gamma {g:g}", exceeds(_relabel(p, "R_touch"), 0.0, SOCCER))
+                    for g, p, _ in gamma_points(d)])
 
 
 def s6_gamma_entropy(d: Data) -> Outcome:
     """7.5.3, Figure 7.7: entropy about 1.5 whatever gamma."""
-    points = [(g, e) for g, _, e in _gamma(d) if e is not None]
+    points = [(g, e) for g, _, e in gamma_points(d) if e is not None]
     if not points:
         return combine([])
     low = min(points, key=lambda p: p[1].mean)[1]
@@ -540,11 +541,11 @@ def s6_gamma_entropy(d: Data) -> Outcome:
 
 
 def s7_beat_human_teams(d: Data) -> Outcome:
-    rows = _soccer_rows(d, "robocup", lambda o: o in HUMAN_TEAMS, "touch")
+    rows = soccer_rows(d, "robocup", lambda o: o in HUMAN_TEAMS, "touch")
     parts = []
     for (gamma, opponent), row in sorted(rows.items(), key=lambda kv: kv[0][1]):
         if gamma == 1.0:
-            perf, _ = _soccer_perf(d, row, f"vs {opponent}")
+            perf, _ = soccer_estimates(d, row, f"vs {opponent}")
             parts.append((opponent, exceeds(perf, 0.0, HUMAN)))
     return combine(parts)
 
@@ -641,9 +642,9 @@ def _soccer_systems(d: Data, domain: str) -> list[list[tuple[Estimate, Estimate]
     group = []
     for condition, learning in (("local", True), ("global", True), ("touch", True),
                                 ("control", False)):
-        rows = _soccer_rows(d, domain, lambda o: o == "control", condition, learning)
+        rows = soccer_rows(d, domain, lambda o: o == "control", condition, learning)
         for (gamma, _), row in sorted(rows.items()):
-            perf, entropy = _soccer_perf(d, row, f"{_name(condition)} {gamma:g}")
+            perf, entropy = soccer_estimates(d, row, f"{condition_name(condition)} {gamma:g}")
             if entropy is not None:
                 group.append((perf, entropy))
     return [group]

@@ -17,6 +17,7 @@ from types import FrameType
 
 import ray
 
+from pipeline.results.report import write_report
 from pipeline.run.executor import ClusterUnreachable, Driver, ReductionFailed, ray_session
 from pipeline.run.progress import Progress, format_duration
 from pipeline.store import integrity
@@ -70,7 +71,7 @@ def run_study(
             found = _check_and_prepare(store, plan)
             if not Driver(store, plan, study.trace, 1, found).pending():
                 print(f"{study.name}: already complete in {store.root}.")
-                return 0
+                return _write_report(store)
         with ray_session(workers, address) as slots:
             stop = StopRequest()
             previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}  # after Ray's own
@@ -112,6 +113,19 @@ def run_study(
         f"Done in {format_duration(time.monotonic() - started)}. Tables: "
         f'pipeline tables {store.root}   SQL: pipeline query {store.root} "SELECT ..."'
     )
+    return _write_report(store)
+
+
+def _write_report(store: Store) -> int:
+    """Write the finished study's report (`pipeline report`) and print where it is; 1 when that
+    fails (the study itself stays complete)."""
+    try:
+        written = write_report(str(store.root))
+    except Exception as e:  # the results are safe; say so, and how to retry
+        print(f"The study is complete, but writing its report failed: {type(e).__name__}: {e}"
+              f"\nRetry with:\n  pipeline report {store.root}", file=sys.stderr, flush=True)
+        return 1
+    print(f"Report: {written.html}", flush=True)
     return 0
 
 

@@ -43,6 +43,10 @@ from pipeline.store.folder import (
 DATA_DIRS = (*arrow_schemas.SHARD_TABLES, "mcap", "tables")
 """Top-level folders holding recorded data files."""
 
+DERIVED_DIRS = ("report",)
+"""Top-level folders of files derived from the tables and rewritten whole on demand (`pipeline
+report`): no record names them, and they are neither strays nor damage."""
+
 HASH_CHUNK = 1 << 22
 """Bytes read per hashlib update (hashlib releases the GIL for large updates)."""
 
@@ -234,7 +238,9 @@ def inspect(store: Store, batches: Iterable[tuple[str, int]] | None = None,
 def _unrecorded(root: Path, expected: set[str]) -> list[Finding]:
     """Files under the folder that no record names."""
     out = []
-    for directory, _, names in os.walk(root):
+    for directory, subdirs, names in os.walk(root):
+        if directory == str(root):
+            subdirs[:] = [d for d in subdirs if d not in DERIVED_DIRS]
         for name in names:
             rel = os.path.relpath(os.path.join(directory, name), root)
             if rel in expected:
