@@ -155,3 +155,18 @@ def test_the_report_command(study, tmp_path):
     (damaged / "tables" / "parts" / "hand-coded" / "diversity.parquet").unlink()
     result = CliRunner().invoke(app, ["report", str(damaged)])
     assert result.exit_code == 2 and "diversity.parquet: missing" in result.output
+
+
+def test_an_unfinished_study_is_reported_from_its_parts(study, tmp_path):
+    """Before the study's last reduction only the experiments' parts exist: the report is
+    built from them."""
+    root, _ = study
+    unfinished = tmp_path / "unfinished"
+    shutil.copytree(root, unfinished)
+    Store(unfinished).unmark_reduced("study")
+    for path in (unfinished / "tables").glob("*.*"):
+        path.unlink()
+    page = write_report(str(unfinished)).html.read_text()
+    assert "<td class='reproduced'>reproduced</td>" in page
+    assert "<figure data-figure='6.7'" in page
+    assert "experiments not reduced yet (the run has not finished them): soccer-x" in page

@@ -86,7 +86,7 @@ def _errorbars(ax: Axes, label: str, points: Sequence[tuple[float, Estimate]],
     errs = [0.0 if e.half is None else e.half for _, e in points]
     ax.errorbar(xs, ys, yerr=errs, label=label, color=colour, marker="o", markersize=4,
                 capsize=3, linestyle="--" if dashed else "-")
-    return f"{label}: " + ", ".join(f"{x:g} {e.mean:.3g}" for x, e in points)
+    return f"{label}: " + ", ".join(f"{x:g}: {e.mean:.3g}" for x, e in points)
 
 
 def _finish(ax: Axes, xlabel: str, ylabel: str, integer_x: bool = False) -> None:

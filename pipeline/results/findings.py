@@ -453,6 +453,8 @@ def soccer_estimates(d: Data, row: dict, label: str) -> tuple[Estimate, Estimate
 
 
 def simplified_teams(d: Data) -> dict[str, tuple[Estimate, Estimate | None, dict]]:
+    """Simplified soccer's R_local and R_global teams against the control team (7.4): per
+    reward its performance, hierarchic entropy and `soccer` row."""
     out = {}
     for condition in ("local", "global"):
         rows = soccer_rows(d, "simplified", lambda o: o == "control", condition)
@@ -498,6 +500,8 @@ def s3_simplified_convergence(d: Data) -> Outcome:
 
 
 def gamma_points(d: Data) -> list[tuple[float, Estimate, Estimate | None]]:
+    """RoboCup R_touch against the control team (7.5): (gamma, performance, hierarchic
+    entropy) per gamma, ascending."""
     rows = soccer_rows(d, "robocup", lambda o: o == "control", "touch")
     return [(gamma, *soccer_estimates(d, row, f"gamma {gamma:g}"))
             for (gamma, _), row in sorted(rows.items())]

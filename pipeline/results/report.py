@@ -22,7 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 
+from pipeline import tasks
 from pipeline.results import figures, findings, reduce
 from pipeline.results.verdicts import VERDICTS
 from pipeline.store import arrow_schemas
@@ -45,10 +47,18 @@ class Written:
     figures: tuple[Path, ...]
 
 
-def study_tables(store_root: str) -> tuple[dict[str, pa.Table], list[str]]:
-    """The result tables of every experiment reduced so far (findings included), and the names
-    of those reduced, from the reductions' per-experiment parts."""
-    fs, base = arrow_schemas.resolve_store(store_root)
+def study_tables(store: Store) -> tuple[dict[str, pa.Table], list[str]]:
+    """The result tables (findings included) and the experiments they hold: the final tables of
+    a study whose last reduction is recorded, else those of every experiment reduced so far,
+    from the reductions' per-experiment parts (as `pipeline tables` shows them)."""
+    if store.is_reduced("study"):
+        names = [*arrow_schemas.RESULT_TABLES, *tasks.result_tables()]
+        paths = {name: store.root / "tables" / f"{name}.parquet" for name in names}
+        tables = {name: pq.read_table(path) for name, path in paths.items() if path.is_file()}
+        performance = tables.get("performance")
+        return tables, sorted(set([] if performance is None
+                                  else performance["experiment"].to_pylist()))
+    fs, base = arrow_schemas.resolve_store(str(store.root))
     reduced = [e for e in sorted(reduce._sources(fs, base))
                if reduce._stored_fingerprint(fs, base, e) is not None]
     return (reduce._study_tables(fs, base, reduced) if reduced else {}), reduced
@@ -57,7 +67,7 @@ def study_tables(store_root: str) -> tuple[dict[str, pa.Table], list[str]]:
 def write_report(store_root: str) -> Written:
     """Write the report of the study in `store_root`; returns its files."""
     store = Store(store_root)
-    tables, reduced = study_tables(str(store.root))
+    tables, reduced = study_tables(store)
     found = tables["findings"] if "findings" in tables else findings.evaluate(tables)
     drawn = figures.draw_all(tables)
     manifest = store.read_manifest()
