@@ -50,7 +50,7 @@ def test_views_exist_for_every_table(store):
     names = {row[0] for row in query.connect(str(store)).execute("SHOW TABLES").fetchall()}
     assert names == {"runs", "trials", "events", "steps", "policies", "performance",
                      "learning_curve", "convergence", "diversity", "ranking", "correlation",
-                     "summary", "findings"}
+                     "summary", "findings", "sensitivity"}
 
 
 def test_answers_sql_over_shards_and_tables(store):
