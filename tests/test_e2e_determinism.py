@@ -20,5 +20,6 @@ def test_one_worker_gives_what_two_give(
     result = run_pipeline("run", str(resume_study), "--out", str(tmp_path), "--workers", "1")
     assert result.returncode == 0, result.stdout
     manifest = json.loads((tmp_path / "resume" / "manifest.json").read_text())
-    assert manifest["plan"]["batch_size"] == 3
+    # one worker: batches of 4 (both hand-coded teams of a size in one batch); two: of 2
+    assert manifest["plan"]["batch_size"] == 4
     assert study_content(tmp_path / "resume") == reference
