@@ -1,13 +1,19 @@
-"""MCAP replays: channels, schemas, message counts, timestamps and scene contents."""
+"""MCAP replays: channels, schemas, message counts, timestamps and scene contents; the text of
+the messages (rendered from templates) is what json.dumps writes, and the same trial always
+gives the same bytes."""
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
+import math
 
 import numpy as np
 import pytest
 import record_factory as f
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from pipeline.contract import EVENT_KINDS, Scene
@@ -204,3 +210,86 @@ def test_a_movement_replay_marks_each_robots_attachment_site():
     column = last_scene("column", 3)
     assert len(column["targets"]["spheres"]) == 3
     assert not last_scene("no_formation", 1)["targets"]["spheres"]
+
+
+def _compact(data: bytes) -> bytes:
+    """The message as json.dumps writes it (compact), from its decoded content."""
+    return json.dumps(json.loads(data), separators=(",", ":")).encode()
+
+
+def test_messages_are_the_text_json_dumps_writes(traced):
+    """Rendered from templates, each message is byte for byte json.dumps of its content (same
+    keys in the same order, numbers as repr writes them), across the block boundaries too."""
+    _, _, messages, _ = traced
+    block = mcap_writer.BLOCK_STEPS
+    steps = sorted({0, 1, block - 1, block, block + 1, 2 * block, 2999} | set(range(0, 3000, 97)))
+    for topic in ("/scene", "/robots"):
+        for k in steps:
+            data = messages[topic][k][2].data
+            assert data == _compact(data), (topic, k)
+    for _, _, message in messages["/events"]:
+        assert message.data == _compact(message.data)
+
+
+def test_the_same_trial_gives_the_same_bytes(traced):
+    """No wall-clock time anywhere: two writes are identical, and the summary's times are the
+    first and last step's."""
+    record = traced[0]
+    first, second = io.BytesIO(), io.BytesIO()
+    mcap_writer.write_trial(first, record, f.scene(), f.BEHAVIOURS)
+    mcap_writer.write_trial(second, record, f.scene(), f.BEHAVIOURS)
+    assert first.getvalue() == second.getvalue()
+    statistics = traced[3].get_summary().statistics
+    assert (statistics.message_start_time, statistics.message_end_time) == (
+        200_000_000, 3000 * 200_000_000)
+
+
+def test_objects_across_block_boundaries():
+    """Spheres follow their objects: one carried (moving every step), one that leaves play just
+    before a block boundary, moves while out of play and comes back after it (drawn at its new
+    place), one that lies still; each step draws exactly the objects in play, where they are."""
+    block = mcap_writer.BLOCK_STEPS
+    steps = block + 40
+    record = f.trial(f.spec(), 0, 1.0, traced=True, steps=steps)
+    trace = record.trace
+    xy = np.array(trace.object_xy[:, :3])
+    xy[:, 0] = trace.robot_xy[:, 1]
+    xy[block:, 1] += (0.123456, -0.5)  # while out of play
+    active = np.ones((steps, 3), dtype=bool)
+    active[block - 3:block + 5, 1] = False
+    record.trace = dataclasses.replace(trace, object_xy=xy, object_active=active,
+                                       object_kind=np.array([0, 1, 0]))
+    buffer = io.BytesIO()
+    mcap_writer.write_trial(buffer, record, f.scene(), f.BEHAVIOURS)
+    buffer.seek(0)
+    scenes = [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
+        topics=["/scene"])]
+    for k, scene in enumerate(scenes):
+        entities = {e["id"]: e for e in scene["entities"]}
+        drawn = [(s["pose"]["position"]["x"], s["pose"]["position"]["y"])
+                 for kind in ("red", "blue") for s in entities[f"objects/{kind}"]["spheres"]]
+        expected = [(round(float(x), 4), round(float(y), 4)) for j in (0, 2, 1)
+                    if active[k, j] for x, y in [xy[k, j]]]
+        assert drawn == expected, k
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(
+    st.floats(allow_nan=False, allow_infinity=False, min_value=-1e7, max_value=1e7),
+    st.builds(lambda n, e: (n + 0.5) / 10**4 + e, st.integers(-10**8, 10**8),
+              st.sampled_from([0.0, 1e-12, -1e-12, 5e-17, -5e-17])),
+    st.builds(lambda n: (n + 0.5) / 10**6, st.integers(-10**6, 10**6)),
+    st.floats(), st.sampled_from([0.0, -0.0, -0.00004, 0.00005, 1e300, 2.0**52 + 0.5]),
+))
+def test_rounding_and_numbers_as_python_writes_them(value):
+    """`_rounded` is round() exactly (near ties, signed zeros, huge and non-finite values
+    included) and `_texts` is json.dumps, number by number."""
+    values = np.array([value, -value])
+    for places in (4, 6):
+        expected = [json.dumps(round(v, places)) for v in values.tolist()]
+        assert mcap_writer._texts(mcap_writer._rounded(values, places)).tolist() == expected
+    assert mcap_writer._texts(values).tolist() == [json.dumps(v) for v in values.tolist()]
+    if math.isfinite(value):
+        assert mcap_writer._few_texts(values).tolist() == [repr(v) for v in values.tolist()]
+    ints = np.array([0, -3, 2**40], dtype=np.int64)
+    assert mcap_writer._texts(ints).tolist() == ["0", "-3", str(2**40)]

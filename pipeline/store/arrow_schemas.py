@@ -480,7 +480,8 @@ def events_rows(record: TrialRecord) -> pa.Table:
 
 
 def steps_rows(record: TrialRecord) -> pa.Table:
-    """`steps` rows of a traced trial: T * N rows, step-major (row k * N + i is robot i at k)."""
+    """`steps` rows of a traced trial: T * N rows, step-major (row k * N + i is robot i at k),
+    each column built whole from the trace's (T, N) arrays."""
     trace = record.trace
     if trace is None:
         raise ValueError(f"trial {record.trial} of {record.run.run_id} has no trace")
@@ -488,7 +489,7 @@ def steps_rows(record: TrialRecord) -> pa.Table:
     xy = np.asarray(trace.robot_xy, dtype=np.float32).reshape(t * n, 2)
     return pa.Table.from_arrays(
         [
-            pa.array([record.run.run_id] * (t * n), pa.string()),
+            pa.repeat(pa.scalar(record.run.run_id, pa.string()), t * n),
             pa.array(np.full(t * n, record.trial, dtype=np.int32)),
             pa.array(np.repeat(np.arange(t, dtype=np.int32), n)),
             pa.array(np.tile(np.arange(n, dtype=np.int16), t)),
