@@ -66,9 +66,10 @@ class Drawn:
         return sink.getvalue()
 
 
-MARGINS = {"left": 0.1, "right": 0.98, "bottom": 0.13, "top": 0.96, "wspace": 0.3}
-"""Fixed subplot margins (fractions of the figure): a layout engine would redo its work at
-every render, doubling the time a report takes."""
+MARGINS = {"left": 0.14, "right": 0.98, "bottom": 0.13, "top": 0.96, "wspace": 0.3}
+"""Fixed subplot margins (fractions of the figure; the left one leaves room for five-digit tick
+labels and the y label): a layout engine would redo its work at every render, doubling the time
+a report takes."""
 
 
 def _figure(panels: int = 1) -> tuple[Figure, list[Axes]]:
