@@ -59,8 +59,13 @@ def test_driver_killed_then_resumed_on_one_worker_gives_the_uninterrupted_result
         assert proc.wait() == -signal.SIGKILL
     finally:
         kill_group(proc)
-    left = run_pipeline("status", str(folder), "--json")
-    assert '"state": "stopped"' in left.stdout, left.stdout
+    left = json.loads(run_pipeline("status", str(folder), "--json").stdout)
+    # a kill that lands mid-write leaves that write's temporary, which status names as a stray
+    # (the next run removes it); anything else found would be damage
+    found = left["integrity"]["damaged"] + left["integrity"]["stray"]
+    assert left["state"] == ("damaged" if found else "stopped"), left
+    assert all(f["problem"].startswith("temporary") for f in found), found
+    assert not left["integrity"]["damaged"], found
     assert not Store(folder).is_reduced("study")
 
     again = run_pipeline(*command[:-1], "1")
