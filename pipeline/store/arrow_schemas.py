@@ -290,13 +290,8 @@ reproduced, undetermined) with its reason."""
 
 SENSITIVITY = pa.schema(
     [
-        pa.field("task", pa.string(), nullable=False),
-        pa.field("experiment", pa.string(), nullable=False),
-        pa.field("sweep", pa.string(), nullable=False),
+        *_GROUP,
         pa.field("variant", pa.string(), nullable=False),
-        pa.field("condition", pa.string(), nullable=False),
-        pa.field("learning", pa.bool_(), nullable=False),
-        pa.field("team_size", pa.int16(), nullable=False),
         pa.field("runs", pa.int32(), nullable=False),
         pa.field("early", pa.float64(), nullable=True),
         pa.field("early_ci95", pa.float64(), nullable=True),
