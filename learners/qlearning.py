@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -128,8 +129,8 @@ class QLearners:
 
     def __init__(self, q: np.ndarray, epsilon: np.ndarray,
                  params: QParams | Sequence[QParams]) -> None:
-        self.q = q
-        self.epsilon = epsilon
+        self.q = np.ascontiguousarray(q, dtype=np.float64)  # updated in place by the kernels
+        self.epsilon = np.ascontiguousarray(epsilon, dtype=np.float64)
         B, N = epsilon.shape
         per_world = [params] * B if isinstance(params, QParams) else list(params)
         if len(per_world) != B:
@@ -152,10 +153,11 @@ class QLearners:
         self._decay_per_trial = ~self._decay_per_query
         self._terminal = mode["terminal"]
         self._any = {name: bool(flags.any()) for name, flags in (
-            ("every", self._every), ("step", self._step), ("accumulate", self._accumulate),
-            ("decay_per_trial", self._decay_per_trial))}
-        self._bi = np.broadcast_to(np.arange(B)[:, None], (B, N))
-        self._ni = np.broadcast_to(np.arange(N)[None, :], (B, N))
+            ("accumulate", self._accumulate), ("decay_per_trial", self._decay_per_trial))}
+        # the act kernel's per-world settings, (B,) each
+        self._settings = tuple(np.ascontiguousarray(x[:, 0]) for x in (
+            self._decay, self._max_steps, self._every, self._step, self._accumulate,
+            self._decay_per_query))
         self.learning = True
         self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
 
@@ -180,33 +182,31 @@ class QLearners:
         """Start a trial. explore_u (T, B, N) uniform [0, 1) draws for the epsilon test and
         explore_a (T, B, N) random actions, one per step (drawn per world from its trial seed)."""
         B, N = self.epsilon.shape
-        self._u = explore_u
-        self._a = explore_a
+        self._u = np.ascontiguousarray(explore_u, dtype=np.float64)
+        self._a = np.ascontiguousarray(explore_a, dtype=np.int64)
         self.prev_state = np.full((B, N), -1, dtype=np.int64)
         self.action = np.zeros((B, N), dtype=np.int64)
         self.changes = np.zeros((B, N), dtype=np.int64)
         self.last_reward = np.full((B, N), np.nan)  # "step": the reward of the previous cycle
         self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": cycle of the last query
         self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
+        self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action per change
 
     def _update(
         self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None
     ) -> PolicyChanges:
         """Q update of (prev_state, action) for robots in mask (B, N) towards reward (B, N) plus
         gamma max Q(next_state) (B, N); towards the reward alone if next_state is None."""
-        bi, ni = self._bi[mask], self._ni[mask]
-        s, a = self.prev_state[mask], self.action[mask]
-        alpha = self._alpha[bi]
-        row = self.q[bi, ni, s]  # (K, A)
-        before = row.argmax(-1)
-        target = reward[mask]
-        if next_state is not None:
-            target = target + self._gamma[bi] * self.q[bi, ni, next_state[mask]].max(-1)
-        self.q[bi, ni, s, a] = (1.0 - alpha) * row[np.arange(len(a)), a] + alpha * target
-        after = self.q[bi, ni, s].argmax(-1)
-        changed = after != before
-        np.add.at(self.changes, (bi[changed], ni[changed]), 1)
-        return PolicyChanges(bi[changed], ni[changed], s[changed], after[changed])
+        bootstrap = next_state is not None
+        count = _update_kernel(self.q, mask, self.prev_state, self.action, reward,
+                               next_state if bootstrap else self.prev_state, bootstrap,
+                               self._alpha, self._gamma, self.changes, self._changed)
+        return self._policy_changes(count)
+
+    def _policy_changes(self, count: int) -> PolicyChanges:
+        """The first `count` greedy-action changes a kernel wrote, as (K,) arrays."""
+        b, n, s, a = self._changed[:, :count].copy()
+        return PolicyChanges(b, n, s, a)
 
     def act(
         self, step: int, state: np.ndarray, reward: np.ndarray, active: np.ndarray | None = None
@@ -218,42 +218,14 @@ class QLearners:
         queried; default: all). Returns the active actions (B, N) and the policy changes of this
         step's updates (None if no update ran).
         """
-        query = state != self.prev_state
-        if self._any["step"]:  # Clay's i_StepLearner_id
-            again = (reward != self.last_reward) | (step > self.last_query + self._max_steps)
-            query |= self._step & again
-        if self._any["every"]:
-            query |= self._every
-        if active is not None:
-            query &= active[:, None]
-        if self._any["step"]:
-            self.last_reward = reward if active is None else np.where(
-                active[:, None], reward, self.last_reward)
-        if self._any["accumulate"]:
-            self.reward_since += reward if active is None else reward * active[:, None]
-            reward = np.where(self._accumulate, self.reward_since, reward)
-        if not query.any():
-            return self.action, None
-        changes = None
-        if self.learning:
-            upd = query & (self.prev_state >= 0)
-            if upd.any():
-                changes = self._update(upd, reward, state)
-        greedy = self.q[self._bi, self._ni, state].argmax(-1)
-        if self.learning:
-            explore = self._u[step] < self.epsilon
-            chosen = np.where(explore, self._a[step], greedy)
-            self.epsilon = np.where(query & self._decay_per_query, self.epsilon * self._decay,
-                                    self.epsilon)
-        else:
-            chosen = greedy
-        self.action = np.where(query, chosen, self.action)
-        self.prev_state = np.where(query, state, self.prev_state)
-        if self._any["step"]:
-            self.last_query = np.where(query, step, self.last_query)
-        if self._any["accumulate"]:
-            self.reward_since = np.where(query, 0.0, self.reward_since)
-        return self.action, changes
+        B = state.shape[0]
+        playing = np.ones(B, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        count = _act_kernel(
+            step, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
+            playing, self.learning, self.q, self.epsilon, self.prev_state, self.action,
+            self.last_reward, self.last_query, self.reward_since, self._u[step], self._a[step],
+            self._alpha, self._gamma, *self._settings, self.changes, self._changed)
+        return self.action, (self._policy_changes(count) if count >= 0 else None)
 
     def end_trial(self, reward: np.ndarray) -> PolicyChanges | None:
         """The end-of-trial update (`QParams.terminal`) with the last reward (B, N) (or, with
@@ -284,3 +256,101 @@ class QLearners:
     def greedy_policy(self) -> np.ndarray:
         """Greedy action per state, ties to the lowest index: (B, N, S)."""
         return self.q.argmax(-1)
+
+
+# --- kernels (numba, compiled once and cached on disk) --------------------------------------
+# One robot's learner at a time: every robot has its own table, so robot by robot in (world,
+# robot) order gives exactly the whole-batch numpy updates (the same IEEE operations in the same
+# order), and policy changes come out in that order.
+
+
+@njit(cache=True)
+def _argmax(row: np.ndarray) -> int:
+    """Index of the largest value, ties to the lowest index (as numpy's argmax)."""
+    best = 0
+    for j in range(1, row.shape[0]):
+        if row[j] > row[best]:
+            best = j
+    return best
+
+
+@njit(cache=True)
+def _update_one(q, b, n, s, a, target, alpha, changes, changed, count) -> int:
+    """Q(s, a) <- (1 - alpha) Q(s, a) + alpha target for robot (b, n); a change of its greedy
+    action is counted in changes (B, N) and written to changed[:, count]. Returns the count."""
+    row = q[b, n, s]
+    before = _argmax(row)
+    row[a] = (1.0 - alpha) * row[a] + alpha * target
+    after = _argmax(row)
+    if after != before:
+        changes[b, n] += 1
+        changed[0, count] = b
+        changed[1, count] = n
+        changed[2, count] = s
+        changed[3, count] = after
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def _update_kernel(q, mask, prev_state, action, reward, next_state, bootstrap, alpha, gamma,
+                   changes, changed) -> int:
+    """`QLearners._update` for the robots in mask (B, N); returns the number of changes."""
+    count = 0
+    B, N = mask.shape
+    for b in range(B):
+        for n in range(N):
+            if mask[b, n]:
+                target = reward[b, n]
+                if bootstrap:
+                    target = target + gamma[b] * q[b, n, next_state[b, n]].max()
+                count = _update_one(q, b, n, prev_state[b, n], action[b, n], target, alpha[b],
+                                    changes, changed, count)
+    return count
+
+
+@njit(cache=True)
+def _act_kernel(step, state, reward, playing, learning, q, epsilon, prev_state, action,
+                last_reward, last_query, reward_since, u, a_random, alpha, gamma, decay,
+                max_steps, every, by_step, accumulate, decay_per_query, changes,
+                changed) -> int:
+    """`QLearners.act` for the whole batch, in place. state, reward: (B, N); playing: (B,);
+    u, a_random: (B, N) this step's exploration draws; per-world settings (B,). Returns the
+    number of policy changes, or -1 when no update ran."""
+    count = 0
+    updated = False
+    B, N = state.shape
+    for b in range(B):
+        for n in range(N):
+            s = state[b, n]
+            query = s != prev_state[b, n]
+            if by_step[b]:  # Clay's i_StepLearner_id
+                query |= (reward[b, n] != last_reward[b, n]) or (
+                    step > last_query[b, n] + max_steps[b])
+            if every[b]:
+                query = True
+            query &= playing[b]
+            r = reward[b, n]
+            if playing[b]:
+                last_reward[b, n] = r
+                reward_since[b, n] += r
+            if accumulate[b]:
+                r = reward_since[b, n]
+            if not query:
+                continue
+            if learning and prev_state[b, n] >= 0:
+                updated = True
+                target = r + gamma[b] * q[b, n, s].max()
+                count = _update_one(q, b, n, prev_state[b, n], action[b, n], target, alpha[b],
+                                    changes, changed, count)
+            chosen = _argmax(q[b, n, s])
+            if learning:
+                if u[b, n] < epsilon[b, n]:
+                    chosen = a_random[b, n]
+                if decay_per_query[b]:
+                    epsilon[b, n] = epsilon[b, n] * decay[b]
+            action[b, n] = chosen
+            prev_state[b, n] = s
+            last_query[b, n] = step
+            reward_since[b, n] = 0.0
+    return count if updated else -1

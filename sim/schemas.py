@@ -1,37 +1,156 @@
-"""Motor schemas of the Clay vocabulary as vectorised numpy functions (thesis 2.2, Appendix A).
+"""Motor schemas of the Clay vocabulary (thesis 2.2, Appendix A), one implementation each.
 
 Every schema maps percepts to a motion vector whose magnitude says how much the schema wants it.
-2-D vectors are complex numbers (x + iy): sums, lengths (`abs`), directions and rotations are
-then single numpy operations on contiguous arrays. All functions work on any leading batch
-shape, typically (B, N) for B worlds and N robots, with an extra last object axis K where a
-schema sums over objects.
+2-D vectors are complex numbers (x + iy). Each schema is written once, as a compiled scalar
+function (numba, `*_one`: one robot, one object), which the tasks' fused per-cycle kernels call
+directly (sim.tasks.foraging); the array functions below (`unit`, `avoid`, `attract`, ...) are
+numpy ufuncs built from the same scalar functions, so they work on any leading batch shape,
+typically (B, N) for B worlds and N robots, with an extra last object axis K where a schema sums
+over objects (soccer, movement and the tests call these).
+
+Arithmetic: real and imaginary parts are computed explicitly (a complex times a real scales
+both parts; a unit vector divides both parts by the length) and sums run in object order. The
+compiled functions are cached on disk (`cache=True`): the first process on a machine compiles
+them (a few seconds, `pipeline bench` reports it), later ones load them.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import guvectorize, njit, vectorize
 
 INFINITE_REPULSION = 1e6
 """Stand-in for the infinite magnitude of Appendix A inside the safety margin (SPEC.md 2)."""
 
+VECTOR_SUMS = ("clip", "normalise")
+"""How an assemblage's summed vector becomes a command: "clip" (SPEC.md 2, Clay's weighted sum:
+a sum longer than 1 is cut to length 1) or "normalise" (every non-zero sum scaled to length 1:
+chapter 2's "the vectors are summed and normalized", read literally)."""
+
+CLIP, NORMALISE = 0, 1
+"""`VECTOR_SUMS` as the integer codes the kernels take."""
+
+
+# --- scalar schemas (compiled; called from the tasks' kernels) -------------------------------
+
+
+@njit(cache=True)
+def length_one(z: complex) -> float:
+    """|z| as sqrt(x^2 + y^2) (no over- or underflow guard: lengths here are metres, and this is
+    several times faster than hypot)."""
+    return np.sqrt(z.real * z.real + z.imag * z.imag)
+
+
+@njit(cache=True)
+def scale_one(z: complex, k: float) -> complex:
+    """z times the real k (both parts scaled)."""
+    return complex(z.real * k, z.imag * k)
+
+
+@njit(cache=True)
+def unit_one(z: complex, length: float) -> complex:
+    """z / length, the unit vector of z given its length; zero where the length is zero."""
+    if length > 0.0:
+        return complex(z.real / length, z.imag / length)
+    return 0j
+
+
+@njit(cache=True)
+def avoid_magnitude_one(r: float, sphere: float, margin: float) -> float:
+    """Appendix A avoid magnitude: 0 (r > S), (S-r)/(S-M) (M < r <= S), 'infinite' (r <= M)."""
+    if r > sphere:
+        return 0.0
+    if r > margin:
+        return (sphere - r) / (sphere - margin)
+    return INFINITE_REPULSION
+
+
+@njit(cache=True)
+def clip_sum_one(total: complex, largest: float) -> complex:
+    """Clay's array avoid: a summed repulsion longer than 1 takes the largest single magnitude."""
+    length = length_one(total)
+    if length > 1.0:
+        return scale_one(total, largest / length)
+    return total
+
+
+@njit(cache=True)
+def attract_one(towards: complex, controlled: float, dead: float) -> complex:
+    """Linear attraction (move_to_*, stay_near_homebase), Appendix A, Figure A.2: towards the
+    goal `towards` (zero: no goal) with magnitude 1 for r > C, (r-D)/(C-D) for D < r <= C, 0 for
+    r <= D; C = D = 0 gives 1."""
+    r = length_one(towards)
+    if controlled > dead:
+        mag = min(max((r - dead) / (controlled - dead), 0.0), 1.0)
+    else:  # a step at the dead zone
+        mag = 1.0 if r > dead else 0.0
+    return scale_one(unit_one(towards, r), mag)
+
+
+@njit(cache=True)
+def repel_one(away: complex, sphere: float) -> complex:
+    """avoid_home_zone / avoid_delivered_attractors for one zone: away from its centre (`away`
+    points from the centre to the robot), magnitude (S-r)/S inside the sphere."""
+    r = length_one(away)
+    return scale_one(unit_one(away, r), max((sphere - r) / sphere, 0.0))
+
+
+@njit(cache=True)
+def command_one(total: complex, speed: float, vector_sum: int) -> complex:
+    """An assemblage's summed vector as a velocity: clipped (CLIP) or normalised (NORMALISE) to
+    length 1, times the speed."""
+    length = length_one(total)
+    if length > (0.0 if vector_sum == NORMALISE else 1.0):
+        return scale_one(total, speed / length)
+    return scale_one(total, speed)
+
+
+# --- array schemas (numpy ufuncs of the scalar ones) ------------------------------------------
+# The compiled code may evaluate a division of a branch it then discards (a zero vector's unit
+# vector, an unclipped sum's scale), which raises numpy's floating-point flags for values never
+# used: the wrappers silence those flags (`_QUIET`); results are unaffected.
+
+_QUIET = {"divide": "ignore", "invalid": "ignore"}
+
+
+@vectorize(["complex128(complex128)"], cache=True)
+def _unit(z):
+    return unit_one(z, length_one(z))
+
+
+@vectorize(["complex128(complex128, float64)"], cache=True)
+def _unit_of_length(z, length):
+    return unit_one(z, length)
+
 
 def unit(z: np.ndarray, length: np.ndarray | None = None) -> np.ndarray:
-    """Unit vectors of z (complex, any shape); zero where z is zero."""
-    if length is None:
-        length = np.abs(z)
-    return z / np.where(length > 0.0, length, 1.0)
+    """Unit vectors of z (complex, any shape), given their lengths or not; zero where z is
+    zero."""
+    with np.errstate(**_QUIET):
+        return _unit(z) if length is None else _unit_of_length(z, length)
+
+
+@vectorize(["float64(float64, float64, float64)"], cache=True)
+def _avoid_magnitude(r, sphere, margin):
+    return avoid_magnitude_one(r, sphere, margin)
 
 
 def avoid_magnitude(r: np.ndarray, sphere: float, margin: float) -> np.ndarray:
-    """Appendix A avoid magnitude: 0 (r > S), (S-r)/(S-M) (M < r <= S), 'infinite' (r <= M)."""
-    linear = (sphere - r) / (sphere - margin)
-    return np.where(r > sphere, 0.0, np.where(r > margin, linear, INFINITE_REPULSION))
+    """Appendix A avoid magnitude of distances r (any shape), `avoid_magnitude_one`."""
+    with np.errstate(**_QUIET):
+        return _avoid_magnitude(r, sphere, margin)
 
 
-def clip_sum(total: np.ndarray, largest: np.ndarray) -> np.ndarray:
-    """Clay's array avoid: a summed repulsion longer than 1 takes the largest single magnitude."""
-    length = np.abs(total)
-    return np.where(length > 1.0, total * (largest / np.where(length > 0.0, length, 1.0)), total)
+@guvectorize(["void(complex128[:], float64[:], float64, float64, complex128[:])"],
+             "(k),(k),(),()->()", cache=True)
+def _avoid(away, r, sphere, margin, out):
+    total = 0j
+    largest = 0.0
+    for k in range(away.shape[0]):
+        mag = avoid_magnitude_one(r[k], sphere, margin)
+        total += scale_one(unit_one(away[k], length_one(away[k])), mag)
+        largest = max(largest, mag)
+    out[0] = clip_sum_one(total, largest)
 
 
 def avoid(away: np.ndarray, r: np.ndarray, sphere: float, margin: float) -> np.ndarray:
@@ -42,33 +161,37 @@ def avoid(away: np.ndarray, r: np.ndarray, sphere: float, margin: float) -> np.n
     Returns (...) complex. Where the sum is longer than 1 it takes the largest single
     magnitude instead, as Clay's array avoid does (SPEC.md section 2).
     """
-    mag = avoid_magnitude(r, sphere, margin)
-    total = (unit(away) * mag).sum(axis=-1)
-    return clip_sum(total, mag.max(axis=-1, initial=0.0))
+    with np.errstate(**_QUIET):
+        return _avoid(np.asarray(away, dtype=np.complex128), np.asarray(r, dtype=np.float64),
+                      float(sphere), float(margin))
+
+
+@vectorize(["complex128(complex128, float64, float64)"], cache=True)
+def _attract(towards, controlled, dead):
+    return attract_one(towards, controlled, dead)
 
 
 def attract(towards: np.ndarray, controlled: float, dead: float) -> np.ndarray:
-    """Linear attraction (move_to_*, stay_near_homebase), Appendix A, Figure A.2.
+    """Linear attraction (`attract_one`): towards (...) complex -> (...) complex."""
+    with np.errstate(**_QUIET):
+        return _attract(towards, controlled, dead)
 
-    towards: (...) complex vector from the robot to the goal (zero where there is no goal).
-    Magnitude 1 for r > C, (r-D)/(C-D) for D < r <= C, 0 for r <= D; C = D = 0 gives 1.
-    """
-    r = np.abs(towards)
-    if controlled > dead:
-        mag = np.minimum(np.maximum((r - dead) / (controlled - dead), 0.0), 1.0)
-    else:
-        mag = np.where(r > dead, 1.0, 0.0)
-    return unit(towards, r) * mag
+
+@guvectorize(["void(complex128[:], float64, complex128[:])"], "(k),()->()", cache=True)
+def _repel_zone(away, sphere, out):
+    total = 0j
+    for k in range(away.shape[0]):
+        total += repel_one(away[k], sphere)
+    out[0] = total
 
 
 def repel_zone(away: np.ndarray, sphere: float) -> np.ndarray:
-    """avoid_home_zone / avoid_delivered_attractors: away from a centre, magnitude (S-r)/S.
+    """avoid_home_zone / avoid_delivered_attractors: away from K zone centres, magnitude (S-r)/S.
 
     away: (..., K) complex vectors from each zone centre to the robot; returns the sum over K.
     """
-    r = np.abs(away)
-    mag = np.maximum((sphere - r) / sphere, 0.0)
-    return (unit(away, r) * mag).sum(axis=-1)
+    with np.errstate(**_QUIET):
+        return _repel_zone(np.asarray(away, dtype=np.complex128), float(sphere))
 
 
 def noise(angle: np.ndarray) -> np.ndarray:
@@ -76,10 +199,13 @@ def noise(angle: np.ndarray) -> np.ndarray:
     return np.exp(1j * angle)
 
 
-VECTOR_SUMS = ("clip", "normalise")
-"""How an assemblage's summed vector becomes a command: "clip" (SPEC.md 2, Clay's weighted sum:
-a sum longer than 1 is cut to length 1) or "normalise" (every non-zero sum scaled to length 1:
-chapter 2's "the vectors are summed and normalized", read literally)."""
+@guvectorize(["void(complex128[:], float64[:], float64, int64, complex128[:])"],
+             "(k),(k),(),()->()", cache=True)
+def _combine(vectors, gains, speed, vector_sum, out):
+    total = 0j
+    for k in range(vectors.shape[0]):
+        total += scale_one(vectors[k], gains[k])
+    out[0] = command_one(total, speed, vector_sum)
 
 
 def combine(vectors: np.ndarray, gains: np.ndarray, speed: float,
@@ -90,8 +216,6 @@ def combine(vectors: np.ndarray, gains: np.ndarray, speed: float,
     vectors: (..., K) complex schema outputs; gains: (..., K) the active behaviour's row of the
     gains table. Returns the commanded velocity (...) complex.
     """
-    total = (vectors * gains).sum(axis=-1)
-    length = np.abs(total)
-    if vector_sum == "normalise":
-        return total * (speed / np.where(length > 0.0, length, 1.0))
-    return total * (speed / np.where(length > 1.0, length, 1.0))
+    with np.errstate(**_QUIET):
+        return _combine(vectors, np.asarray(gains, dtype=np.float64), float(speed),
+                        VECTOR_SUMS.index(vector_sum))

@@ -1,7 +1,12 @@
 """Foraging's results pinned to the bit for a fixed seed (issue 9: the task interface must not
 change them). The digest covers every trial's performance and metrics, every event, the visit
 profiles, final policies and the traced steps of a hand-coded and a learning batch. A deliberate
-change to the foraging model changes it: update PINNED then, and say why in the commit."""
+change to the foraging model changes it: update PINNED then, and say why in the commit.
+
+History: issue 12's compiled kernels (sums in object order, lengths as sqrt(x^2 + y^2) instead of
+numpy's hypot) changed the last bits of the schemas, hence every trajectory after a few cycles;
+the tables of a fixed study agree with the earlier code's within their confidence intervals
+(README, "Performance")."""
 
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ from test_engine import Collect
 from pipeline.contract import RunSpec
 from pipeline.simulate.engine import Batch, run_batch
 
-PINNED = "a323d3a4b911782ce4feb7379209b536f746fde984fcb8340033d1d01874a281"
+PINNED = "daa2edd33cf7bdf8c4bacde1f7561cb24a7f0a937ea7680c8643d98dfac01768"
 
 
 def _digest(sink: Collect) -> str:

@@ -72,7 +72,7 @@ def test_no_robot_sinks_into_anything_during_a_crowded_trial():
         behaviour = team.act(behaviour, w.observe())
         w.step(behaviour)
         fine += int(w._fine[0])
-        _, gap = w._static_away()
+        gap = w.static_gap
         worst_static = min(worst_static, gap.min())
         d = np.abs(w.pos[0, :, None] - w.pos[0, None, :]) + np.eye(8) * 10
         worst_robot = min(worst_robot, d.min() - 2 * R)

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
 from analysis.taxonomy import TASKS
 from sim import schemas
@@ -397,14 +398,13 @@ class ForagingWorlds:
         self.N = N = len(layouts[0].starts)
         self.M = len(layouts[0].attractors)
         discs = np.stack([np.asarray(lay.discs, float).reshape(-1, 3) for lay in layouts])
-        self._disc_centre = (discs[..., 0] + 1j * discs[..., 1])[:, None, :]  # (B, 1, K)
-        self._disc_radius = discs[:, None, :, 2]  # (B, 1, K)
+        self._disc_centre = np.ascontiguousarray(discs[..., 0] + 1j * discs[..., 1])  # (B, K)
+        self._disc_radius = np.ascontiguousarray(discs[..., 2])  # (B, K)
         none = np.zeros(N, dtype=bool)
-        self.outside_only = np.broadcast_to(
-            np.asarray(none if outside_only is None else outside_only, bool), (B, N))
-        self.inside_only = np.broadcast_to(
-            np.asarray(none if inside_only is None else inside_only, bool), (B, N))
-        self._scoped = bool((self.outside_only | self.inside_only).any())
+        self.outside_only = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(none if outside_only is None else outside_only, bool), (B, N)))
+        self.inside_only = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(none if inside_only is None else inside_only, bool), (B, N)))
         xy = np.stack([lay.attractors for lay in layouts])  # (B, M, 2)
         self.attractors = xy[..., 0] + 1j * xy[..., 1]
         self.colours = np.stack([lay.colours for lay in layouts])  # (B, M)
@@ -429,19 +429,25 @@ class ForagingWorlds:
         draws = p.trial_steps // self._noise_period + 1
         angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
         self._noise = schemas.noise(angles)  # (draws, B, N)
-        self._red = (self.colours == RED)[:, None, :]
+        self._is_red = self.colours == RED  # (B, M)
         self._home = complex(*p.home)
         self._bins = p.bins[:, 0] + 1j * p.bins[:, 1]  # (2,) red, blue
         self._cos_half_fov = np.cos(p.field_of_view / 2)
-        self._bidx = np.arange(B)[:, None]
-        self._nidx = np.arange(N)[None, :]
-        self._eye = np.eye(N, dtype=bool)
         self._last_bin_dist = np.zeros((B, N))
         self._counts = np.zeros((B, 3), dtype=np.int64)  # pickups, drops, deliveries
         # Worlds where some robot is this close to a wall, an obstacle or another robot step
         # their physics finely this cycle (two robots closing at full speed, with the one-cycle
         # lag of the drive joint, cover 4 * speed * dt).
         self._contact_horizon = 4 * p.speed * p.dt
+        K = discs.shape[1]
+        self._to_red = np.zeros((B, N), dtype=np.complex128)  # nearest visible attractors
+        self._to_blue = np.zeros((B, N), dtype=np.complex128)
+        self.vectors = np.zeros((B, N, len(SCHEMAS)), dtype=np.complex128)
+        self.static_gap = np.zeros((B, N, 4 + K))
+        self._fine = np.ones(B, dtype=bool)
+        self._velocity = np.zeros((B, N), dtype=np.complex128)
+        self._no_behaviour = np.zeros((B, N), dtype=np.int64)
+        self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
 
     # --- perception -------------------------------------------------------------------------
 
@@ -450,116 +456,46 @@ class ForagingWorlds:
 
         Vision (thesis 3.5, 6.3): attractors on the floor within vision_range and within half the
         field of view of the heading. Also keeps the nearest visible red and blue attractor for
-        the move_to schemas of this cycle.
+        the move_to schemas of this cycle (territorial robots steer only to attractors on their
+        side of the zone's boundary). One compiled pass over the batch (`_observe_kernel`).
         """
         p = self.p
-        rel = self.attractors[:, None, :] - self.pos[:, :, None]  # (B, N, M)
-        dist = np.abs(rel)
-        ahead = (rel * self.heading[..., None].conj()).real
-        seen = (
-            (self.status == ON_FLOOR)[:, None, :]
-            & (dist <= p.vision_range)
-            & (ahead >= dist * self._cos_half_fov)
-        )
-        outside = (np.abs(self.attractors - self._home) > p.home_zone_radius)[:, None, :]
-        seen_red, seen_blue = seen & self._red, seen & ~self._red
-        # Territorial robots steer only to attractors on their side of the zone's boundary.
-        targets = self._in_scope(outside) if self._scoped else seen
-        self._to_red = self._nearest(rel, dist, seen_red & targets)
-        self._to_blue = self._nearest(rel, dist, seen_blue & targets)
-        held = self.held_colour
-        d_bins = np.abs(self.pos[..., None] - self._bins)  # (B, N, 2)
-        bits = np.stack(
-            (
-                seen_red.any(-1),
-                seen_blue.any(-1),
-                (seen_red & outside).any(-1),
-                (seen_blue & outside).any(-1),
-                held == RED,
-                held == BLUE,
-                np.abs(self.pos - self._home) <= p.home_zone_radius,
-                d_bins[..., 0] <= p.close_to_bin,
-                d_bins[..., 1] <= p.close_to_bin,
-            ),
-            axis=-1,
-        )
-        return bits @ _BIT_WEIGHTS
+        outside = np.abs(self.attractors - self._home) > p.home_zone_radius  # (B, M)
+        state = np.empty((self.B, self.N), dtype=np.int64)
+        _observe_kernel(self.pos, self.heading, self.attractors, self.status, self._is_red,
+                        outside, self.outside_only, self.inside_only, self.held_colour,
+                        self._home, self._bins, p.vision_range, self._cos_half_fov,
+                        p.home_zone_radius, p.close_to_bin, state, self._to_red, self._to_blue)
+        return state
 
-    def _in_scope(self, outside: np.ndarray,
-                  robots: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-        """Which attractors robots may go for. outside: (B, 1, M) with every robot, or (G, M)
-        with robots = (worlds, robots) (G,) indices, True for attractors outside the zone.
-        Returns (B, N, M) or (G, M): False where a roamer meets an inside one or the sorter an
-        outside one."""
-        if robots is None:
-            roamer, sorter = self.outside_only[:, :, None], self.inside_only[:, :, None]
-        else:
-            roamer, sorter = self.outside_only[robots][:, None], self.inside_only[robots][:, None]
-        return ~(roamer & ~outside) & ~(sorter & outside)
-
-    def _nearest(self, rel: np.ndarray, dist: np.ndarray, seen: np.ndarray) -> np.ndarray:
-        """Vector to the nearest attractor in `seen` (B, N, M), zero where none: (B, N)."""
-        if self.M == 0:
-            return np.zeros(seen.shape[:2], dtype=np.complex128)
-        k = np.where(seen, dist, np.inf).argmin(-1)
-        vec = rel[self._bidx, self._nidx, k]
-        return np.where(seen[self._bidx, self._nidx, k], vec, 0.0)
-
-    def _static_away(self) -> tuple[np.ndarray, np.ndarray]:
-        """Vectors from the closest point of each wall and obstacle to each robot, and the
-        surface gaps (robot edge to wall or obstacle; np.inf beyond sonar range):
-        (B, N, 4 + K) complex, (B, N, 4 + K)."""
-        p = self.p
-        x, y = self.pos.real[..., None], self.pos.imag[..., None]
-        walls = np.concatenate((x + 0j, x - p.arena_width, 1j * y, 1j * (y - p.arena_height)), -1)
-        # Closest point of each disc: on the line from its centre to the robot, one radius out.
-        from_centre = self.pos[..., None] - self._disc_centre  # (B, N, K)
-        d = np.abs(from_centre)
-        discs = from_centre * ((d - self._disc_radius) / np.where(d > 0.0, d, 1.0))
-        away = np.concatenate((walls, discs), axis=-1)
-        gap = np.abs(away) - p.robot_radius
-        return away, np.where(gap <= p.sonar_range, gap, np.inf)
-
-    def schema_vectors(self) -> np.ndarray:
-        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10) complex.
+    def _schemas(self, behaviour: np.ndarray | None) -> None:
+        """Every motor schema of SCHEMAS for every robot into `vectors` (B, N, 10), the surface
+        gaps to walls and obstacles into `static_gap` (B, N, 4 + K; np.inf beyond sonar range)
+        and the worlds to step finely into `_fine` (B,); with behaviours (B, N), also the
+        commanded velocities into `_velocity` and the headings (`_cycle_kernel`).
 
         The avoid schemas take r from the robot's centre to the closest point of the wall,
         obstacle or other robot (Appendix A); contact detection takes the surface gaps.
         """
         p = self.p
-        away, gap = self._static_away()
-        between = self.pos[:, :, None] - self.pos[:, None, :]  # (B, N, N) from robot j to i
-        centres = np.where(self._eye, np.inf, np.abs(between))
-        r_static = gap + p.robot_radius  # centre to closest point (np.inf stays np.inf)
-        r_rob = centres - p.robot_radius  # centre to the closest point of the other's body
-        horizon = self._contact_horizon
-        self._fine = (gap < horizon).any(axis=(1, 2)) | (
-            centres - 2 * p.robot_radius < horizon
-        ).any(axis=(1, 2))
-        from_home = self.pos - self._home
-        from_bins = self.pos[..., None] - self._bins  # (B, N, 2)
-        return np.stack(
-            (
-                self._noise[self.step_index // self._noise_period],
-                schemas.avoid(away, r_static, p.avoid_sphere, p.avoid_margin),
-                schemas.avoid(between, r_rob, p.avoid_sphere, p.avoid_margin),
-                schemas.repel_zone(from_home[..., None], p.avoid_home_sphere),
-                schemas.attract(-from_home, p.home_controlled, p.home_dead),
-                schemas.repel_zone(from_bins, p.avoid_delivered_sphere),
-                schemas.attract(self._to_red, p.attractor_controlled, p.attractor_dead),
-                schemas.attract(self._to_blue, p.attractor_controlled, p.attractor_dead),
-                schemas.attract(-from_bins[..., 0], p.bin_controlled, p.bin_dead),
-                schemas.attract(-from_bins[..., 1], p.bin_controlled, p.bin_dead),
-            ),
-            axis=-1,
-        )
+        steer = behaviour is not None
+        _cycle_kernel(
+            self.pos, self._noise[self.step_index // self._noise_period], self._to_red,
+            self._to_blue, self._disc_centre, self._disc_radius,
+            behaviour if steer else self._no_behaviour, steer, GAINS, p.arena_width,
+            p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
+            p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
+            p.home_dead, self._bins, p.avoid_delivered_sphere, p.attractor_controlled,
+            p.attractor_dead, p.bin_controlled, p.bin_dead, p.speed,
+            schemas.VECTOR_SUMS.index(p.vector_sum),
+            self.vectors, self.static_gap, self._fine, self._velocity, self.heading)
+
+    def schema_vectors(self) -> np.ndarray:
+        """Every motor schema of SCHEMAS computed once for every robot: (B, N, 10) complex."""
+        self._schemas(None)
+        return self.vectors
 
     # --- rules ------------------------------------------------------------------------------
-
-    def _gripper(self, bi: np.ndarray, ni: np.ndarray) -> np.ndarray:
-        """Where a carried attractor sits: ahead of robots (bi, ni) along their headings."""
-        reach = self.p.robot_radius + self.p.attractor_radius
-        return self.pos[bi, ni] + reach * self.heading[bi, ni]
 
     def step(self, behaviour: np.ndarray) -> StepEvents:
         """One control cycle with the selected behaviours (B, N); returns the cycle's events.
@@ -569,82 +505,31 @@ class ForagingWorlds:
         centre is in the square delivery area of its colour); the assemblages drive the robots;
         carried attractors follow their grippers; robots acquiring a colour capture the nearest
         such attractor within robot radius + grip reach (outside_only / inside_only robots: the
-        nearest one outside / inside the home zone).
+        nearest one outside / inside the home zone). Two robots reaching one attractor in the
+        same cycle: the lower-numbered robot gets it.
         """
         p = self.p
         B, N = self.B, self.N
-        dropped = np.zeros((B, N), bool)
-        delivered = np.zeros((B, N), bool)
-        picked = np.zeros((B, N), bool)
-        attractor = np.full((B, N), -1, dtype=np.int64)
-        progress = np.zeros((B, N), dtype=np.int8)
-
-        opening = (self.holding >= 0) & ((behaviour == WANDER) | (behaviour == STAY_NEAR_HOME))
-        if opening.any():
-            bi, ni = np.nonzero(opening)
-            k = self.holding[bi, ni]
-            off = self.attractors[bi, k] - self._bins[self.colours[bi, k]]
-            half = p.bin_side / 2
-            inside = (np.abs(off.real) <= half) & (np.abs(off.imag) <= half)
-            self.status[bi, k] = np.where(inside, DELIVERED, ON_FLOOR)
-            delivered[bi, ni] = inside
-            dropped[bi, ni] = ~inside
-            attractor[bi, ni] = k
-            self.holding[bi, ni] = -1
-            self.held_colour[bi, ni] = -1
-
-        velocity = schemas.combine(self.schema_vectors(), GAINS[behaviour], p.speed, p.vector_sum)
-        speed = np.abs(velocity)
-        self.heading = np.where(
-            speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0), self.heading
-        )
-        self.physics.drive(velocity, p.dt, self._fine)
+        behaviour = np.ascontiguousarray(behaviour, dtype=np.int64)
+        ev = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N), bool),
+                        np.full((B, N), -1, dtype=np.int64), np.zeros((B, N), dtype=np.int8))
+        _open_grippers_kernel(behaviour, self.holding, self.held_colour, self.attractors,
+                              self.colours, self.status, self._bins, p.bin_side / 2,
+                              ev.dropped, ev.delivered, ev.attractor)
+        self._schemas(behaviour)
+        self.physics.drive(self._velocity, p.dt, self._fine)
         self.pos = self.physics.read()
         self.step_index += 1
-
-        carrying = self.holding >= 0
-        if carrying.any():
-            bi, ni = np.nonzero(carrying)
-            k = self.holding[bi, ni]
-            self.attractors[bi, k] = self._gripper(bi, ni)
-            d_now = np.abs(self.pos[bi, ni] - self._bins[self.colours[bi, k]])
-            progress[bi, ni] = np.sign(self._last_bin_dist[bi, ni] - d_now).astype(np.int8)
-            self._last_bin_dist[bi, ni] = d_now
-
-        wants = np.where(
-            behaviour == ACQUIRE_RED, RED, np.where(behaviour == ACQUIRE_BLUE, BLUE, -1)
-        )
-        grasping = (wants >= 0) & (self.holding < 0)
-        if grasping.any():
-            gb, gn = np.nonzero(grasping)
-            d = np.abs(self.attractors[gb] - self.pos[gb, gn][:, None])  # (G, M)
-            ok = (
-                (d <= p.robot_radius + p.grip_reach)
-                & (self.status[gb] == ON_FLOOR)
-                & (self.colours[gb] == wants[gb, gn][:, None])
-            )
-            if self._scoped:
-                outside = np.abs(self.attractors[gb] - self._home) > p.home_zone_radius
-                ok &= self._in_scope(outside, (gb, gn))
-            k = np.where(ok, d, np.inf).argmin(-1)
-            has = ok[np.arange(len(gb)), k]
-            gb, gn, k = gb[has], gn[has], k[has]
-            if len(gb):
-                # Two robots at one attractor: the lower-numbered robot gets it (gn is ascending
-                # within each world, so the first occurrence of each (world, attractor) wins).
-                _, first = np.unique(gb * self.M + k, return_index=True)
-                gb, gn, k = gb[first], gn[first], k[first]
-                self.status[gb, k] = CARRIED
-                self.holding[gb, gn] = k
-                self.held_colour[gb, gn] = self.colours[gb, k]
-                self.attractors[gb, k] = self._gripper(gb, gn)
-                self._last_bin_dist[gb, gn] = np.abs(
-                    self.pos[gb, gn] - self._bins[self.colours[gb, k]]
-                )
-                picked[gb, gn] = True
-                attractor[gb, gn] = k
-        self._counts += np.stack((picked.sum(-1), dropped.sum(-1), delivered.sum(-1)), -1)
-        return StepEvents(picked, dropped, delivered, attractor, progress)
+        _carry_and_grasp_kernel(behaviour, self.pos, self.heading, self.holding,
+                                self.held_colour, self.attractors, self.colours, self.status,
+                                self._bins, self._last_bin_dist, self.outside_only,
+                                self.inside_only, self._home, p.home_zone_radius,
+                                p.robot_radius + p.attractor_radius,
+                                p.robot_radius + p.grip_reach, ev.picked, ev.attractor,
+                                ev.progress, self._grasp)
+        self._counts += np.stack((ev.picked.sum(-1), ev.dropped.sum(-1),
+                                  ev.delivered.sum(-1)), -1)
+        return ev
 
     # --- the uniform task surface (pipeline.tasks) -----------------------------------------
 
@@ -714,3 +599,228 @@ class ForagingWorlds:
 
 Worlds = ForagingWorlds
 """The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
+
+
+# --- kernels (numba, compiled once and cached on disk; sim.schemas has the scalar schemas) -----
+
+
+@njit(cache=True)
+def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_only, inside_only,
+                    held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
+                    close_to_bin, state, to_red, to_blue):
+    """`ForagingWorlds.observe` for the whole batch.
+
+    pos, heading (B, N) complex; attractors (B, M) complex; status (B, M) int8; is_red, outside
+    (B, M) bool (outside the home zone); outside_only, inside_only (B, N) bool; held_colour
+    (B, N). Writes state (B, N) (Table 6.2's bits) and to_red, to_blue (B, N), the vectors to
+    the nearest visible attractor of each colour the robot may go for (zero where none; ties go
+    to the lower index).
+    """
+    B, N = pos.shape
+    M = attractors.shape[1]
+    beyond = (vision_range * (1.0 + 1e-9)) ** 2  # surely out of sight: skip the exact test
+    for b in range(B):
+        for n in range(N):
+            here = pos[b, n]
+            h = heading[b, n]
+            seen_red = seen_blue = red_outside = blue_outside = False
+            best_red = best_blue = np.inf
+            vec_red = vec_blue = 0j
+            for m in range(M):
+                if status[b, m] != ON_FLOOR:
+                    continue
+                rel = attractors[b, m] - here
+                if rel.real * rel.real + rel.imag * rel.imag > beyond:
+                    continue
+                dist = schemas.length_one(rel)
+                ahead = rel.real * h.real + rel.imag * h.imag  # along the heading
+                if dist > vision_range or ahead < dist * cos_half_fov:
+                    continue
+                out = outside[b, m]
+                target = not ((outside_only[b, n] and not out) or (inside_only[b, n] and out))
+                if is_red[b, m]:
+                    seen_red = True
+                    red_outside |= out
+                    if target and dist < best_red:
+                        best_red, vec_red = dist, rel
+                else:
+                    seen_blue = True
+                    blue_outside |= out
+                    if target and dist < best_blue:
+                        best_blue, vec_blue = dist, rel
+            held = held_colour[b, n]
+            bits = (seen_red, seen_blue, red_outside, blue_outside, held == RED, held == BLUE,
+                    schemas.length_one(here - home) <= home_zone_radius,
+                    schemas.length_one(here - bins[0]) <= close_to_bin,
+                    schemas.length_one(here - bins[1]) <= close_to_bin)
+            s = 0
+            for bit in bits:
+                s = 2 * s + (1 if bit else 0)
+            state[b, n] = s
+            to_red[b, n] = vec_red
+            to_blue[b, n] = vec_blue
+
+
+@njit(cache=True)
+def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, steer, gains,
+                  width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin, home,
+                  home_sphere, home_controlled, home_dead, bins, delivered_sphere,
+                  attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed,
+                  vector_sum, vectors, static_gap, fine, velocity, heading):
+    """The schemas (Table A.1's columns, `SCHEMAS` order) and, with `steer`, the active
+    assemblage's command for every robot of the batch.
+
+    pos, noise, to_red, to_blue (B, N) complex; disc_centre (B, K) complex, disc_radius (B, K);
+    behaviour (B, N) int; gains (6, 10). Writes vectors (B, N, 10), static_gap (B, N, 4 + K)
+    (robot surface to each wall and disc, np.inf beyond sonar range) and fine (B,) (worlds where
+    a robot is within `horizon` of a wall, disc or robot); with steer, velocity (B, N) and the
+    headings (B, N) of robots that move.
+    """
+    B, N = pos.shape
+    K = disc_centre.shape[1]
+    for b in range(B):
+        fine[b] = False
+        for n in range(N):
+            here = pos[b, n]
+            # avoid_static_obstacles: walls, then discs (closest point: one radius out from the
+            # disc's centre towards the robot)
+            total = 0j
+            largest = 0.0
+            for k in range(4 + K):
+                if k == 0:
+                    away = complex(here.real, 0.0)
+                elif k == 1:
+                    away = complex(here.real - width, 0.0)
+                elif k == 2:
+                    away = complex(0.0, here.imag)
+                elif k == 3:
+                    away = complex(0.0, here.imag - height)
+                else:
+                    from_centre = here - disc_centre[b, k - 4]
+                    d = schemas.length_one(from_centre)
+                    edge = d - disc_radius[b, k - 4]
+                    away = schemas.scale_one(from_centre, edge / d if d > 0.0 else edge)
+                length = schemas.length_one(away)
+                gap = length - radius
+                if gap > sonar_range:
+                    gap = np.inf
+                if gap < horizon:
+                    fine[b] = True
+                static_gap[b, n, k] = gap
+                mag = schemas.avoid_magnitude_one(length, avoid_sphere, avoid_margin) \
+                    if gap < np.inf else 0.0
+                total += schemas.scale_one(schemas.unit_one(away, length), mag)
+                largest = max(largest, mag)
+            vectors[b, n, 1] = schemas.clip_sum_one(total, largest)
+            # avoid_robots: r from the centre to the closest point of the other's body
+            total = 0j
+            largest = 0.0
+            for j in range(N):
+                if j == n:
+                    continue
+                between = here - pos[b, j]
+                centres = schemas.length_one(between)
+                if centres - 2 * radius < horizon:
+                    fine[b] = True
+                mag = schemas.avoid_magnitude_one(centres - radius, avoid_sphere, avoid_margin)
+                total += schemas.scale_one(schemas.unit_one(between, centres), mag)
+                largest = max(largest, mag)
+            vectors[b, n, 2] = schemas.clip_sum_one(total, largest)
+            vectors[b, n, 0] = noise[b, n]
+            vectors[b, n, 3] = schemas.repel_one(here - home, home_sphere)
+            vectors[b, n, 4] = schemas.attract_one(home - here, home_controlled, home_dead)
+            vectors[b, n, 5] = schemas.repel_one(here - bins[0], delivered_sphere) + \
+                schemas.repel_one(here - bins[1], delivered_sphere)
+            vectors[b, n, 6] = schemas.attract_one(to_red[b, n], attractor_controlled,
+                                                   attractor_dead)
+            vectors[b, n, 7] = schemas.attract_one(to_blue[b, n], attractor_controlled,
+                                                   attractor_dead)
+            vectors[b, n, 8] = schemas.attract_one(bins[0] - here, bin_controlled, bin_dead)
+            vectors[b, n, 9] = schemas.attract_one(bins[1] - here, bin_controlled, bin_dead)
+            if steer:
+                row = gains[behaviour[b, n]]
+                total = 0j
+                for k in range(row.shape[0]):
+                    total += schemas.scale_one(vectors[b, n, k], row[k])
+                v = schemas.command_one(total, speed, vector_sum)
+                velocity[b, n] = v
+                moving = schemas.length_one(v)
+                if moving > 0.0:
+                    heading[b, n] = schemas.unit_one(v, moving)
+
+
+@njit(cache=True)
+def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, status, bins,
+                          half_side, dropped, delivered, attractor):
+    """Robots holding an attractor whose behaviour is wander or stay_near_home let it go: a
+    delivery where its centre lies in the square of its colour (half side `half_side`), else a
+    drop. behaviour, holding, held_colour (B, N); attractors, colours, status (B, M); bins (2,).
+    Writes dropped, delivered (B, N) bool and attractor (B, N)."""
+    B, N = behaviour.shape
+    for b in range(B):
+        for n in range(N):
+            k = holding[b, n]
+            if k < 0 or (behaviour[b, n] != WANDER and behaviour[b, n] != STAY_NEAR_HOME):
+                continue
+            off = attractors[b, k] - bins[colours[b, k]]
+            inside = abs(off.real) <= half_side and abs(off.imag) <= half_side
+            status[b, k] = DELIVERED if inside else ON_FLOOR
+            delivered[b, n] = inside
+            dropped[b, n] = not inside
+            attractor[b, n] = k
+            holding[b, n] = -1
+            held_colour[b, n] = -1
+
+
+@njit(cache=True)
+def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attractors, colours,
+                            status, bins, last_bin_dist, outside_only, inside_only, home,
+                            home_zone_radius, reach, grasp_range, picked, attractor, progress,
+                            claim):
+    """After the move: carried attractors follow their grippers (`reach` ahead of the robot
+    along its heading) and progress (B, N) is +1 / -1 / 0 as the carrier moved towards / away
+    from the matching bin; then robots acquiring a colour capture the nearest attractor of it
+    on the floor within `grasp_range` of their centre (roamers only outside the home zone, the
+    sorter only inside). Every robot chooses from the same floor; where two choose one
+    attractor the lower-numbered robot gets it. claim: (N,) scratch. Writes picked (B, N),
+    attractor (B, N) of the captures, and the holdings."""
+    B, N = behaviour.shape
+    M = attractors.shape[1]
+    for b in range(B):
+        for n in range(N):
+            k = holding[b, n]
+            if k >= 0:
+                attractors[b, k] = pos[b, n] + reach * heading[b, n]
+                d_now = schemas.length_one(pos[b, n] - bins[colours[b, k]])
+                progress[b, n] = np.sign(last_bin_dist[b, n] - d_now)
+                last_bin_dist[b, n] = d_now
+        for n in range(N):
+            claim[n] = -1
+            beh = behaviour[b, n]
+            wants = RED if beh == ACQUIRE_RED else (BLUE if beh == ACQUIRE_BLUE else -1)
+            if wants < 0 or holding[b, n] >= 0:
+                continue
+            best = np.inf
+            for m in range(M):
+                if status[b, m] != ON_FLOOR or colours[b, m] != wants:
+                    continue
+                d = schemas.length_one(attractors[b, m] - pos[b, n])
+                if d > grasp_range or d >= best:
+                    continue
+                if outside_only[b, n] or inside_only[b, n]:
+                    out = schemas.length_one(attractors[b, m] - home) > home_zone_radius
+                    if (outside_only[b, n] and not out) or (inside_only[b, n] and out):
+                        continue
+                best = d
+                claim[n] = m
+        for n in range(N):
+            k = claim[n]
+            if k < 0 or status[b, k] != ON_FLOOR:  # taken by a lower-numbered robot
+                continue
+            status[b, k] = CARRIED
+            holding[b, n] = k
+            held_colour[b, n] = colours[b, k]
+            attractors[b, k] = pos[b, n] + reach * heading[b, n]
+            last_bin_dist[b, n] = schemas.length_one(pos[b, n] - bins[colours[b, k]])
+            picked[b, n] = True
+            attractor[b, n] = k
