@@ -158,6 +158,7 @@ class QLearners:
         self._settings = tuple(np.ascontiguousarray(x[:, 0]) for x in (
             self._decay, self._max_steps, self._every, self._step, self._accumulate,
             self._decay_per_query))
+        self._everyone = np.ones(B, dtype=bool)  # every world playing
         self.learning = True
         self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
 
@@ -218,8 +219,7 @@ class QLearners:
         queried; default: all). Returns the active actions (B, N) and the policy changes of this
         step's updates (None if no update ran).
         """
-        B = state.shape[0]
-        playing = np.ones(B, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        playing = self._everyone if active is None else np.asarray(active, dtype=bool)
         count = _act_kernel(
             step, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
             playing, self.learning, self.q, self.epsilon, self.prev_state, self.action,

@@ -17,6 +17,7 @@ every row a get returns.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pymunk
@@ -24,6 +25,8 @@ import pymunk.batch as pb
 
 POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 VEL = pb.BodyFields.VELOCITY
+_SPARE_FLOATS = 64
+"""Room left after a world's rows in its get buffer (pymunk's array grows before it is full)."""
 GET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
 SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
 """pymunk.batch's body fields and C iterators, for worlds that drive `cpSpaceEachBody` with a
@@ -83,9 +86,29 @@ class PhysicsBatch:
         self.params = params
         self.n_worlds, self.n_robots = starts.shape[:2]
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
+        self._space_ptrs = [space._space for space in self.spaces]
+        # Persistent get buffers: each world's pymunk buffer is its row of _rows (with room to
+        # spare, so that pymunk's array never grows into new memory), so a read writes positions
+        # and velocities in place instead of copying them out of pymunk.
+        rows = self._count_rows(self.spaces[0])
+        self._get_store = np.zeros((self.n_worlds, rows * 4 + _SPARE_FLOATS))
+        self._rows = self._get_store[:, : rows * 4].reshape(self.n_worlds, rows, 4)  # a view
         self._get = [pb.Buffer() for _ in self.spaces]
-        self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
-        self._rows: np.ndarray | None = None
+        self._get_data = []
+        for b, buf in enumerate(self._get):
+            buf.set_float_buf(self._get_store[b])
+            self._get_data.append(batched_request(buf, POS_VEL))
+        self._fill_rows()
+        for b, buf in enumerate(self._get):
+            moved = int(pb.ffi.cast("uintptr_t", buf._float_arr.arr)) != \
+                self._get_store[b].ctypes.data
+            if moved or buf._float_arr.num != rows * 4:
+                raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
+        # pymunk's Space.step checks new bodies' masses once, then wraps cpSpaceStep with
+        # bookkeeping (adds, removes, post-step callbacks) these worlds never use: the first
+        # step goes through it, later ones straight to cpSpaceStep.
+        self._steps = [space.step for space in self.spaces]
+        self._direct_steps = [partial(pb.lib.cpSpaceStep, ptr) for ptr in self._space_ptrs]
         self.read()
         # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
         # writes velocities in place instead of handing pymunk a new buffer.
@@ -137,14 +160,21 @@ class PhysicsBatch:
             space.add(control, joint)
         return space
 
+    @staticmethod
+    def _count_rows(space: pymunk.Space) -> int:
+        """Rows a get of this space returns (pymunk.batch's own get, once)."""
+        buf = pb.Buffer()
+        pb.get_space_bodies(space, POS_VEL, buf)
+        return len(np.frombuffer(buf.float_buf(), dtype=np.float64)) // 4
+
+    def _fill_rows(self) -> None:
+        for space, data in zip(self._space_ptrs, self._get_data, strict=True):
+            data.floatArray.num = 0
+            pb.lib.cpSpaceEachBody(space, GET_ITERATOR, data)
+
     def read(self) -> np.ndarray:
         """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
-        rows = []
-        for space, buf, data in zip(self.spaces, self._get, self._get_data, strict=True):
-            buf.clear()
-            pb.lib.cpSpaceEachBody(space._space, GET_ITERATOR, data)
-            rows.append(np.frombuffer(buf.float_buf(), dtype=np.float64))
-        self._rows = np.stack(rows).reshape(self.n_worlds, -1, 4)
+        self._fill_rows()
         xy = self._rows[:, : self.n_robots, :2]
         return xy[..., 0] + 1j * xy[..., 1]
 
@@ -162,16 +192,17 @@ class PhysicsBatch:
         out[:, n : 2 * n, 0] = velocity.real
         out[:, n : 2 * n, 1] = velocity.imag
         k = self.params.substeps
-        for b, (space, buf, data) in enumerate(
-            zip(self.spaces, self._set, self._set_data, strict=True)
+        for b, (space, step, buf, data) in enumerate(
+            zip(self._space_ptrs, self._steps, self._set, self._set_data, strict=True)
         ):
             # What pymunk.batch.set_space_bodies does: iterate from row 0, then restore num.
             full = buf._float_arr.num
             buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space._space, SET_ITERATOR, data)
+            pb.lib.cpSpaceEachBody(space, SET_ITERATOR, data)
             buf._float_arr.num = full
             if fine is None or fine[b]:
                 for _ in range(k):
-                    space.step(dt / k)
+                    step(dt / k)
             else:
-                space.step(dt)
+                step(dt)
+        self._steps = self._direct_steps

@@ -127,7 +127,7 @@ def test_the_cap_ends_a_stuck_trial_as_a_timeout():
     assert (w.robot_metrics()[0]["crossing_ms"] == -1).all()
     assert not any(evs for _, evs in history)  # no crossing events
     # Held off by avoid_static_obstacles, they never sink into it.
-    assert w._static_away()[1].min() > -0.01
+    assert w.static_gaps().min() > -0.01
 
 
 def test_robots_stay_out_of_obstacles_and_each_other_in_a_default_world():
@@ -137,7 +137,7 @@ def test_robots_stay_out_of_obstacles_and_each_other_in_a_default_world():
     worst_static, worst_robot = np.inf, np.inf
     while not w.done.all():
         w.step(np.full((1, 8), m.LINE))
-        worst_static = min(worst_static, w._static_away()[1].min())
+        worst_static = min(worst_static, w.static_gaps().min())
         d = np.abs(w.pos[0][:, None] - w.pos[0][None]) + 99 * np.eye(8)
         worst_robot = min(worst_robot, d.min() - 2 * p.robot_radius)
     assert worst_static > -0.01 and worst_robot > -0.01

@@ -92,7 +92,8 @@ class _EventLog:
     ) -> None:
         """Events of one kind at `step` (or one step per event, (K,))."""
         if len(b):
-            steps = np.broadcast_to(np.asarray(step, np.int32), (len(b),))
+            steps = np.full(len(b), step, np.int32) if np.ndim(step) == 0 else \
+                np.asarray(step, np.int32)
             self.parts.append((steps, np.full(len(b), _KIND[kind], np.int8), b, n, a, v))
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:

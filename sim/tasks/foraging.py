@@ -448,6 +448,7 @@ class ForagingWorlds:
         self._velocity = np.zeros((B, N), dtype=np.complex128)
         self._no_behaviour = np.zeros((B, N), dtype=np.int64)
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
+        self._outside = np.zeros((B, self.M), dtype=bool)  # attractors outside the home zone
 
     # --- perception -------------------------------------------------------------------------
 
@@ -460,10 +461,9 @@ class ForagingWorlds:
         side of the zone's boundary). One compiled pass over the batch (`_observe_kernel`).
         """
         p = self.p
-        outside = np.abs(self.attractors - self._home) > p.home_zone_radius  # (B, M)
         state = np.empty((self.B, self.N), dtype=np.int64)
         _observe_kernel(self.pos, self.heading, self.attractors, self.status, self._is_red,
-                        outside, self.outside_only, self.inside_only, self.held_colour,
+                        self._outside, self.outside_only, self.inside_only, self.held_colour,
                         self._home, self._bins, p.vision_range, self._cos_half_fov,
                         p.home_zone_radius, p.close_to_bin, state, self._to_red, self._to_blue)
         return state
@@ -515,7 +515,7 @@ class ForagingWorlds:
                         np.full((B, N), -1, dtype=np.int64), np.zeros((B, N), dtype=np.int8))
         _open_grippers_kernel(behaviour, self.holding, self.held_colour, self.attractors,
                               self.colours, self.status, self._bins, p.bin_side / 2,
-                              ev.dropped, ev.delivered, ev.attractor)
+                              ev.dropped, ev.delivered, ev.attractor, self._counts)
         self._schemas(behaviour)
         self.physics.drive(self._velocity, p.dt, self._fine)
         self.pos = self.physics.read()
@@ -526,9 +526,7 @@ class ForagingWorlds:
                                 self.inside_only, self._home, p.home_zone_radius,
                                 p.robot_radius + p.attractor_radius,
                                 p.robot_radius + p.grip_reach, ev.picked, ev.attractor,
-                                ev.progress, self._grasp)
-        self._counts += np.stack((ev.picked.sum(-1), ev.dropped.sum(-1),
-                                  ev.delivered.sum(-1)), -1)
+                                ev.progress, self._grasp, self._counts)
         return ev
 
     # --- the uniform task surface (pipeline.tasks) -----------------------------------------
@@ -610,16 +608,18 @@ def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_o
                     close_to_bin, state, to_red, to_blue):
     """`ForagingWorlds.observe` for the whole batch.
 
-    pos, heading (B, N) complex; attractors (B, M) complex; status (B, M) int8; is_red, outside
-    (B, M) bool (outside the home zone); outside_only, inside_only (B, N) bool; held_colour
-    (B, N). Writes state (B, N) (Table 6.2's bits) and to_red, to_blue (B, N), the vectors to
-    the nearest visible attractor of each colour the robot may go for (zero where none; ties go
-    to the lower index).
+    pos, heading (B, N) complex; attractors (B, M) complex; status (B, M) int8; is_red (B, M)
+    bool; outside_only, inside_only (B, N) bool; held_colour (B, N). Writes outside (B, M)
+    (attractors outside the home zone), state (B, N) (Table 6.2's bits) and to_red, to_blue
+    (B, N), the vectors to the nearest visible attractor of each colour the robot may go for
+    (zero where none; ties go to the lower index).
     """
     B, N = pos.shape
     M = attractors.shape[1]
     beyond = (vision_range * (1.0 + 1e-9)) ** 2  # surely out of sight: skip the exact test
     for b in range(B):
+        for m in range(M):
+            outside[b, m] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
         for n in range(N):
             here = pos[b, n]
             h = heading[b, n]
@@ -751,11 +751,12 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
 
 @njit(cache=True)
 def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, status, bins,
-                          half_side, dropped, delivered, attractor):
+                          half_side, dropped, delivered, attractor, counts):
     """Robots holding an attractor whose behaviour is wander or stay_near_home let it go: a
     delivery where its centre lies in the square of its colour (half side `half_side`), else a
     drop. behaviour, holding, held_colour (B, N); attractors, colours, status (B, M); bins (2,).
-    Writes dropped, delivered (B, N) bool and attractor (B, N)."""
+    Writes dropped, delivered (B, N) bool and attractor (B, N); counts (B, 3) pickups, drops,
+    deliveries."""
     B, N = behaviour.shape
     for b in range(B):
         for n in range(N):
@@ -767,6 +768,7 @@ def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, 
             status[b, k] = DELIVERED if inside else ON_FLOOR
             delivered[b, n] = inside
             dropped[b, n] = not inside
+            counts[b, 2 if inside else 1] += 1
             attractor[b, n] = k
             holding[b, n] = -1
             held_colour[b, n] = -1
@@ -776,14 +778,14 @@ def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, 
 def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attractors, colours,
                             status, bins, last_bin_dist, outside_only, inside_only, home,
                             home_zone_radius, reach, grasp_range, picked, attractor, progress,
-                            claim):
+                            claim, counts):
     """After the move: carried attractors follow their grippers (`reach` ahead of the robot
     along its heading) and progress (B, N) is +1 / -1 / 0 as the carrier moved towards / away
     from the matching bin; then robots acquiring a colour capture the nearest attractor of it
     on the floor within `grasp_range` of their centre (roamers only outside the home zone, the
     sorter only inside). Every robot chooses from the same floor; where two choose one
     attractor the lower-numbered robot gets it. claim: (N,) scratch. Writes picked (B, N),
-    attractor (B, N) of the captures, and the holdings."""
+    attractor (B, N) of the captures, the holdings and counts[:, 0] (pickups)."""
     B, N = behaviour.shape
     M = attractors.shape[1]
     for b in range(B):
@@ -823,4 +825,5 @@ def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attra
             attractors[b, k] = pos[b, n] + reach * heading[b, n]
             last_bin_dist[b, n] = schemas.length_one(pos[b, n] - bins[colours[b, k]])
             picked[b, n] = True
+            counts[b, 0] += 1
             attractor[b, n] = k

@@ -49,6 +49,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from analysis.taxonomy import TASKS
 from sim import schemas
@@ -94,6 +95,10 @@ SITE_ANGLES = {
     COLUMN: np.deg2rad([0.0, 180.0]),
 }
 """Directions of the attachment sites relative to the direction of travel (Figure 8.6)."""
+_SITE_ROTATIONS = np.stack([np.exp(1j * np.resize(SITE_ANGLES[f], 4))
+                            for f in (DIAMOND, LINE, COLUMN)])
+"""(3, 4) unit rotations of the site slots per formation; line and column repeat their two
+sites (a duplicate changes no nearest site)."""
 
 
 @dataclass(frozen=True)
@@ -275,17 +280,6 @@ def attachment_sites(pos: np.ndarray, frame: np.ndarray, formation: int,
     return pos[..., None] + spacing * frame[..., None] * rot
 
 
-def _site_table(frame: np.ndarray, spacing: float) -> np.ndarray:
-    """Offsets of the 4 site slots per formation: (..., 3, 4) complex; line and column repeat
-    their two sites (a duplicate changes no nearest site)."""
-    out = []
-    for f in (DIAMOND, LINE, COLUMN):
-        ang = SITE_ANGLES[f]
-        ang = np.resize(ang, 4)
-        out.append(spacing * frame[..., None] * np.exp(1j * ang))
-    return np.stack(out, -2)
-
-
 @dataclass
 class StepEvents:
     """One control cycle, per world and robot.
@@ -322,11 +316,11 @@ class MovementWorlds:
             discs = [lay.discs for lay in layouts]
         self.discs = discs
         k = max((len(d) for d in discs), default=0)
-        self._centre = np.full((B, 1, k), np.inf + 0j)
-        self._radius = np.zeros((B, 1, k))
+        self._centre = np.full((B, k), np.inf + 0j)  # padded with discs at infinity
+        self._radius = np.zeros((B, k))
         for b, d in enumerate(discs):
-            self._centre[b, 0, : len(d)] = d[:, 0] + 1j * d[:, 1]
-            self._radius[b, 0, : len(d)] = d[:, 2]
+            self._centre[b, : len(d)] = d[:, 0] + 1j * d[:, 1]
+            self._radius[b, : len(d)] = d[:, 2]
         self.physics = PhysicsBatch(
             p.arena, discs, np.stack([lay.starts for lay in layouts]),
             PhysicsParams(radius=p.robot_radius, max_force=p.drive_force,
@@ -347,8 +341,15 @@ class MovementWorlds:
         angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
         self._noise = schemas.noise(angles)  # (draws, B, N)
         self._goal = complex(p.finish_x + p.goal_beyond, p.field_width / 2)
-        self._eye = np.eye(N, dtype=bool)
         self._horizon = 4 * p.speed * p.dt
+        self._everyone = np.ones(B, dtype=bool)
+        self._vectors = np.zeros((B, N, len(SCHEMAS)), dtype=np.complex128)
+        self._targets = np.full((B, N), np.nan + 1j * np.nan)
+        self._gap = np.zeros((B, N, 4 + k))
+        self._fine = np.ones(B, dtype=bool)
+        self._velocity = np.zeros((B, N), dtype=np.complex128)
+        self._site = np.zeros((B, N), dtype=np.complex128)  # the cycle kernel's scratch
+        self._has = np.zeros((B, N), dtype=bool)
         self._cap_ms = p.cap_s * 1000.0
 
     # --- perception -------------------------------------------------------------------------
@@ -369,32 +370,16 @@ class MovementWorlds:
         """detect_formation_position (8.3): each robot's nearest free attachment site.
 
         Returns (site (B, N) complex, has (B, N) bool); robots in no_formation, or with no
-        free site of another robot in sensor range, have has = False.
+        free site of another robot in sensor range, have has = False (and site = their own
+        position). `_formation_kernel`.
         """
         p = self.p
-        B, N = self.B, self.N
-        rel = self.pos[:, None, :] - self.pos[:, :, None]  # (B, i, j): j seen from i
-        seen = (np.abs(rel) <= p.sensor_range) & ~self._eye
-        if p.site_frame == "heading":
-            frame = np.broadcast_to(self.heading[:, None, :], (B, N, N))  # offerer's heading
-        else:
-            frame = np.broadcast_to(self.frames()[:, :, None], (B, N, N))  # observer's frame
-        table = _site_table(frame, p.formation_spacing)  # (B, i, j, 3, 4)
-        form = np.clip(behaviour, 0, 2)
-        offs = np.take_along_axis(table, form[:, :, None, None, None], axis=3)[:, :, :, 0]
-        sites = self.pos[:, None, :, None] + offs  # (B, i, j, 4)
-        # Occupied: a robot other than i within site_occupied of the site.
-        d_occ = np.abs(sites[..., None] - self.pos[:, None, None, None, :])  # (B, i, j, 4, k)
-        others = ~self._eye[None, :, None, None, :]
-        occupied = ((d_occ <= p.site_occupied) & others).any(-1)
-        ok = seen[..., None] & ~occupied
-        dist = np.where(ok, np.abs(sites - self.pos[:, :, None, None]), np.inf)
-        flat = dist.reshape(B, N, -1)
-        best = flat.argmin(-1)
-        site = np.take_along_axis(sites.reshape(B, N, -1), best[..., None], -1)[..., 0]
-        has = np.isfinite(np.take_along_axis(flat, best[..., None], -1)[..., 0])
-        has &= behaviour != NO_FORMATION
-        return np.where(has, site, self.pos), has
+        site = np.zeros((self.B, self.N), dtype=np.complex128)
+        has = np.zeros((self.B, self.N), dtype=bool)
+        _formation_kernel(self.pos, self.heading, np.ascontiguousarray(behaviour, np.int64),
+                          self._goal, p.site_frame == "heading", _SITE_ROTATIONS,
+                          p.formation_spacing, p.sensor_range, p.site_occupied, site, has)
+        return site, has
 
     def site_error(self, behaviour: np.ndarray) -> np.ndarray:
         """(B, N) distance from each robot to the nearest site offered by another robot in
@@ -402,51 +387,37 @@ class MovementWorlds:
         site, has = self.formation_targets(behaviour)
         return np.where(has, np.abs(site - self.pos), np.nan)
 
-    def _static_away(self) -> tuple[np.ndarray, np.ndarray]:
-        """Vectors from the closest point of each wall and obstacle to each robot and the
-        surface gaps: (B, N, 4 + K) complex, (B, N, 4 + K)."""
-        p = self.p
-        w, h = p.arena
-        x, y = self.pos.real[..., None], self.pos.imag[..., None]
-        walls = np.concatenate((x + 0j, x - w, 1j * y, 1j * (y - h)), -1)
-        from_centre = self.pos[..., None] - self._centre
-        d = np.abs(from_centre)
-        d = np.where(np.isfinite(d), d, 1e9)
-        discs = from_centre * ((d - self._radius) / np.where(d > 0.0, d, 1.0))
-        discs = np.where(np.isfinite(discs), discs, 1e9 + 0j)
-        away = np.concatenate((walls, discs), axis=-1)
-        return away, np.abs(away) - p.robot_radius
+    def static_gaps(self) -> np.ndarray:
+        """Surface gaps from every robot to the four walls and each obstacle: (B, N, 4 + K)
+        (1e9 for the padding of worlds with fewer obstacles)."""
+        gap = np.zeros((self.B, self.N, 4 + self._centre.shape[1]))
+        _static_gaps_kernel(self.pos, self._centre, self._radius, *self.p.arena,
+                            self.p.robot_radius, gap)
+        return gap
 
     def schema_vectors(self, behaviour: np.ndarray) -> np.ndarray:
-        """Every schema of SCHEMAS for every robot: (B, N, 6) complex."""
+        """Every schema of SCHEMAS for every robot: (B, N, 6) complex (`_cycle_kernel`)."""
+        self._cycle(np.maximum(behaviour, 0), None)
+        return self._vectors
+
+    def _cycle(self, behaviour: np.ndarray, live: np.ndarray | None) -> None:
+        """The schemas of behaviours (B, N) (>= 0) into `_vectors`, the attachment site each
+        robot steers to into `_targets` (NaN where none) and the worlds to step finely into
+        `_fine`; with live (B,) bool, also the commands of live worlds' robots into `_velocity`
+        (zero in the others) and the headings of robots that move."""
         p = self.p
-        away, gap = self._static_away()
-        between = self.pos[:, :, None] - self.pos[:, None, :]
-        centres = np.where(self._eye, np.inf, np.abs(between))
-        self._gap = gap
-        self._fine = (gap < self._horizon).any(axis=(1, 2)) | (
-            centres - 2 * p.robot_radius < self._horizon).any(axis=(1, 2))
-        site, has = self.formation_targets(behaviour)
-        self._targets = np.where(has, site, np.nan + 1j * np.nan)
-        in_range = centres <= p.sensor_range
-        members = in_range | self._eye
-        centroid = (members * self.pos[:, None, :]).sum(-1) / members.sum(-1)
         noise_k = np.minimum(self.step_index // self._noise_period, len(self._noise) - 1)
-        noise = self._noise[noise_k, np.arange(self.B)]
-        return np.stack(
-            (
-                schemas.avoid(away, gap + p.robot_radius, p.avoid_obstacle_sphere,
-                              p.avoid_obstacle_margin),
-                schemas.avoid(between, centres - p.robot_radius, p.avoid_robot_sphere,
-                              p.avoid_robot_margin),
-                schemas.attract(self._goal - self.pos, p.goal_controlled, p.goal_dead),
-                np.where(has, schemas.attract(site - self.pos, p.formation_controlled,
-                                              p.formation_dead), 0.0),
-                schemas.attract(centroid - self.pos, p.unit_controlled, p.unit_dead),
-                noise,
-            ),
-            axis=-1,
-        )
+        _cycle_kernel(
+            self.pos, self.heading, behaviour, self._noise[noise_k, np.arange(self.B)],
+            self._centre, self._radius, *p.arena, p.robot_radius, self._horizon,
+            p.avoid_obstacle_sphere, p.avoid_obstacle_margin, p.avoid_robot_sphere,
+            p.avoid_robot_margin, self._goal, p.goal_controlled, p.goal_dead,
+            p.formation_controlled, p.formation_dead, p.unit_controlled, p.unit_dead,
+            p.sensor_range, p.site_frame == "heading", _SITE_ROTATIONS, p.formation_spacing,
+            p.site_occupied, GAINS, p.speed, live is not None,
+            self._everyone if live is None else live,
+            self._vectors, self._targets, self._gap, self._fine, self._velocity, self._site,
+            self._has)
 
     # --- one cycle --------------------------------------------------------------------------
 
@@ -456,14 +427,9 @@ class MovementWorlds:
         live = ~self.done
         behaviour = np.where(live[:, None], behaviour, self.behaviour)
         self.behaviour = behaviour.copy()
-        velocity = schemas.combine(self.schema_vectors(np.maximum(behaviour, 0)),
-                                   GAINS[np.maximum(behaviour, 0)], p.speed)
-        velocity = np.where(live[:, None], velocity, 0.0)
-        speed = np.abs(velocity)
-        self.heading = np.where(speed > 0.0, velocity / np.where(speed > 0.0, speed, 1.0),
-                                self.heading)
+        self._cycle(np.maximum(behaviour, 0), live)
         before = self.pos
-        self.physics.drive(velocity, p.dt, self._fine & live)
+        self.physics.drive(self._velocity, p.dt, self._fine & live)
         after = self.physics.read()
         self.pos = np.where(live[:, None], after, before)
         t0 = self.step_index * p.dt
@@ -471,7 +437,7 @@ class MovementWorlds:
 
         # Collisions: contact onsets with obstacles (not walls).
         if self._touching.shape[-1]:
-            touching = self._static_away()[1][..., 4:] <= p.contact_gap
+            touching = self.static_gaps()[..., 4:] <= p.contact_gap
             onset = touching & ~self._touching & live[:, None, None]
             self.collisions += onset.sum(axis=(1, 2))
             self._touching = np.where(live[:, None, None], touching, self._touching)
@@ -558,3 +524,157 @@ class MovementWorlds:
 
 Worlds = MovementWorlds
 """The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
+
+
+# --- kernels (numba, compiled once and cached on disk; sim.schemas has the scalar schemas) -----
+
+
+@njit(cache=True)
+def _static_away_one(here, k, centre, radius, width, height):
+    """The vector from the closest point of wall k (k < 4: x = 0, x = width, y = 0, y = height)
+    or disc k - 4 to a robot at `here` (1e9 for a padding disc at infinity)."""
+    if k == 0:
+        return complex(here.real, 0.0)
+    if k == 1:
+        return complex(here.real - width, 0.0)
+    if k == 2:
+        return complex(0.0, here.imag)
+    if k == 3:
+        return complex(0.0, here.imag - height)
+    c = centre[k - 4]
+    if not np.isfinite(c.real):
+        return complex(1e9, 0.0)
+    from_centre = here - c
+    d = schemas.length_one(from_centre)
+    edge = d - radius[k - 4]
+    return schemas.scale_one(from_centre, edge / d if d > 0.0 else edge)
+
+
+@njit(cache=True)
+def _static_gaps_kernel(pos, centre, radius, width, height, robot_radius, gap):
+    """Surface gaps (B, N, 4 + K) of every robot to the walls and discs."""
+    B, N = pos.shape
+    for b in range(B):
+        for n in range(N):
+            for k in range(gap.shape[2]):
+                away = _static_away_one(pos[b, n], k, centre[b], radius[b], width, height)
+                gap[b, n, k] = schemas.length_one(away) - robot_radius
+
+
+@njit(cache=True)
+def _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
+                      sensor_range, site_occupied, site, has):
+    """detect_formation_position (8.3) for every robot: the nearest attachment site, of the
+    formation of the robot's behaviour (rotations (3, 4)), offered by another robot within
+    sensor range and not occupied (no robot but the observer within site_occupied of it). Sites
+    are oriented by the observer's direction to the goal, or by the offerer's heading
+    (by_heading). Ties go to the lower (offerer, slot). Writes site (B, N) (the robot's own
+    position where none) and has (B, N) (False also in no_formation)."""
+    B, N = pos.shape
+    for b in range(B):
+        for i in range(N):
+            here = pos[b, i]
+            form = min(max(behaviour[b, i], 0), 2)
+            to_goal = goal - here
+            frame_i = schemas.unit_one(to_goal, schemas.length_one(to_goal))
+            best = np.inf
+            found = here
+            for j in range(N):
+                if j == i or schemas.length_one(pos[b, j] - here) > sensor_range:
+                    continue
+                frame = heading[b, j] if by_heading else frame_i
+                for slot in range(4):
+                    spot = pos[b, j] + spacing * frame * rotations[form, slot]
+                    occupied = False
+                    for k in range(N):
+                        if k != i and schemas.length_one(spot - pos[b, k]) <= site_occupied:
+                            occupied = True
+                            break
+                    if occupied:
+                        continue
+                    d = schemas.length_one(spot - here)
+                    if d < best:
+                        best = d
+                        found = spot
+            has[b, i] = best < np.inf and behaviour[b, i] != NO_FORMATION
+            site[b, i] = found if has[b, i] else here
+
+
+@njit(cache=True)
+def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height, robot_radius,
+                  horizon, obstacle_sphere, obstacle_margin, robot_sphere, robot_margin, goal,
+                  goal_controlled, goal_dead, formation_controlled, formation_dead,
+                  unit_controlled, unit_dead, sensor_range, by_heading, rotations, spacing,
+                  site_occupied, gains, speed, steer, live, vectors, targets, gap, fine,
+                  velocity, site, has):
+    """The schemas of Table A.3 (`SCHEMAS` order) for every robot, and with `steer` the
+    commands (zero in worlds not `live`) and headings.
+
+    pos, heading, noise (B, N) complex; behaviour (B, N) int >= 0; centre (B, K) complex,
+    radius (B, K) (padding: centre at infinity); gains (4, 6). Writes vectors (B, N, 6),
+    targets (B, N) (the attachment site steered to, NaN where none), gap (B, N, 4 + K), fine
+    (B,) (worlds with a robot within `horizon` of a wall, disc or robot) and, with steer,
+    velocity (B, N) and headings; site, has (B, N) are scratch.
+    """
+    B, N = pos.shape
+    _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
+                      sensor_range, site_occupied, site, has)
+    for b in range(B):
+        fine[b] = False
+        for n in range(N):
+            here = pos[b, n]
+            total = 0j
+            largest = 0.0
+            for k in range(gap.shape[2]):
+                away = _static_away_one(here, k, centre[b], radius[b], width, height)
+                length = schemas.length_one(away)
+                g = length - robot_radius
+                gap[b, n, k] = g
+                if g < horizon:
+                    fine[b] = True
+                mag = schemas.avoid_magnitude_one(length, obstacle_sphere, obstacle_margin)
+                total += schemas.scale_one(schemas.unit_one(away, length), mag)
+                largest = max(largest, mag)
+            vectors[b, n, 0] = schemas.clip_sum_one(total, largest)
+            total = 0j
+            largest = 0.0
+            members = here
+            count = 1
+            for j in range(N):
+                if j == n:
+                    continue
+                between = here - pos[b, j]
+                centres = schemas.length_one(between)
+                if centres - 2 * robot_radius < horizon:
+                    fine[b] = True
+                if centres <= sensor_range:
+                    members += pos[b, j]
+                    count += 1
+                mag = schemas.avoid_magnitude_one(centres - robot_radius, robot_sphere,
+                                                  robot_margin)
+                total += schemas.scale_one(schemas.unit_one(between, centres), mag)
+                largest = max(largest, mag)
+            vectors[b, n, 1] = schemas.clip_sum_one(total, largest)
+            vectors[b, n, 2] = schemas.attract_one(goal - here, goal_controlled, goal_dead)
+            if has[b, n]:
+                vectors[b, n, 3] = schemas.attract_one(site[b, n] - here, formation_controlled,
+                                                       formation_dead)
+                targets[b, n] = site[b, n]
+            else:
+                vectors[b, n, 3] = 0j
+                targets[b, n] = complex(np.nan, np.nan)
+            centroid = schemas.scale_one(members, 1.0 / count)
+            vectors[b, n, 4] = schemas.attract_one(centroid - here, unit_controlled, unit_dead)
+            vectors[b, n, 5] = noise[b, n]
+            if steer:
+                v = 0j
+                if live[b]:
+                    row = gains[behaviour[b, n]]
+                    total = 0j
+                    for k in range(row.shape[0]):
+                        total += schemas.scale_one(vectors[b, n, k], row[k])
+                    v = schemas.command_one(total, speed, schemas.CLIP)
+                velocity[b, n] = v
+                moving = schemas.length_one(v)
+                if moving > 0.0:
+                    heading[b, n] = schemas.unit_one(v, moving)
