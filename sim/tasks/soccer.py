@@ -60,7 +60,9 @@ whatever the batch, so a world's results do not depend on B.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
+from functools import partial
 
 import numpy as np
 import pymunk
@@ -622,6 +624,12 @@ class SoccerWorlds:
         self._balls: list[pymunk.Body] = []
         for b in range(B):
             self._build(b, starts[b])
+        # pymunk's Space.step checks new bodies once, then wraps cpSpaceStep with bookkeeping
+        # (adds, removes, post-step callbacks) these worlds never use: the first step of a world
+        # goes through it, later ones straight to cpSpaceStep (the collision handlers and the
+        # ball's velocity function run inside cpSpaceStep either way).
+        self._steps = [space.step for space in self.spaces]
+        self._direct_steps = [partial(pb.lib.cpSpaceStep, space._space) for space in self.spaces]
         self._get = [pb.Buffer() for _ in self.spaces]
         self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
         self._rows = np.zeros((B, 2 * N + 2, 4))
@@ -738,7 +746,9 @@ class SoccerWorlds:
         i = rshape.robot_index
         self._cb_touch[b, i] = True
         rb, bb = rshape.body, bshape.body
-        nx, ny = bb.position - rb.position
+        bx, by = bb.position
+        rx, ry = rb.position
+        nx, ny = bx - rx, by - ry
         d = (nx * nx + ny * ny) ** 0.5
         if d <= 0.0:
             return
@@ -762,7 +772,7 @@ class SoccerWorlds:
             ux, uy, s = nx, ny, sr
         norm = (ux * ux + uy * uy) ** 0.5
         a = self._defl[b].next()
-        c, sn = np.cos(a), np.sin(a)
+        c, sn = math.cos(a), math.sin(a)
         k = s / norm
         bb.velocity = (float(k * (ux * c - uy * sn)), float(k * (ux * sn + uy * c)))
         self._cb_bumps[b, i] += 1
@@ -1010,8 +1020,10 @@ class SoccerWorlds:
             buf._float_arr.num = 0
             pb.lib.cpSpaceEachBody(space._space, SET_ITERATOR, self._set_data[b])
             buf._float_arr.num = full
+            step = self._steps[b]
             for _ in range(p.physics_substeps):
-                space.step(h)
+                step(h)
+            self._steps[b] = self._direct_steps[b]
             self._read(b)
         xy = rows[a]
         self.pos[a] = xy[:, :n, 0] + 1j * xy[:, :n, 1]
