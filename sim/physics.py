@@ -22,6 +22,9 @@ from functools import partial
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from numba import njit
+
+from sim import schemas
 
 POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 VEL = pb.BodyFields.VELOCITY
@@ -206,3 +209,27 @@ class PhysicsBatch:
             else:
                 step(dt)
         self._steps = self._direct_steps
+
+
+@njit(cache=True)
+def boundary_away_one(here: complex, k: int, centre: np.ndarray, radius: np.ndarray,
+                      width: float, height: float) -> complex:
+    """The vector from the closest point of the arena's wall k (k < 4: x = 0, x = width, y = 0,
+    y = height) or of disc k - 4 (centre (K,) complex, radius (K,)) to a robot at `here`: one
+    radius out from the disc's centre towards the robot; 1e9 for a padding disc at infinity.
+    Compiled (numba), for the tasks' kernels."""
+    if k == 0:
+        return complex(here.real, 0.0)
+    if k == 1:
+        return complex(here.real - width, 0.0)
+    if k == 2:
+        return complex(0.0, here.imag)
+    if k == 3:
+        return complex(0.0, here.imag - height)
+    c = centre[k - 4]
+    if not np.isfinite(c.real):
+        return complex(1e9, 0.0)
+    from_centre = here - c
+    d = schemas.length_one(from_centre)
+    edge = d - radius[k - 4]
+    return schemas.scale_one(from_centre, edge / d if d > 0.0 else edge)

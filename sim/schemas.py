@@ -105,6 +105,25 @@ def command_one(total: complex, speed: float, vector_sum: int) -> complex:
     return scale_one(total, speed)
 
 
+@njit(cache=True)
+def avoid_term_one(total: complex, largest: float, away: complex, length: float,
+                   mag: float) -> tuple[complex, float]:
+    """One object's term of an array avoid: the running sum and largest magnitude after adding
+    the object's repulsion of magnitude `mag` along `away` (of length `length`)."""
+    return total + scale_one(unit_one(away, length), mag), max(largest, mag)
+
+
+@njit(cache=True)
+def assemblage_one(vectors: np.ndarray, gains: np.ndarray, speed: float,
+                   vector_sum: int) -> complex:
+    """An assemblage's command for one robot: sum_k gains[k] vectors[k] (K,), clipped or
+    normalised (`command_one`), times the speed."""
+    total = 0j
+    for k in range(vectors.shape[0]):
+        total += scale_one(vectors[k], gains[k])
+    return command_one(total, speed, vector_sum)
+
+
 # --- array schemas (numpy ufuncs of the scalar ones) ------------------------------------------
 # The compiled code may evaluate a division of a branch it then discards (a zero vector's unit
 # vector, an unclipped sum's scale), which raises numpy's floating-point flags for values never
@@ -147,9 +166,8 @@ def _avoid(away, r, sphere, margin, out):
     total = 0j
     largest = 0.0
     for k in range(away.shape[0]):
-        mag = avoid_magnitude_one(r[k], sphere, margin)
-        total += scale_one(unit_one(away[k], length_one(away[k])), mag)
-        largest = max(largest, mag)
+        total, largest = avoid_term_one(total, largest, away[k], length_one(away[k]),
+                                        avoid_magnitude_one(r[k], sphere, margin))
     out[0] = clip_sum_one(total, largest)
 
 
@@ -202,10 +220,7 @@ def noise(angle: np.ndarray) -> np.ndarray:
 @guvectorize(["void(complex128[:], float64[:], float64, int64, complex128[:])"],
              "(k),(k),(),()->()", cache=True)
 def _combine(vectors, gains, speed, vector_sum, out):
-    total = 0j
-    for k in range(vectors.shape[0]):
-        total += scale_one(vectors[k], gains[k])
-    out[0] = command_one(total, speed, vector_sum)
+    out[0] = assemblage_one(vectors, gains, speed, vector_sum)
 
 
 def combine(vectors: np.ndarray, gains: np.ndarray, speed: float,

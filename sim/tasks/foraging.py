@@ -41,7 +41,7 @@ from numba import njit
 from analysis.taxonomy import TASKS
 from sim import schemas
 from sim.params import bound_problems, choice_problems
-from sim.physics import PhysicsBatch, PhysicsParams
+from sim.physics import PhysicsBatch, PhysicsParams, boundary_away_one
 
 NAME = "foraging"
 CLASSIFICATION = TASKS[NAME]
@@ -682,24 +682,11 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
         fine[b] = False
         for n in range(N):
             here = pos[b, n]
-            # avoid_static_obstacles: walls, then discs (closest point: one radius out from the
-            # disc's centre towards the robot)
+            # avoid_static_obstacles: walls, then discs
             total = 0j
             largest = 0.0
             for k in range(4 + K):
-                if k == 0:
-                    away = complex(here.real, 0.0)
-                elif k == 1:
-                    away = complex(here.real - width, 0.0)
-                elif k == 2:
-                    away = complex(0.0, here.imag)
-                elif k == 3:
-                    away = complex(0.0, here.imag - height)
-                else:
-                    from_centre = here - disc_centre[b, k - 4]
-                    d = schemas.length_one(from_centre)
-                    edge = d - disc_radius[b, k - 4]
-                    away = schemas.scale_one(from_centre, edge / d if d > 0.0 else edge)
+                away = boundary_away_one(here, k, disc_centre[b], disc_radius[b], width, height)
                 length = schemas.length_one(away)
                 gap = length - radius
                 if gap > sonar_range:
@@ -709,8 +696,7 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
                 static_gap[b, n, k] = gap
                 mag = schemas.avoid_magnitude_one(length, avoid_sphere, avoid_margin) \
                     if gap < np.inf else 0.0
-                total += schemas.scale_one(schemas.unit_one(away, length), mag)
-                largest = max(largest, mag)
+                total, largest = schemas.avoid_term_one(total, largest, away, length, mag)
             vectors[b, n, 1] = schemas.clip_sum_one(total, largest)
             # avoid_robots: r from the centre to the closest point of the other's body
             total = 0j
@@ -723,8 +709,7 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
                 if centres - 2 * radius < horizon:
                     fine[b] = True
                 mag = schemas.avoid_magnitude_one(centres - radius, avoid_sphere, avoid_margin)
-                total += schemas.scale_one(schemas.unit_one(between, centres), mag)
-                largest = max(largest, mag)
+                total, largest = schemas.avoid_term_one(total, largest, between, centres, mag)
             vectors[b, n, 2] = schemas.clip_sum_one(total, largest)
             vectors[b, n, 0] = noise[b, n]
             vectors[b, n, 3] = schemas.repel_one(here - home, home_sphere)
@@ -738,11 +723,8 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
             vectors[b, n, 8] = schemas.attract_one(bins[0] - here, bin_controlled, bin_dead)
             vectors[b, n, 9] = schemas.attract_one(bins[1] - here, bin_controlled, bin_dead)
             if steer:
-                row = gains[behaviour[b, n]]
-                total = 0j
-                for k in range(row.shape[0]):
-                    total += schemas.scale_one(vectors[b, n, k], row[k])
-                v = schemas.command_one(total, speed, vector_sum)
+                v = schemas.assemblage_one(vectors[b, n], gains[behaviour[b, n]], speed,
+                                           vector_sum)
                 velocity[b, n] = v
                 moving = schemas.length_one(v)
                 if moving > 0.0:

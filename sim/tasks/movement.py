@@ -54,7 +54,7 @@ from numba import njit
 from analysis.taxonomy import TASKS
 from sim import schemas
 from sim.params import bound_problems, choice_problems
-from sim.physics import PhysicsBatch, PhysicsParams
+from sim.physics import PhysicsBatch, PhysicsParams, boundary_away_one
 
 NAME = "movement"
 
@@ -530,34 +530,13 @@ Worlds = MovementWorlds
 
 
 @njit(cache=True)
-def _static_away_one(here, k, centre, radius, width, height):
-    """The vector from the closest point of wall k (k < 4: x = 0, x = width, y = 0, y = height)
-    or disc k - 4 to a robot at `here` (1e9 for a padding disc at infinity)."""
-    if k == 0:
-        return complex(here.real, 0.0)
-    if k == 1:
-        return complex(here.real - width, 0.0)
-    if k == 2:
-        return complex(0.0, here.imag)
-    if k == 3:
-        return complex(0.0, here.imag - height)
-    c = centre[k - 4]
-    if not np.isfinite(c.real):
-        return complex(1e9, 0.0)
-    from_centre = here - c
-    d = schemas.length_one(from_centre)
-    edge = d - radius[k - 4]
-    return schemas.scale_one(from_centre, edge / d if d > 0.0 else edge)
-
-
-@njit(cache=True)
 def _static_gaps_kernel(pos, centre, radius, width, height, robot_radius, gap):
     """Surface gaps (B, N, 4 + K) of every robot to the walls and discs."""
     B, N = pos.shape
     for b in range(B):
         for n in range(N):
             for k in range(gap.shape[2]):
-                away = _static_away_one(pos[b, n], k, centre[b], radius[b], width, height)
+                away = boundary_away_one(pos[b, n], k, centre[b], radius[b], width, height)
                 gap[b, n, k] = schemas.length_one(away) - robot_radius
 
 
@@ -626,15 +605,14 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
             total = 0j
             largest = 0.0
             for k in range(gap.shape[2]):
-                away = _static_away_one(here, k, centre[b], radius[b], width, height)
+                away = boundary_away_one(here, k, centre[b], radius[b], width, height)
                 length = schemas.length_one(away)
                 g = length - robot_radius
                 gap[b, n, k] = g
                 if g < horizon:
                     fine[b] = True
                 mag = schemas.avoid_magnitude_one(length, obstacle_sphere, obstacle_margin)
-                total += schemas.scale_one(schemas.unit_one(away, length), mag)
-                largest = max(largest, mag)
+                total, largest = schemas.avoid_term_one(total, largest, away, length, mag)
             vectors[b, n, 0] = schemas.clip_sum_one(total, largest)
             total = 0j
             largest = 0.0
@@ -652,8 +630,7 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
                     count += 1
                 mag = schemas.avoid_magnitude_one(centres - robot_radius, robot_sphere,
                                                   robot_margin)
-                total += schemas.scale_one(schemas.unit_one(between, centres), mag)
-                largest = max(largest, mag)
+                total, largest = schemas.avoid_term_one(total, largest, between, centres, mag)
             vectors[b, n, 1] = schemas.clip_sum_one(total, largest)
             vectors[b, n, 2] = schemas.attract_one(goal - here, goal_controlled, goal_dead)
             if has[b, n]:
@@ -669,11 +646,8 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
             if steer:
                 v = 0j
                 if live[b]:
-                    row = gains[behaviour[b, n]]
-                    total = 0j
-                    for k in range(row.shape[0]):
-                        total += schemas.scale_one(vectors[b, n, k], row[k])
-                    v = schemas.command_one(total, speed, schemas.CLIP)
+                    v = schemas.assemblage_one(vectors[b, n], gains[behaviour[b, n]], speed,
+                                               schemas.CLIP)
                 velocity[b, n] = v
                 moving = schemas.length_one(v)
                 if moving > 0.0:
