@@ -36,6 +36,18 @@ SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
 request block of `batched_request` (here and in sim.tasks.soccer)."""
 
 
+def direct_step(space: pymunk.Space):
+    """`cpSpaceStep` bound to the space, for worlds stepped many times a cycle.
+
+    pymunk's Space.step checks newly added bodies' masses, then wraps cpSpaceStep with
+    bookkeeping (adds, removes and post-step callbacks queued during a step) that these worlds
+    never use: the check runs here once, through a zero step (which Chipmunk skips), and every
+    later step goes straight to Chipmunk (collision handlers and velocity functions run inside
+    cpSpaceStep either way)."""
+    space.step(0.0)
+    return partial(pb.lib.cpSpaceStep, space._space)
+
+
 def batched_request(buf: pb.Buffer, fields: pb.BodyFields):
     """The request block `pymunk.batch.get/set_space_bodies` build on every call, built once per
     world and buffer (the same C structure through pymunk.batch's own ffi)."""
@@ -107,11 +119,7 @@ class PhysicsBatch:
                 self._get_store[b].ctypes.data
             if moved or buf._float_arr.num != rows * 4:
                 raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
-        # pymunk's Space.step checks new bodies' masses once, then wraps cpSpaceStep with
-        # bookkeeping (adds, removes, post-step callbacks) these worlds never use: the first
-        # step goes through it, later ones straight to cpSpaceStep.
-        self._steps = [space.step for space in self.spaces]
-        self._direct_steps = [partial(pb.lib.cpSpaceStep, ptr) for ptr in self._space_ptrs]
+        self._steps = [direct_step(space) for space in self.spaces]
         self.read()
         # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
         # writes velocities in place instead of handing pymunk a new buffer.
@@ -208,7 +216,6 @@ class PhysicsBatch:
                     step(dt / k)
             else:
                 step(dt)
-        self._steps = self._direct_steps
 
 
 @njit(cache=True)

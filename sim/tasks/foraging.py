@@ -603,6 +603,14 @@ Worlds = ForagingWorlds
 
 
 @njit(cache=True)
+def _in_scope_one(outside_only: bool, inside_only: bool, outside: bool) -> bool:
+    """Whether a robot may go for an attractor outside (or inside) the home zone: a roamer
+    (outside_only) only for those outside, the sorter (inside_only) only for those inside
+    (thesis 6.2.2)."""
+    return not ((outside_only and not outside) or (inside_only and outside))
+
+
+@njit(cache=True)
 def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_only, inside_only,
                     held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
                     close_to_bin, state, to_red, to_blue):
@@ -637,7 +645,7 @@ def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_o
                 if dist > vision_range or ahead < dist * cos_half_fov:
                     continue
                 out = outside[b, m]
-                target = not ((outside_only[b, n] and not out) or (inside_only[b, n] and out))
+                target = _in_scope_one(outside_only[b, n], inside_only[b, n], out)
                 if is_red[b, m]:
                     seen_red = True
                     red_outside |= out
@@ -793,7 +801,7 @@ def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attra
                     continue
                 if outside_only[b, n] or inside_only[b, n]:
                     out = schemas.length_one(attractors[b, m] - home) > home_zone_radius
-                    if (outside_only[b, n] and not out) or (inside_only[b, n] and out):
+                    if not _in_scope_one(outside_only[b, n], inside_only[b, n], out):
                         continue
                 best = d
                 claim[n] = m

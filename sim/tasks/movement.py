@@ -345,7 +345,6 @@ class MovementWorlds:
         self._everyone = np.ones(B, dtype=bool)
         self._vectors = np.zeros((B, N, len(SCHEMAS)), dtype=np.complex128)
         self._targets = np.full((B, N), np.nan + 1j * np.nan)
-        self._gap = np.zeros((B, N, 4 + k))
         self._fine = np.ones(B, dtype=bool)
         self._velocity = np.zeros((B, N), dtype=np.complex128)
         self._site = np.zeros((B, N), dtype=np.complex128)  # the cycle kernel's scratch
@@ -357,14 +356,6 @@ class MovementWorlds:
     def observe(self) -> np.ndarray:
         """(B, N) states: all 0 (one state)."""
         return np.zeros((self.B, self.N), dtype=np.int64)
-
-    def frames(self) -> np.ndarray:
-        """Direction of travel orienting each robot's view of the sites: (B, N) unit complex
-        (site_frame "goal": the observer's direction to the goal; "heading": each robot's
-        heading, used for the sites that robot offers)."""
-        if self.p.site_frame == "heading":
-            return self.heading
-        return schemas.unit(self._goal - self.pos)
 
     def formation_targets(self, behaviour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """detect_formation_position (8.3): each robot's nearest free attachment site.
@@ -416,8 +407,7 @@ class MovementWorlds:
             p.sensor_range, p.site_frame == "heading", _SITE_ROTATIONS, p.formation_spacing,
             p.site_occupied, GAINS, p.speed, live is not None,
             self._everyone if live is None else live,
-            self._vectors, self._targets, self._gap, self._fine, self._velocity, self._site,
-            self._has)
+            self._vectors, self._targets, self._fine, self._velocity, self._site, self._has)
 
     # --- one cycle --------------------------------------------------------------------------
 
@@ -584,16 +574,16 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
                   horizon, obstacle_sphere, obstacle_margin, robot_sphere, robot_margin, goal,
                   goal_controlled, goal_dead, formation_controlled, formation_dead,
                   unit_controlled, unit_dead, sensor_range, by_heading, rotations, spacing,
-                  site_occupied, gains, speed, steer, live, vectors, targets, gap, fine,
-                  velocity, site, has):
+                  site_occupied, gains, speed, steer, live, vectors, targets, fine, velocity,
+                  site, has):
     """The schemas of Table A.3 (`SCHEMAS` order) for every robot, and with `steer` the
     commands (zero in worlds not `live`) and headings.
 
     pos, heading, noise (B, N) complex; behaviour (B, N) int >= 0; centre (B, K) complex,
     radius (B, K) (padding: centre at infinity); gains (4, 6). Writes vectors (B, N, 6),
-    targets (B, N) (the attachment site steered to, NaN where none), gap (B, N, 4 + K), fine
-    (B,) (worlds with a robot within `horizon` of a wall, disc or robot) and, with steer,
-    velocity (B, N) and headings; site, has (B, N) are scratch.
+    targets (B, N) (the attachment site steered to, NaN where none), fine (B,) (worlds with a
+    robot within `horizon` of a wall, disc or robot) and, with steer, velocity (B, N) and
+    headings; site, has (B, N) are scratch.
     """
     B, N = pos.shape
     _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
@@ -604,12 +594,10 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
             here = pos[b, n]
             total = 0j
             largest = 0.0
-            for k in range(gap.shape[2]):
+            for k in range(4 + centre.shape[1]):
                 away = boundary_away_one(here, k, centre[b], radius[b], width, height)
                 length = schemas.length_one(away)
-                g = length - robot_radius
-                gap[b, n, k] = g
-                if g < horizon:
+                if length - robot_radius < horizon:
                     fine[b] = True
                 mag = schemas.avoid_magnitude_one(length, obstacle_sphere, obstacle_margin)
                 total, largest = schemas.avoid_term_one(total, largest, away, length, mag)

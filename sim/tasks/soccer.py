@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from functools import partial
 
 import numpy as np
 import pymunk
@@ -71,7 +70,7 @@ import pymunk.batch as pb
 from analysis.taxonomy import TASKS
 from sim import schemas
 from sim.params import bound_problems, choice_problems
-from sim.physics import GET_ITERATOR, POS_VEL, SET_ITERATOR, VEL, batched_request
+from sim.physics import GET_ITERATOR, POS_VEL, SET_ITERATOR, VEL, batched_request, direct_step
 
 NAME = "soccer"
 
@@ -624,12 +623,7 @@ class SoccerWorlds:
         self._balls: list[pymunk.Body] = []
         for b in range(B):
             self._build(b, starts[b])
-        # pymunk's Space.step checks new bodies once, then wraps cpSpaceStep with bookkeeping
-        # (adds, removes, post-step callbacks) these worlds never use: the first step of a world
-        # goes through it, later ones straight to cpSpaceStep (the collision handlers and the
-        # ball's velocity function run inside cpSpaceStep either way).
-        self._steps = [space.step for space in self.spaces]
-        self._direct_steps = [partial(pb.lib.cpSpaceStep, space._space) for space in self.spaces]
+        self._steps = [direct_step(space) for space in self.spaces]
         self._get = [pb.Buffer() for _ in self.spaces]
         self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
         self._rows = np.zeros((B, 2 * N + 2, 4))
@@ -1023,7 +1017,6 @@ class SoccerWorlds:
             step = self._steps[b]
             for _ in range(p.physics_substeps):
                 step(h)
-            self._steps[b] = self._direct_steps[b]
             self._read(b)
         xy = rows[a]
         self.pos[a] = xy[:, :n, 0] + 1j * xy[:, :n, 1]
