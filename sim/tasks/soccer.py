@@ -19,11 +19,11 @@ Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
 - Steering (7.1, "set heading", "set drive speed"; SoccerBots SocSmallSim): the heading turns
   towards the direction of the assemblage's output by at most turn_rate * dt per cycle and the
   robot drives along its heading at |output| (clipped to top_speed).
-- The ball is a dynamic disc (mass `ball_mass`, tiny, so it cannot shove a robot) whose pymunk
-  velocity function applies the constant deceleration (7.1: "rolling friction is modeled with
+- The ball is a dynamic disc (mass `ball_mass`, tiny, so it cannot shove a robot) whose velocity
+  function (compiled, `sim.chipmunk`) applies the constant deceleration (7.1: "rolling friction is modeled with
   constant deceleration") and the top speed. Walls are thick static segments with elasticity 1,
   so the ball bounces elastically; robots have elasticity 0.
-- Bump (a robot-ball contact callback, every physics substep): when the ball approaches the robot
+- Bump (a compiled robot-ball pre-solve, `_bump_pre_solve`, every physics substep): when the ball approaches the robot
   (relative normal velocity < 0) it leaves at the larger of the robot's speed and its own (SPEC
   4): if the ball is the faster it is reflected about the contact normal as off a wall (a standing
   robot reflects it, SoccerBots GolfBallSim's obstacle bounce), else it is sent along the
@@ -60,15 +60,17 @@ whatever the batch, so a world's results do not depend on B.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from numba import cfunc
 
 from analysis.taxonomy import TASKS
-from sim import schemas
+from sim import chipmunk, schemas
 from sim.params import bound_problems, choice_problems
 from sim.physics import GET_ITERATOR, POS_VEL, SET_ITERATOR, VEL, batched_request, direct_step
 
@@ -554,23 +556,113 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class _Deflections:
-    """A world's stream of deflection angles (radians), drawn in blocks from its Generator and
-    consumed in event order: the same draws whatever the batch."""
+    """Every world's stream of deflection angles (radians), drawn in blocks of BLOCK from its
+    Generator and consumed in event order (kicks here, bumps in `_bump_pre_solve`): the same
+    draws whatever the batch.
+
+    buf: (B, 2 * BLOCK) angles; world b's unread ones are buf[b, cursor:filled], its cursor in
+    its callback row (`_ROW_CURSOR`), so that the compiled pre-solve consumes them too. `top_up`
+    draws a world's next block before a cycle in which it could run out (a block is drawn
+    earlier than a draw-on-demand stream would, never differently)."""
 
     BLOCK = 256
 
-    def __init__(self, rng: np.random.Generator, max_rad: float):
-        self.rng = rng
+    def __init__(self, rngs: list[np.random.Generator], max_rad: float, rows: np.ndarray):
+        self.rngs = rngs
         self.max = max_rad
-        self.buf = np.empty(0)
-        self.i = 0
+        self.rows = rows
+        self.buf = np.zeros((len(rngs), 2 * self.BLOCK))
+        self.filled = np.zeros(len(rngs), dtype=np.int64)
+        for b in range(len(rngs)):
+            rows[b, _ROW_DEFLECTIONS] = self.buf[b].ctypes.data
 
-    def next(self) -> float:
-        if self.i >= len(self.buf):
-            self.buf = self.rng.uniform(-self.max, self.max, size=self.BLOCK)
-            self.i = 0
-        self.i += 1
-        return float(self.buf[self.i - 1])
+    def top_up(self, need: int) -> None:
+        """At least `need` (<= BLOCK) unread angles in every world."""
+        cursor = self.rows[:, _ROW_CURSOR]
+        for b in np.nonzero(self.filled - cursor < need)[0]:
+            left = self.buf[b, cursor[b] : self.filled[b]].copy()
+            self.buf[b, : len(left)] = left
+            self.buf[b, len(left) : len(left) + self.BLOCK] = self.rngs[b].uniform(
+                -self.max, self.max, size=self.BLOCK)
+            self.filled[b] = len(left) + self.BLOCK
+            cursor[b] = 0
+
+    def next(self, b: int) -> float:
+        """World b's next angle (after `top_up`)."""
+        i = self.rows[b, _ROW_CURSOR]
+        self.rows[b, _ROW_CURSOR] = i + 1
+        return float(self.buf[b, i])
+
+
+_ROW_BALL, _ROW_DEFLECTIONS, _ROW_CURSOR, _ROW_LAST, _ROW_N, _ROW_ROBOTS = range(6)
+"""A world's callback row (int64, read and written by `_bump_pre_solve`): its ball's cpBody
+address, its deflection buffer's address and cursor, the last robot to touch the ball (-1: none),
+N, then N robot cpBody addresses, N touch flags and N bump counts of the current cycle."""
+
+
+@cfunc(chipmunk.PRE_SOLVE_FUNC, cache=True)
+def _bump_pre_solve(arbiter, space, row):
+    """Robot-ball contact (every physics step it lasts): the bump rule of SPEC 4 (module
+    docstring), compiled, on the world's callback row (`_ROW_BALL` ...)."""
+    n = row[_ROW_N]
+    first, second = arbiter[chipmunk.ARBITER_BODIES], arbiter[chipmunk.ARBITER_BODIES + 1]
+    robot = second if first == row[_ROW_BALL] else first
+    i = 0
+    while row[_ROW_ROBOTS + i] != robot:
+        i += 1
+    row[_ROW_ROBOTS + n + i] = 1  # touched
+    rb = chipmunk.doubles_at(robot)
+    bb = chipmunk.doubles_at(row[_ROW_BALL])
+    P, V = chipmunk.BODY_P, chipmunk.BODY_V
+    nx, ny = bb[P] - rb[P], bb[P + 1] - rb[P + 1]
+    d = (nx * nx + ny * ny) ** 0.5
+    if d <= 0.0:
+        return
+    nx, ny = nx / d, ny / d
+    vbx, vby = bb[V], bb[V + 1]
+    vrx, vry = rb[V], rb[V + 1]
+    if (vbx - vrx) * nx + (vby - vry) * ny >= -1e-9:
+        return  # not approaching: a resting contact or the ball already leaving
+    sb = (vbx * vbx + vby * vby) ** 0.5
+    sr = (vrx * vrx + vry * vry) ** 0.5
+    if sb >= sr:
+        dot = vbx * nx + vby * ny
+        if dot < 0.0:
+            ux, uy = vbx - 2 * dot * nx, vby - 2 * dot * ny
+        else:
+            ux, uy = vbx, vby
+        s = sb
+        if ux * nx + uy * ny <= 0.0:
+            ux, uy = nx, ny
+    else:
+        ux, uy, s = nx, ny, sr
+    norm = (ux * ux + uy * uy) ** 0.5
+    angles = chipmunk.doubles_at(row[_ROW_DEFLECTIONS])
+    a = angles[row[_ROW_CURSOR]]
+    row[_ROW_CURSOR] += 1
+    c, sn = math.cos(a), math.sin(a)
+    k = s / norm
+    bb[V] = k * (ux * c - uy * sn)
+    bb[V + 1] = k * (ux * sn + uy * c)
+    row[_ROW_ROBOTS + 2 * n + i] += 1  # bumped
+    row[_ROW_LAST] = i
+
+
+@functools.cache
+def _rolling(deceleration: float, top_speed: float):
+    """The ball's compiled velocity function: rolling friction as a constant deceleration
+    (7.1) and the top speed (replaces Chipmunk's integration: no gravity, no damping)."""
+
+    @cfunc(chipmunk.VELOCITY_FUNC)
+    def roll(body, gx, gy, damping, dt):
+        vx, vy = body[chipmunk.BODY_V], body[chipmunk.BODY_V + 1]
+        s = (vx * vx + vy * vy) ** 0.5
+        if s > 0.0:
+            k = min(max(s - deceleration * dt, 0.0), top_speed) / s
+            body[chipmunk.BODY_V] = vx * k
+            body[chipmunk.BODY_V + 1] = vy * k
+
+    return roll
 
 
 class SoccerWorlds:
@@ -608,15 +700,20 @@ class SoccerWorlds:
         self._gains = gains_table(p)
         self._gains_used = self._gains != 0.0
         self._max_steps = max_steps(p)
-        self._defl = [_Deflections(rng, np.deg2rad(p.deflection_deg)) for rng in rngs]
         self._same_team = (self.team[:, None] == self.team[None, :]) & ~np.eye(N, dtype=bool)
         self._team_masks = [self.team == 0, self.team == 1]
 
-        # callback scratch, written by the pymunk callbacks of world b
-        self._cb_touch = np.zeros((B, N), dtype=bool)
-        self._cb_bumps = np.zeros((B, N), dtype=np.int64)
+        # callback rows (_ROW_BALL ...), written by world b's compiled bump pre-solve, and the
+        # goal flag its (rare) goal callbacks set
+        self._cb_rows = np.zeros((B, _ROW_ROBOTS + 3 * N), dtype=np.int64)
+        self._cb_rows[:, _ROW_N] = N
+        self._cb_touch = self._cb_rows[:, _ROW_ROBOTS + N : _ROW_ROBOTS + 2 * N]
+        self._cb_bumps = self._cb_rows[:, _ROW_ROBOTS + 2 * N :]
         self._cb_goal = np.zeros(B, dtype=np.int8)  # +1 ball at the east goal, -1 west
-        self.last_toucher = np.full(B, -1, dtype=np.int64)
+        self.last_toucher = self._cb_rows[:, _ROW_LAST]
+        self.last_toucher[:] = -1
+        self._defl = _Deflections(rngs, np.deg2rad(p.deflection_deg), self._cb_rows)
+        self._most_draws = 1 + N * p.physics_substeps  # a kick, then a bump per robot per step
 
         self.spaces: list[pymunk.Space] = []
         self._robots: list[list[pymunk.Body]] = []
@@ -705,16 +802,7 @@ class SoccerWorlds:
         bshape.elasticity = 1.0
         bshape.collision_type = _BALL
         space.add(ball, bshape)
-        decel, top = p.ball_deceleration, p.ball_top_speed
-
-        def roll(body, gravity, damping, dt):
-            vx, vy = body.velocity
-            s = (vx * vx + vy * vy) ** 0.5
-            if s > 0.0:
-                k = min(max(s - decel * dt, 0.0), top) / s
-                body.velocity = (vx * k, vy * k)
-
-        ball.velocity_func = roll
+        chipmunk.set_velocity_func(ball, _rolling(p.ball_deceleration, p.ball_top_speed))
         for body in robots:
             control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             control.position = body.position
@@ -727,50 +815,15 @@ class SoccerWorlds:
                 floor.max_bias = 0.0
                 floor.max_force = p.ground_friction
                 space.add(floor)
-        space.on_collision(_ROBOT, _BALL, pre_solve=self._bump, data=b)
+        row = self._cb_rows[b]
+        row[_ROW_BALL] = chipmunk.address(ball)
+        row[_ROW_ROBOTS : _ROW_ROBOTS + len(robots)] = [chipmunk.address(r) for r in robots]
+        chipmunk.set_pre_solve(space, _ROBOT, _BALL, _bump_pre_solve, row)
         space.on_collision(_BALL, _GOAL_EAST, begin=self._goal, data=(b, 1))
         space.on_collision(_BALL, _GOAL_WEST, begin=self._goal, data=(b, -1))
         self.spaces.append(space)
         self._robots.append(robots)
         self._balls.append(ball)
-
-    def _bump(self, arb: pymunk.Arbiter, space: pymunk.Space, b: int) -> None:
-        """Robot-ball contact (every physics step it lasts): the bump rule of SPEC 4."""
-        rshape, bshape = arb.shapes
-        i = rshape.robot_index
-        self._cb_touch[b, i] = True
-        rb, bb = rshape.body, bshape.body
-        bx, by = bb.position
-        rx, ry = rb.position
-        nx, ny = bx - rx, by - ry
-        d = (nx * nx + ny * ny) ** 0.5
-        if d <= 0.0:
-            return
-        nx, ny = nx / d, ny / d
-        vbx, vby = bb.velocity
-        vrx, vry = rb.velocity
-        if (vbx - vrx) * nx + (vby - vry) * ny >= -1e-9:
-            return  # not approaching: a resting contact or the ball already leaving
-        sb = (vbx * vbx + vby * vby) ** 0.5
-        sr = (vrx * vrx + vry * vry) ** 0.5
-        if sb >= sr:
-            dot = vbx * nx + vby * ny
-            if dot < 0.0:
-                ux, uy = vbx - 2 * dot * nx, vby - 2 * dot * ny
-            else:
-                ux, uy = vbx, vby
-            s = sb
-            if ux * nx + uy * ny <= 0.0:
-                ux, uy = nx, ny
-        else:
-            ux, uy, s = nx, ny, sr
-        norm = (ux * ux + uy * uy) ** 0.5
-        a = self._defl[b].next()
-        c, sn = math.cos(a), math.sin(a)
-        k = s / norm
-        bb.velocity = (float(k * (ux * c - uy * sn)), float(k * (ux * sn + uy * c)))
-        self._cb_bumps[b, i] += 1
-        self.last_toucher[b] = i
 
     def _goal(self, arb: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         b, side = data
@@ -987,17 +1040,18 @@ class SoccerWorlds:
         can = KICKS[beh] & (gap <= p.kick_reach)
         kick_w = np.nonzero(can.any(axis=1))[0]
         ball_v = self.ball_vel.copy()
+        self._defl.top_up(self._most_draws)
         for w in kick_w:
             b = active[w]
             i = int(np.where(can[w], gap[w], np.inf).argmin())
-            ang = head[w, i] + self._defl[b].next()
+            ang = head[w, i] + self._defl.next(b)
             ball_v[b] = p.kick_speed * np.exp(1j * ang)
             kicked[b, i] = True
             self.last_toucher[b] = i
 
         # physics
         n = N
-        self._cb_touch[a] = False
+        self._cb_touch[a] = 0
         self._cb_bumps[a] = 0
         self._cb_goal[a] = 0
         rows = self._rows
@@ -1025,7 +1079,7 @@ class SoccerWorlds:
         self.ball_vel[a] = xy[:, n, 2] + 1j * xy[:, n, 3]
 
         live = ~self.done
-        touched = (self._cb_touch | kicked) & live[:, None]
+        touched = ((self._cb_touch != 0) | kicked) & live[:, None]
         bumped = (self._cb_bumps > 0) & live[:, None]
         self._touches += (self._cb_bumps + kicked) * live[:, None]
         self.shot_clock[live] += p.dt
