@@ -20,16 +20,16 @@ Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
   towards the direction of the assemblage's output by at most turn_rate * dt per cycle and the
   robot drives along its heading at |output| (clipped to top_speed).
 - The ball is a dynamic disc (mass `ball_mass`, tiny, so it cannot shove a robot) whose velocity
-  function (compiled, `sim.chipmunk`) applies the constant deceleration (7.1: "rolling friction is modeled with
-  constant deceleration") and the top speed. Walls are thick static segments with elasticity 1,
-  so the ball bounces elastically; robots have elasticity 0.
-- Bump (a compiled robot-ball pre-solve, `_bump_pre_solve`, every physics substep): when the ball approaches the robot
-  (relative normal velocity < 0) it leaves at the larger of the robot's speed and its own (SPEC
-  4): if the ball is the faster it is reflected about the contact normal as off a wall (a standing
-  robot reflects it, SoccerBots GolfBallSim's obstacle bounce), else it is sent along the
-  robot-to-ball line at the robot's speed (SoccerBots SocSmallSim's push); then turned by a
-  uniform random angle in [-deflection, +deflection] (7.1). pymunk's contact then keeps it out of
-  the robot (a robot driving on keeps dribbling it).
+  function (compiled, `sim.chipmunk`) applies the constant deceleration (7.1: "rolling friction
+  is modeled with constant deceleration") and the top speed. Walls are thick static segments
+  with elasticity 1, so the ball bounces elastically; robots have elasticity 0.
+- Bump (a compiled robot-ball pre-solve, `_bump_pre_solve`, every physics substep): when the
+  ball approaches the robot (relative normal velocity < 0) it leaves at the larger of the
+  robot's speed and its own (SPEC 4): if the ball is the faster it is reflected about the
+  contact normal as off a wall (a standing robot reflects it, SoccerBots GolfBallSim's obstacle
+  bounce), else it is sent along the robot-to-ball line at the robot's speed (SoccerBots
+  SocSmallSim's push); then turned by a uniform random angle in [-deflection, +deflection]
+  (7.1). pymunk's contact then keeps it out of the robot (a robot driving on keeps dribbling it).
 - Kick (7.1 "kick", SocSmallSim.canKick/kick): a robot whose active assemblage kicks (KICKS: mtb,
   mtbf) kicks when the ball's centre is within kick_reach of its kick spot, one robot radius
   ahead along its heading, at kick_speed along the heading, turned as a bump. Checked once per
@@ -63,11 +63,12 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
 import pymunk.batch as pb
-from numba import cfunc
+from numba import cfunc, njit
 
 from analysis.taxonomy import TASKS
 from sim import chipmunk, schemas
@@ -150,7 +151,7 @@ FEATURES = ("behind_ball", "closest_to_ball", "ball_near_centre", "shot_clock_la
 """
 N_STATES = 1 << len(FEATURES)
 FEATURE_BIT = {name: len(FEATURES) - 1 - i for i, name in enumerate(FEATURES)}
-_BIT_WEIGHTS = 1 << np.arange(len(FEATURES) - 1, -1, -1, dtype=np.int64)
+_BEHIND, _CLOSEST, _NEAR, _LATE = (1 << FEATURE_BIT[name] for name in FEATURES)
 
 DOMAINS = ("simplified", "robocup")
 OPPONENTS = ("control", "brispec", "dteam", "kechze")
@@ -550,11 +551,6 @@ class SoccerEvents:
     bumped: np.ndarray
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """z-component of a x b for complex 2-vectors."""
-    return (a.conjugate() * b).imag
-
-
 class _Deflections:
     """Every world's stream of deflection angles (radians), drawn in blocks of BLOCK from its
     Generator and consumed in event order (kicks here, bumps in `_bump_pre_solve`): the same
@@ -692,16 +688,16 @@ class SoccerWorlds:
             raise ValueError("layouts do not match the team sizes")
         self.team = np.asarray(lay.team)
         self._att = np.where(self.team == 0, 1.0, -1.0)  # +1 attacks +x (west)
-        self._g_att = self._att * p.half_length + 0j  # (N,) centre of the attacked goal
-        self._g_def = -self._g_att
         self._kick_off = np.stack([lyt.kick_off[:, 0] + 1j * lyt.kick_off[:, 1] for lyt in layouts])
         self._receive = np.stack([lyt.receive[:, 0] + 1j * lyt.receive[:, 1] for lyt in layouts])
         starts = np.stack([lyt.starts for lyt in layouts])
         self._gains = gains_table(p)
-        self._gains_used = self._gains != 0.0
+        self._geometry = _Geometry.of(p)
+        self._command = np.zeros((B, N), dtype=np.complex128)  # kernel outputs, per cycle
+        self._drive = np.zeros((B, N), dtype=np.complex128)
+        self._gap = np.zeros((B, N))
+        self._can = np.zeros((B, N), dtype=bool)
         self._max_steps = max_steps(p)
-        self._same_team = (self.team[:, None] == self.team[None, :]) & ~np.eye(N, dtype=bool)
-        self._team_masks = [self.team == 0, self.team == 1]
 
         # callback rows (_ROW_BALL ...), written by world b's compiled bump pre-solve, and the
         # goal flag its (rare) goal callbacks set
@@ -752,7 +748,6 @@ class SoccerWorlds:
         self._stall_sum = np.zeros(B)
         self.since_touch = np.full((B, N), np.inf)
         self._touches = np.zeros((B, N), dtype=np.int64)
-        self._bidx = np.arange(B)
 
     # --- construction -----------------------------------------------------------------------
 
@@ -868,81 +863,20 @@ class SoccerWorlds:
 
     def observe(self) -> np.ndarray:
         """Packed perceptual states (B, N) int64, each robot relative to the goal it attacks."""
-        rel = self.ball[:, None] - self.pos  # robot -> ball
-        behind = self._att * rel.real > 0.0
-        dist = np.abs(rel)
-        closest = np.zeros_like(behind)
-        for mask in self._team_masks:
-            idx = np.nonzero(mask)[0]
-            k = idx[dist[:, idx].argmin(axis=1)]
-            closest[self._bidx, k] = True
-        near_centre = np.broadcast_to(
-            (np.abs(self.ball) <= self.p.centre_radius)[:, None], behind.shape
-        )
-        late = np.broadcast_to(
-            (self.shot_clock >= self.p.waiter_delay_s - 1e-9)[:, None], behind.shape
-        )
-        bits = np.stack((behind, closest, near_centre, late), axis=-1)
-        return bits @ _BIT_WEIGHTS
+        late = self.shot_clock >= self.p.waiter_delay_s - 1e-9
+        out = np.empty((self.B, self.n_robots), dtype=np.int64)
+        _observe_kernel(self.pos, self.ball, self.team, self._att, self.p.centre_radius, late, out)
+        return out
 
-    def schema_vectors(self, a, used: np.ndarray) -> np.ndarray:
-        """The motor schemas of SCHEMAS for the worlds `a` (index array or slice): (b, N, K)
-        complex; columns not in `used` (K,) bool are left zero."""
-        p = self.p
-        pos = self.pos[a]
-        ball = self.ball[a][:, None]
-        out = np.zeros(pos.shape + (len(SCHEMAS),), dtype=np.complex128)
-        to_ball = ball - pos
-        if used[S_KICKSPOT]:
-            spot = ball + p.kickspot_offset * schemas.unit(ball - self._g_att)
-            out[..., S_KICKSPOT] = schemas.attract(spot - pos, 0.0, 0.0)
-        if used[S_AVOID]:
-            between = pos[:, :, None] - pos[:, None, :]  # from robot j to robot i
-            r = np.where(self._same_team, np.abs(between) - p.robot_radius, np.inf)
-            out[..., S_AVOID] = schemas.avoid(
-                between, r, p.avoid_teammates_sphere, p.avoid_teammates_margin
-            )
-        if used[S_HALFWAY]:
-            out[..., S_HALFWAY] = schemas.attract((ball + self._g_def) / 2 - pos, 0.0, 0.0)
-        if used[S_SWIRL]:
-            r = np.abs(to_ball)
-            u = schemas.unit(to_ball, r)
-            past = self._att * to_ball.real < 0.0  # already between the ball and its goal
-            side = np.where(_cross(u, self._g_def - ball) >= 0.0, 1j, -1j)
-            mag = np.where(past | (r > p.swirl_sphere), 0.0, (p.swirl_sphere - r) / p.swirl_sphere)
-            out[..., S_SWIRL] = side * u * mag
-        if used[S_DEFENDED]:
-            out[..., S_DEFENDED] = schemas.attract(
-                self._g_def - pos, p.backfield_goal_controlled, p.backfield_goal_dead
-            )
-        if used[S_GUARD]:
-            from_goal = ball - self._g_def
-            d = np.minimum(p.guard_distance, np.abs(from_goal) / 2)
-            out[..., S_GUARD] = schemas.attract(
-                self._g_def + d * schemas.unit(from_goal) - pos, 0.0, 0.0
-            )
-        if used[S_SUPPORT] or used[S_AHEAD]:
-            lim = p.half_length - p.robot_radius - 0.05
-            for col, dist in ((S_SUPPORT, -p.support_distance), (S_AHEAD, p.ahead_distance)):
-                if used[col]:
-                    x = np.clip(ball.real + self._att * dist, -lim, lim)
-                    out[..., col] = schemas.attract(x + 1j * ball.imag - pos, 0.0, 0.0)
-        if used[S_BLOCK]:
-            # next to the opponent nearest the goal this robot attacks (that team's goalie)
-            goalie = np.empty(pos.shape, dtype=np.complex128)
-            rows = np.arange(len(pos))
-            for t, mask in enumerate(self._team_masks):
-                if not mask.any():
-                    continue
-                others = np.nonzero(self._team_masks[1 - t])[0]
-                goal = self._g_att[mask][0]
-                k = others[np.abs(pos[:, others] - goal).argmin(axis=1)]
-                goalie[:, mask] = pos[rows, k][:, None]
-            spot = goalie + (2 * p.robot_radius + p.block_gap) * schemas.unit(ball - goalie)
-            out[..., S_BLOCK] = schemas.attract(spot - pos, 0.0, 0.0)
-        if used[S_CENTRE]:
-            spot = -self._att * p.centre_wait_offset + 0j
-            out[..., S_CENTRE] = schemas.attract(spot - pos, 0.05, 0.0)
+    def schema_vectors(self) -> np.ndarray:
+        """Every motor schema of SCHEMAS for every robot, (B, N, K) complex (`_schema_one`; a
+        cycle computes only those its robots' behaviours use)."""
+        out = np.zeros((self.B, self.n_robots, len(SCHEMAS)), dtype=np.complex128)
+        for b in range(self.B):
+            for i in range(self.n_robots):
+                for k in range(len(SCHEMAS)):
+                    out[b, i, k] = _schema_one(k, b, i, self.pos, self.ball, self.team,
+                                               self._att, self._geometry)
         return out
 
     # --- one control cycle ------------------------------------------------------------------
@@ -1011,33 +945,17 @@ class SoccerWorlds:
                 np.zeros((B, N), bool),
             )
         a = slice(None) if len(active) == B else active
-        behaviour = np.asarray(behaviour)
-        beh = behaviour[a]
-        used = self._gains_used[beh].any(axis=(0, 1))
-        if command is None:
-            vectors = self.schema_vectors(a, used)
-            command = schemas.combine(vectors, self._gains[beh], p.top_speed)
-        else:
-            command = np.asarray(command, dtype=np.complex128)[a]
-            length = np.abs(command)
-            command = command * (p.top_speed / np.maximum(length, p.top_speed))
-
-        # steering: turn towards the command at most turn_rate * dt, drive along the heading
-        speed = np.abs(command)
-        want = np.angle(command)
+        beh = np.asarray(behaviour, dtype=np.int64)
+        given = command is not None
+        command = np.array(command, dtype=np.complex128) if given else self._command
+        drive, gap, can = self._drive, self._gap, self._can
+        _steer_kernel(active, beh, command, given, self.pos, self.ball, self.heading, self.team,
+                      self._att, self._gains, KICKS, self._geometry, drive, gap, can)
         head = self.heading[a]
-        turn = np.angle(np.exp(1j * (want - head)))
-        lim = p.turn_rate * p.dt
-        head = np.where(speed > 0.0, head + np.clip(turn, -lim, lim), head)
-        head = np.angle(np.exp(1j * head))
-        self.heading[a] = head
-        drive = speed * np.exp(1j * head)
+        drive, gap, can = drive[a], gap[a], can[a]
 
         # kicks
         start_ball = self.ball.copy()
-        spot = self.pos[a] + p.robot_radius * np.exp(1j * head)
-        gap = np.abs(self.ball[a][:, None] - spot)
-        can = KICKS[beh] & (gap <= p.kick_reach)
         kick_w = np.nonzero(can.any(axis=1))[0]
         ball_v = self.ball_vel.copy()
         self._defl.top_up(self._most_draws)
@@ -1217,3 +1135,167 @@ class SoccerWorlds:
 
 Worlds = SoccerWorlds
 """The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
+
+
+# --- compiled kernels (one call per cycle for the whole batch) --------------------------------
+
+
+class _Geometry(NamedTuple):
+    """The soccer parameters the kernels read (SoccerParams; lengths in metres)."""
+
+    half_length: float
+    robot_radius: float
+    kickspot_offset: float
+    avoid_sphere: float
+    avoid_margin: float
+    swirl_sphere: float
+    backfield_controlled: float
+    backfield_dead: float
+    guard_distance: float
+    point_limit: float  # support and ahead points stay within +-point_limit of the centre
+    support_distance: float
+    ahead_distance: float
+    block_reach: float  # a block point's distance from the goalie it blocks
+    centre_wait_offset: float
+    top_speed: float
+    turn_limit: float  # turn_rate * dt
+    kick_reach: float
+
+    @classmethod
+    def of(cls, p: SoccerParams) -> _Geometry:
+        return cls(
+            p.half_length, p.robot_radius, p.kickspot_offset, p.avoid_teammates_sphere,
+            p.avoid_teammates_margin, p.swirl_sphere, p.backfield_goal_controlled,
+            p.backfield_goal_dead, p.guard_distance, p.half_length - p.robot_radius - 0.05,
+            p.support_distance, p.ahead_distance, 2 * p.robot_radius + p.block_gap,
+            p.centre_wait_offset, p.top_speed, p.turn_rate * p.dt, p.kick_reach,
+        )
+
+
+@njit(cache=True)
+def _schema_one(k, b, i, pos, ball, team, att, g):
+    """Schema k of SCHEMAS for robot i of world b: its motion vector (complex).
+
+    pos (B, N) complex, ball (B,) complex, team (N,) 0 / 1, att (N,) +1 / -1 (the direction
+    robot i attacks along x), g: _Geometry. Distances compared or scaled here are
+    math.hypot, as numpy's abs of a complex; the schemas' own lengths are theirs."""
+    here, bl = pos[b, i], ball[b]
+    g_att = complex(att[i] * g.half_length, 0.0)  # centre of the attacked goal
+    g_def = -g_att
+    if k == S_KICKSPOT:
+        spot = bl + schemas.scale_one(schemas.unit_one(bl - g_att, schemas.length_one(bl - g_att)),
+                                      g.kickspot_offset)
+        return schemas.attract_one(spot - here, 0.0, 0.0)
+    if k == S_AVOID:
+        total, largest = 0j, 0.0
+        for j in range(pos.shape[1]):
+            if j == i or team[j] != team[i]:
+                continue
+            between = here - pos[b, j]  # from robot j to robot i
+            r = math.hypot(between.real, between.imag) - g.robot_radius
+            total, largest = schemas.avoid_term_one(
+                total, largest, between, schemas.length_one(between),
+                schemas.avoid_magnitude_one(r, g.avoid_sphere, g.avoid_margin))
+        return schemas.clip_sum_one(total, largest)
+    if k == S_HALFWAY:
+        return schemas.attract_one((bl + g_def) / 2 - here, 0.0, 0.0)
+    if k == S_SWIRL:
+        to_ball = bl - here
+        r = math.hypot(to_ball.real, to_ball.imag)
+        u = schemas.unit_one(to_ball, r)
+        if att[i] * to_ball.real < 0.0 or r > g.swirl_sphere:
+            return 0j  # already between the ball and its goal, or too far
+        rim = g_def - bl
+        turned = complex(-u.imag, u.real)  # u turned a quarter left
+        if u.real * rim.imag - u.imag * rim.real < 0.0:
+            turned = complex(u.imag, -u.real)
+        return schemas.scale_one(turned, (g.swirl_sphere - r) / g.swirl_sphere)
+    if k == S_DEFENDED:
+        return schemas.attract_one(g_def - here, g.backfield_controlled, g.backfield_dead)
+    if k == S_GUARD:
+        from_goal = bl - g_def
+        length = math.hypot(from_goal.real, from_goal.imag)
+        d = min(g.guard_distance, length / 2)
+        point = g_def + schemas.scale_one(
+            schemas.unit_one(from_goal, schemas.length_one(from_goal)), d)
+        return schemas.attract_one(point - here, 0.0, 0.0)
+    if k == S_SUPPORT or k == S_AHEAD:
+        dist = -g.support_distance if k == S_SUPPORT else g.ahead_distance
+        x = min(max(bl.real + att[i] * dist, -g.point_limit), g.point_limit)
+        return schemas.attract_one(complex(x, bl.imag) - here, 0.0, 0.0)
+    if k == S_BLOCK:
+        goalie, nearest = 0j, np.inf  # the opponent nearest the goal robot i attacks
+        for j in range(pos.shape[1]):
+            if team[j] != team[i]:
+                d = math.hypot(pos[b, j].real - g_att.real, pos[b, j].imag - g_att.imag)
+                if d < nearest:
+                    goalie, nearest = pos[b, j], d
+        spot = goalie + schemas.scale_one(
+            schemas.unit_one(bl - goalie, schemas.length_one(bl - goalie)), g.block_reach)
+        return schemas.attract_one(spot - here, 0.0, 0.0)
+    # S_CENTRE
+    spot = complex(-att[i] * g.centre_wait_offset, 0.0)
+    return schemas.attract_one(spot - here, 0.05, 0.0)
+
+
+@njit(cache=True)
+def _steer_kernel(active, beh, command, given, pos, ball, heading, team, att, gains, kicks, g,
+                  drive, gap, can):
+    """Steering and kick reach of the worlds `active` (A,) int64 for one cycle.
+
+    beh (B, N) behaviours; command (B, N) complex: the given velocities where `given`, else
+    written with each robot's assemblage output (`_schema_one` for the schemas its behaviour's
+    gains row (gains: (behaviours, K)) uses, summed and clipped as Clay's); heading (B, N)
+    radians, turned towards the command by at most g.turn_limit; drive (B, N) complex velocity
+    along the new heading; gap (B, N) ball centre to kick spot; can (B, N) bool: kicks[beh] and
+    the ball within g.kick_reach."""
+    n_robots = pos.shape[1]
+    vectors = np.zeros(gains.shape[1], dtype=np.complex128)
+    for b in active:
+        for i in range(n_robots):
+            row = gains[beh[b, i]]
+            if given:
+                c = command[b, i]
+                length = math.hypot(c.real, c.imag)
+                c = c * (g.top_speed / max(length, g.top_speed))
+            else:
+                for k in range(len(row)):
+                    vectors[k] = _schema_one(k, b, i, pos, ball, team, att, g) \
+                        if row[k] != 0.0 else 0j
+                c = schemas.assemblage_one(vectors, row, g.top_speed, schemas.CLIP)
+            command[b, i] = c
+            speed = math.hypot(c.real, c.imag)
+            head = heading[b, i]
+            if speed > 0.0:
+                want = math.atan2(c.imag, c.real)
+                turn = math.atan2(math.sin(want - head), math.cos(want - head))
+                head = head + min(max(turn, -g.turn_limit), g.turn_limit)
+            head = math.atan2(math.sin(head), math.cos(head))
+            heading[b, i] = head
+            drive[b, i] = complex(speed * math.cos(head), speed * math.sin(head))
+            spot = pos[b, i] + complex(g.robot_radius * math.cos(head),
+                                       g.robot_radius * math.sin(head))
+            gap[b, i] = math.hypot(ball[b].real - spot.real, ball[b].imag - spot.imag)
+            can[b, i] = kicks[beh[b, i]] and gap[b, i] <= g.kick_reach
+
+
+@njit(cache=True)
+def _observe_kernel(pos, ball, team, att, centre_radius, late, out):
+    """Packed perceptual states (FEATURES, first the most significant bit) into out (B, N)
+    int64: behind the ball (relative to the goal it attacks), closest of its team to the ball
+    (the first of equals), the ball within centre_radius of the centre, late[b] (the shot clock
+    at waiter_delay_s)."""
+    n_robots = pos.shape[1]
+    for b in range(pos.shape[0]):
+        near = math.hypot(ball[b].real, ball[b].imag) <= centre_radius
+        best = np.full(2, np.inf)
+        first = np.zeros(2, dtype=np.int64)
+        for i in range(n_robots):
+            rel = ball[b] - pos[b, i]
+            d = math.hypot(rel.real, rel.imag)
+            if d < best[team[i]]:
+                best[team[i]], first[team[i]] = d, i
+            out[b, i] = _BEHIND * (att[i] * rel.real > 0.0) + _NEAR * near + _LATE * late[b]
+        for t in range(2):
+            if best[t] < np.inf:
+                out[b, first[t]] += _CLOSEST
