@@ -34,7 +34,6 @@ from contextlib import contextmanager
 from typing import Annotated, Any
 
 import numpy as np
-import pymunk.batch as pb
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -204,35 +203,23 @@ def physics_drive(worlds: Any) -> Drive:
 
 
 def _spaces_drive(worlds: Any) -> Drive:
-    """The physics block of `SoccerWorlds.step`, for worlds that step their own pymunk spaces:
-    every body keeps the velocity the solver left it (the ball included), the control bodies
-    (rows N + 1 .. 2N, after the N robots and the ball) get the command, each space takes
-    `physics_substeps` steps of dt / substeps and is read back. Reaches the worlds' prebuilt
-    pymunk.batch buffers (`_rows`, `_out`, `_set`, `_set_data`, `_read`); TypeError naming
-    what is missing where a task's worlds have neither these nor a `physics`."""
-    needed = ("spaces", "_rows", "_out", "_set", "_set_data", "_read")
-    missing = [name for name in needed if not hasattr(worlds, name)]
-    if missing:
-        raise TypeError(f"bench cannot reach the physics of {type(worlds).__name__}: it has no "
-                        f"PhysicsBatch `physics` and lacks {missing}")
+    """The physics block of `SoccerWorlds.step`, for worlds that step their own pymunk spaces
+    through a `sim.physics.SpaceIO` (`io`): every body keeps the velocity the solver left it
+    (the ball included), the control bodies (rows N + 1 .. 2N, after the N robots and the ball)
+    get the command, each space takes `physics_substeps` steps of dt / substeps and is read
+    back. TypeError where a task's worlds have neither an `io` nor a `physics`."""
+    io = getattr(worlds, "io", None)
+    if not isinstance(io, sim.physics.SpaceIO):
+        raise TypeError(f"bench cannot reach the physics of {type(worlds).__name__}: it has "
+                        "neither a PhysicsBatch `physics` nor a SpaceIO `io`")
     p, n = worlds.p, worlds.n_robots
-    k = p.physics_substeps
-    h = p.dt / k
 
     def drive(velocity: np.ndarray, fine: np.ndarray | None) -> None:
-        out = worlds._out
-        out[...] = worlds._rows[:, :, 2:4]
-        out[:, n + 1 : 2 * n + 1, 0] = velocity.real
-        out[:, n + 1 : 2 * n + 1, 1] = velocity.imag
-        for b, space in enumerate(worlds.spaces):
-            buf = worlds._set[b]
-            full = buf._float_arr.num
-            buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space._space, sim.physics.SET_ITERATOR, worlds._set_data[b])
-            buf._float_arr.num = full
-            for _ in range(k):
-                space.step(h)
-            worlds._read(b)
+        io.out[...] = io.rows[:, :, 2:4]
+        io.out[:, n + 1 : 2 * n + 1, 0] = velocity.real
+        io.out[:, n + 1 : 2 * n + 1, 1] = velocity.imag
+        io.step(p.dt, p.physics_substeps)
+        io.read()
 
     return drive
 

@@ -1,5 +1,6 @@
-"""Compiled Chipmunk callbacks: pymunk velocity functions and collision pre-solves as numba
-`cfunc`s that Chipmunk calls directly, with no Python inside a physics step.
+"""Compiled access to Chipmunk: pymunk velocity functions and collision pre-solves as numba
+`cfunc`s that Chipmunk calls directly (no Python inside a physics step), and Chipmunk's own
+functions called from compiled loops (`each_body`, `step_space`: no Python between worlds).
 
 pymunk runs a Python velocity function or collision callback through cffi on every physics step
 it applies (a few microseconds a call, and soccer makes about two calls per world per substep:
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 
 import pymunk
+from llvmlite import ir
 from numba import cfunc, types
 from numba.extending import intrinsic
 from pymunk._chipmunk import ffi, lib
@@ -59,6 +61,60 @@ def doubles_at(typingctx, address):
         return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
 
     return sig, codegen
+
+
+@intrinsic
+def int32s_at(typingctx, address):
+    """The int32s at a memory address (e.g. a pymunk.batch array's `num`): (address) -> int32
+    pointer."""
+    sig = types.CPointer(types.int32)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+_VOID_P = ir.IntType(8).as_pointer()
+
+
+@intrinsic
+def each_body(typingctx, function, space, iterator, data):
+    """cpSpaceEachBody(space, iterator, data), every argument an int64 address (function: the
+    address of cpSpaceEachBody itself, `function_address`)."""
+    sig = types.void(types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.VoidType(), [_VOID_P, _VOID_P, _VOID_P])
+        call = builder.inttoptr(args[0], kind.as_pointer())
+        builder.call(call, [builder.inttoptr(a, _VOID_P) for a in args[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def step_space(typingctx, function, space, dt):
+    """cpSpaceStep(space, dt), function and space int64 addresses (`function_address`)."""
+    sig = types.void(types.int64, types.int64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.VoidType(), [_VOID_P, ir.DoubleType()])
+        call = builder.inttoptr(args[0], kind.as_pointer())
+        builder.call(call, [builder.inttoptr(args[1], _VOID_P), args[2]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+def function_address(name: str) -> int:
+    """The address of a function of pymunk's Chipmunk library (for `each_body`, `step_space`)."""
+    return int(ffi.cast("intptr_t", ffi.addressof(lib, name)))
+
+
+def pointer(cdata) -> int:
+    """A cffi pointer's address as an int (spaces, pymunk.batch request blocks and arrays)."""
+    return int(ffi.cast("intptr_t", cdata))
 
 
 def address(body: pymunk.Body) -> int:

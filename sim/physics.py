@@ -17,14 +17,13 @@ every row a get returns.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 import pymunk
 import pymunk.batch as pb
 from numba import njit
 
-from sim import schemas
+from sim import chipmunk, schemas
 
 POS_VEL = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 VEL = pb.BodyFields.VELOCITY
@@ -36,18 +35,6 @@ SET_ITERATOR = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
 request block of `batched_request` (here and in sim.tasks.soccer)."""
 
 
-def direct_step(space: pymunk.Space):
-    """`cpSpaceStep` bound to the space, for worlds stepped many times a cycle.
-
-    pymunk's Space.step checks newly added bodies' masses, then wraps cpSpaceStep with
-    bookkeeping (adds, removes and post-step callbacks queued during a step) that these worlds
-    never use: the check runs here once, through a zero step (which Chipmunk skips), and every
-    later step goes straight to Chipmunk (collision handlers and velocity functions run inside
-    cpSpaceStep either way)."""
-    space.step(0.0)
-    return partial(pb.lib.cpSpaceStep, space._space)
-
-
 def batched_request(buf: pb.Buffer, fields: pb.BodyFields):
     """The request block `pymunk.batch.get/set_space_bodies` build on every call, built once per
     world and buffer (the same C structure through pymunk.batch's own ffi)."""
@@ -56,6 +43,109 @@ def batched_request(buf: pb.Buffer, fields: pb.BodyFields):
     data.floatArray = buf._float_arr
     data.intArray = buf._int_arr
     return data
+
+
+class SpaceIO:
+    """Body state in and out of B pymunk Spaces, and their physics steps, in compiled loops.
+
+    rows: (B, R, 4) float64, each world's rows of a get (x, y, vx, vy, in pymunk.batch's row
+    order) as the last `read` left them. Each world's pymunk.batch get buffer is its row of
+    this array (with room to spare, so that pymunk's array never grows into new memory; checked
+    once), so a read writes in place. out: (B, R, 2) the velocities `step` sets first, row for
+    row (a set needs a row for every row a get returns).
+
+    The loops over worlds (`_read_kernel`, `_step_kernel`) call Chipmunk directly
+    (`sim.chipmunk.each_body`, `step_space`): cpSpaceEachBody with pymunk.batch's own C
+    iterators and request blocks, as `pymunk.batch.get/set_space_bodies` do, and cpSpaceStep.
+    pymunk's Space.step checks newly added bodies' masses, then wraps cpSpaceStep with
+    bookkeeping (adds, removes and post-step callbacks queued during a step) that these worlds
+    never use: the check runs here once per space, through a zero step (which Chipmunk skips);
+    collision handlers and velocity functions run inside cpSpaceStep either way.
+    """
+
+    def __init__(self, spaces: list[pymunk.Space]) -> None:
+        self.spaces = spaces
+        B, R = len(spaces), self.count_rows(spaces[0])
+        self._get_store = np.zeros((B, R * 4 + _SPARE_FLOATS))
+        self.rows = self._get_store[:, : R * 4].reshape(B, R, 4)  # a view
+        self.out = np.zeros((B, R, 2))
+        self._keep = []  # the pymunk.batch buffers and request blocks the pointers point into
+        addresses = {"space": [], "get": [], "get_array": [], "set": [], "set_array": []}
+        for b, space in enumerate(spaces):
+            space.step(0.0)
+            get, put = pb.Buffer(), pb.Buffer()
+            get.set_float_buf(self._get_store[b])
+            put.set_float_buf(self.out[b].reshape(-1))
+            get_data, put_data = batched_request(get, POS_VEL), batched_request(put, VEL)
+            self._keep += [get, put, get_data, put_data]
+            for key, cdata in (("space", space._space), ("get", get_data),
+                               ("get_array", get._float_arr), ("set", put_data),
+                               ("set_array", put._float_arr)):
+                addresses[key].append(chipmunk.pointer(cdata))
+        self._spaces, self._gets, self._get_arrays, self._sets, self._set_arrays = (
+            np.array(addresses[key], dtype=np.int64)
+            for key in ("space", "get", "get_array", "set", "set_array"))
+        self._every = np.arange(B)
+        self.read()
+        for b, buf in enumerate(self._keep[::4]):
+            moved = chipmunk.pointer(buf._float_arr.arr) != self._get_store[b].ctypes.data
+            if moved or buf._float_arr.num != R * 4:
+                raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
+
+    @staticmethod
+    def count_rows(space: pymunk.Space) -> int:
+        """Rows a get of this space returns (pymunk.batch's own get, once)."""
+        buf = pb.Buffer()
+        pb.get_space_bodies(space, POS_VEL, buf)
+        return len(np.frombuffer(buf.float_buf(), dtype=np.float64)) // 4
+
+    def read(self, worlds: np.ndarray | None = None) -> None:
+        """The worlds' (indices, None: all) rows into `rows`."""
+        _read_kernel(self._every if worlds is None else worlds, self._spaces, self._gets,
+                     self._get_arrays, _EACH_BODY, _GET_ITERATOR)
+
+    def step(self, dt: float, substeps: int, fine: np.ndarray | None = None,
+             worlds: np.ndarray | None = None) -> None:
+        """Set `out`'s velocities in the worlds (indices, None: all), then step each dt seconds:
+        in `substeps` steps where fine[b] (None: everywhere), else in one."""
+        _step_kernel(self._every if worlds is None else worlds, self._spaces, self._sets,
+                     self._set_arrays, fine is None, fine if fine is not None else _NO_MASK, dt,
+                     substeps, _EACH_BODY, _STEP, _SET_ITERATOR)
+
+
+_NO_MASK = np.zeros(0, dtype=bool)
+_EACH_BODY = chipmunk.function_address("cpSpaceEachBody")
+_STEP = chipmunk.function_address("cpSpaceStep")
+_GET_ITERATOR = chipmunk.pointer(GET_ITERATOR)
+_SET_ITERATOR = chipmunk.pointer(SET_ITERATOR)
+
+
+@njit(cache=True)
+def _read_kernel(worlds, spaces, gets, get_arrays, each_body, iterator):
+    """A pymunk.batch get of each world b of `worlds`: its float array emptied (num = 0), then
+    filled by cpSpaceEachBody with the get iterator (addresses: int64, (B,) arrays)."""
+    for b in worlds:
+        chipmunk.int32s_at(get_arrays[b])[0] = 0  # pmFloatArray.num
+        chipmunk.each_body(each_body, spaces[b], iterator, gets[b])
+
+
+@njit(cache=True)
+def _step_kernel(worlds, spaces, sets, set_arrays, all_fine, fine, dt, substeps, each_body,
+                 step, iterator):
+    """For each world b of `worlds`: a pymunk.batch set from row 0 (num = 0, restored after, as
+    pymunk.batch.set_space_bodies does), then cpSpaceStep: `substeps` steps of dt / substeps
+    where all_fine or fine[b], else one step of dt."""
+    for b in worlds:
+        num = chipmunk.int32s_at(set_arrays[b])
+        full = num[0]
+        num[0] = 0
+        chipmunk.each_body(each_body, spaces[b], iterator, sets[b])
+        num[0] = full
+        if all_fine or fine[b]:
+            for _ in range(substeps):
+                chipmunk.step_space(step, spaces[b], dt / substeps)
+        else:
+            chipmunk.step_space(step, spaces[b], dt)
 
 
 @dataclass(frozen=True)
@@ -101,36 +191,8 @@ class PhysicsBatch:
         self.params = params
         self.n_worlds, self.n_robots = starts.shape[:2]
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
-        self._space_ptrs = [space._space for space in self.spaces]
-        # Persistent get buffers: each world's pymunk buffer is its row of _rows (with room to
-        # spare, so that pymunk's array never grows into new memory), so a read writes positions
-        # and velocities in place instead of copying them out of pymunk.
-        rows = self._count_rows(self.spaces[0])
-        self._get_store = np.zeros((self.n_worlds, rows * 4 + _SPARE_FLOATS))
-        self._rows = self._get_store[:, : rows * 4].reshape(self.n_worlds, rows, 4)  # a view
-        self._get = [pb.Buffer() for _ in self.spaces]
-        self._get_data = []
-        for b, buf in enumerate(self._get):
-            buf.set_float_buf(self._get_store[b])
-            self._get_data.append(batched_request(buf, POS_VEL))
-        self._fill_rows()
-        for b, buf in enumerate(self._get):
-            moved = int(pb.ffi.cast("uintptr_t", buf._float_arr.arr)) != \
-                self._get_store[b].ctypes.data
-            if moved or buf._float_arr.num != rows * 4:
-                raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
-        self._steps = [direct_step(space) for space in self.spaces]
-        self.read()
-        # Persistent set buffers: each world's pymunk buffer points at its row of _out, so a step
-        # writes velocities in place instead of handing pymunk a new buffer.
-        self._out = np.zeros_like(self._rows[:, :, 2:4])
-        self._set = []
-        self._set_data = []
-        for b in range(self.n_worlds):
-            buf = pb.Buffer()
-            buf.set_float_buf(self._out[b].reshape(-1))
-            self._set.append(buf)
-            self._set_data.append(batched_request(buf, VEL))
+        self.io = SpaceIO(self.spaces)
+        self._rows = self.io.rows
 
     def _build(
         self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray
@@ -171,21 +233,9 @@ class PhysicsBatch:
             space.add(control, joint)
         return space
 
-    @staticmethod
-    def _count_rows(space: pymunk.Space) -> int:
-        """Rows a get of this space returns (pymunk.batch's own get, once)."""
-        buf = pb.Buffer()
-        pb.get_space_bodies(space, POS_VEL, buf)
-        return len(np.frombuffer(buf.float_buf(), dtype=np.float64)) // 4
-
-    def _fill_rows(self) -> None:
-        for space, data in zip(self._space_ptrs, self._get_data, strict=True):
-            data.floatArray.num = 0
-            pb.lib.cpSpaceEachBody(space, GET_ITERATOR, data)
-
     def read(self) -> np.ndarray:
         """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
-        self._fill_rows()
+        self.io.read()
         xy = self._rows[:, : self.n_robots, :2]
         return xy[..., 0] + 1j * xy[..., 1]
 
@@ -198,24 +248,11 @@ class PhysicsBatch:
         cycle: away from any contact one step and several give the same free motion.
         """
         n = self.n_robots
-        out = self._out
+        out = self.io.out
         out[...] = self._rows[:, :, 2:4]
         out[:, n : 2 * n, 0] = velocity.real
         out[:, n : 2 * n, 1] = velocity.imag
-        k = self.params.substeps
-        for b, (space, step, buf, data) in enumerate(
-            zip(self._space_ptrs, self._steps, self._set, self._set_data, strict=True)
-        ):
-            # What pymunk.batch.set_space_bodies does: iterate from row 0, then restore num.
-            full = buf._float_arr.num
-            buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space, SET_ITERATOR, data)
-            buf._float_arr.num = full
-            if fine is None or fine[b]:
-                for _ in range(k):
-                    step(dt / k)
-            else:
-                step(dt)
+        self.io.step(dt, self.params.substeps, fine)
 
 
 @njit(cache=True)

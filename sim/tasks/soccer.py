@@ -67,13 +67,12 @@ from typing import NamedTuple
 
 import numpy as np
 import pymunk
-import pymunk.batch as pb
 from numba import cfunc, njit
 
 from analysis.taxonomy import TASKS
 from sim import chipmunk, schemas
 from sim.params import bound_problems, choice_problems
-from sim.physics import GET_ITERATOR, POS_VEL, SET_ITERATOR, VEL, batched_request, direct_step
+from sim.physics import SpaceIO
 
 NAME = "soccer"
 
@@ -716,21 +715,8 @@ class SoccerWorlds:
         self._balls: list[pymunk.Body] = []
         for b in range(B):
             self._build(b, starts[b])
-        self._steps = [direct_step(space) for space in self.spaces]
-        self._get = [pb.Buffer() for _ in self.spaces]
-        self._get_data = [batched_request(buf, POS_VEL) for buf in self._get]
-        self._rows = np.zeros((B, 2 * N + 2, 4))
-        for b in range(B):
-            self._read(b)
-        self._out = np.zeros((B, 2 * N + 2, 2))
-        self._set = []
-        self._set_data = []
-        for b in range(B):
-            buf = pb.Buffer()
-            buf.set_float_buf(self._out[b].reshape(-1))
-            self._set.append(buf)
-            self._set_data.append(batched_request(buf, VEL))
-
+        self.io = SpaceIO(self.spaces)
+        self._rows, self._out = self.io.rows, self.io.out
         self.pos = self._rows[:, :N, 0] + 1j * self._rows[:, :N, 1]
         self.vel = np.zeros((B, N), dtype=np.complex128)
         self.ball = np.zeros(B, dtype=np.complex128)
@@ -827,12 +813,6 @@ class SoccerWorlds:
             self._cb_goal[b] = side
 
     # --- pymunk I/O -------------------------------------------------------------------------
-
-    def _read(self, b: int) -> None:
-        buf = self._get[b]
-        buf.clear()
-        pb.lib.cpSpaceEachBody(self.spaces[b]._space, GET_ITERATOR, self._get_data[b])
-        self._rows[b] = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
 
     def _place_ball(self, b: int) -> None:
         """The ball back on the centre spot at rest (goal, shot clock, stall)."""
@@ -979,17 +959,8 @@ class SoccerWorlds:
         out[a, n + 1 : 2 * n + 1, 1] = drive.imag
         out[a, n, 0] = ball_v[a].real
         out[a, n, 1] = ball_v[a].imag
-        h = p.dt / p.physics_substeps
-        for b in active:
-            space, buf = self.spaces[b], self._set[b]
-            full = buf._float_arr.num
-            buf._float_arr.num = 0
-            pb.lib.cpSpaceEachBody(space._space, SET_ITERATOR, self._set_data[b])
-            buf._float_arr.num = full
-            step = self._steps[b]
-            for _ in range(p.physics_substeps):
-                step(h)
-            self._read(b)
+        self.io.step(p.dt, p.physics_substeps, None, active)
+        self.io.read(active)
         xy = rows[a]
         self.pos[a] = xy[:, :n, 0] + 1j * xy[:, :n, 1]
         self.vel[a] = xy[:, :n, 2] + 1j * xy[:, :n, 3]
