@@ -12,9 +12,13 @@ import math
 import numpy as np
 import pytest
 import record_factory as f
+import zstandard
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
+from mcap.records import Chunk, ChunkIndex, Message, MessageIndex
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
 
 from pipeline.contract import EVENT_KINDS, Scene
 from pipeline.store import mcap_writer
@@ -286,10 +290,120 @@ def test_rounding_and_numbers_as_python_writes_them(value):
     included) and `_texts` is json.dumps, number by number."""
     values = np.array([value, -value])
     for places in (4, 6):
-        expected = [json.dumps(round(v, places)) for v in values.tolist()]
+        expected = [json.dumps(round(v, places)).encode() for v in values.tolist()]
         assert mcap_writer._texts(mcap_writer._rounded(values, places)).tolist() == expected
-    assert mcap_writer._texts(values).tolist() == [json.dumps(v) for v in values.tolist()]
+    assert mcap_writer._texts(values).tolist() == [json.dumps(v).encode() for v in values.tolist()]
     if math.isfinite(value):
-        assert mcap_writer._few_texts(values).tolist() == [repr(v) for v in values.tolist()]
+        assert mcap_writer._few_texts(values).tolist() == [
+            repr(v).encode() for v in values.tolist()]
     ints = np.array([0, -3, 2**40], dtype=np.int64)
-    assert mcap_writer._texts(ints).tolist() == ["0", "-3", str(2**40)]
+    assert mcap_writer._texts(ints).tolist() == [b"0", b"-3", str(2**40).encode()]
+
+
+def test_numbers_in_bulk_as_python_writes_them():
+    """`_texts` of many floats at once is repr's text, one by one: random bit patterns (every
+    magnitude, the non-finite among them), values of the sizes the replays hold, and both
+    rounded as the scene rounds them."""
+    rng = np.random.default_rng(12)
+    values = np.concatenate((
+        rng.integers(0, 2**64, 100_000, dtype=np.uint64).view(float),
+        rng.uniform(-100, 100, 50_000), rng.uniform(-1e-3, 1e-3, 20_000),
+        10.0 ** rng.uniform(-8, 20, 20_000), [0.0, -0.0, 1e-4, -1e-4, 9.999999999999999e-05,
+                                             1e16, 9999999999999998.0, 5e-324, math.inf,
+                                             math.nan]))
+    for v in (values, mcap_writer._rounded(values, 4), mcap_writer._rounded(values, 6)):
+        assert mcap_writer._texts(v.reshape(-1, 10)).reshape(-1).tolist() == [
+            json.dumps(x).encode() for x in v.tolist()]
+    ints = rng.integers(-2**62, 2**62, 10_000)
+    assert mcap_writer._texts(ints).tolist() == [str(i).encode() for i in ints.tolist()]
+
+
+def _messages_of(traced) -> list[tuple[str, int, bytes]]:
+    """(topic, log time, data) of every message of the traced trial, in file order."""
+    _, _, messages, reader = traced
+    order = [(m.log_time, channel.topic, m.sequence) for topic in messages
+             for _, channel, m in messages[topic]]
+    data = {(t, topic, seq): m.data for topic in messages
+            for _, _, m in messages[topic] for t, seq in [(m.log_time, m.sequence)]}
+    rank = {"/scene": 0, "/robots": 1, "/events": 2}
+    order.sort(key=lambda k: (k[0], rank[k[1]], k[2]))
+    return [(topic, t, data[(t, topic, seq)]) for t, topic, seq in order]
+
+
+@pytest.mark.parametrize("chunk_size", [100, 50_000, mcap_writer.CHUNK_BYTES])
+def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
+    """Given the library's compression (zstd at its default level) and chunk CRCs, the writer
+    gives the bytes `mcap.writer.Writer` gives for the same records, messages added in batches
+    of any size: every chunk, message index, summary record and offset where the library puts
+    it."""
+    messages = _messages_of(traced)[:1500]
+    schemas = {"/scene": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
+               "/robots": ("balch.RobotStates", b"{}"),
+               "/events": ("foxglove.Log", mcap_writer._packaged_schema("Log"))}
+    metadata = {"run_id": "r", "trial": "3"}
+    reference = io.BytesIO()
+    writer = Writer(reference, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+    writer.start(profile="", library=mcap_writer.LIBRARY)
+    writer.add_metadata("trial", metadata)
+    ids = {topic: writer.register_channel(topic, "json", writer.register_schema(
+        name, "jsonschema", data)) for topic, (name, data) in schemas.items()}
+    sequence = dict.fromkeys(schemas, 0)
+    for topic, t, data in messages:
+        writer.add_message(ids[topic], t, data, t, sequence=sequence[topic])
+        sequence[topic] += 1
+    writer.finish()
+
+    ours = io.BytesIO()
+    mcap = mcap_writer._McapFile(ours, mcap_writer.LIBRARY, zstandard.compress, "zstd",
+                                 chunk_crc=True, chunk_size=chunk_size)
+    mcap.add_metadata("trial", metadata)
+    for topic, (name, data) in schemas.items():
+        mcap.register_channel(topic, "json", mcap.register_schema(name, "jsonschema", data))
+    start = 0
+    for size in (1, 2, 300, 5, 10_000):
+        batch = messages[start:start + size]
+        start += size
+        mcap.add_messages(np.array([ids[topic] for topic, _, _ in batch], dtype=int),
+                          np.array([t for _, t, _ in batch], dtype=int),
+                          [data for _, _, data in batch])
+    mcap.finish()
+    assert ours.getvalue() == reference.getvalue()
+
+
+def test_every_message_index_points_at_its_message(traced):
+    """Read record by record: each chunk is zstd without a CRC (0: not computed), and the
+    summary's ChunkIndex records point at the chunks and at their MessageIndex records, which
+    give each message's channel, time and offset within its chunk, every message once."""
+    record, counts, _, _ = traced
+    buffer = io.BytesIO()
+    mcap_writer.write_trial(buffer, record, f.scene(), f.BEHAVIOURS)
+    data = buffer.getvalue()
+
+    def at(blob: bytes, offset: int, kind):
+        """The record of type `kind` starting at `offset` of blob (opcode, length, fields)."""
+        length = int.from_bytes(blob[offset + 1:offset + 9], "little")
+        stream = StreamReader(io.BytesIO(blob[offset + 9:offset + 9 + length]), skip_magic=True)
+        return kind.read(stream._stream, length) if kind is Message else kind.read(stream._stream)
+
+    chunk_indexes = make_reader(io.BytesIO(data)).get_summary().chunk_indexes
+    chunks = [r for r in StreamReader(io.BytesIO(data), emit_chunks=True).records
+              if isinstance(r, Chunk)]
+    assert len(chunk_indexes) == len(chunks) > 1
+    assert {(c.compression, c.uncompressed_crc) for c in chunks} == {("zstd", 0)}
+    seen = []
+    for index in chunk_indexes:
+        assert isinstance(index, ChunkIndex) and data[index.chunk_start_offset] == 0x06
+        chunk = at(data, index.chunk_start_offset, Chunk)
+        assert index.chunk_length == 9 + int.from_bytes(
+            data[index.chunk_start_offset + 1:index.chunk_start_offset + 9], "little")
+        body = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        times = [m.log_time for m in breakup_chunk(chunk) if isinstance(m, Message)]
+        assert (index.message_start_time, index.message_end_time) == (min(times), max(times))
+        for channel, offset in index.message_index_offsets.items():
+            message_index = at(data, offset, MessageIndex)
+            assert message_index.channel_id == channel
+            for t, where in message_index.records:
+                message = at(body, where, Message)
+                assert (body[where], message.channel_id, message.log_time) == (0x05, channel, t)
+                seen.append((channel, message.sequence))
+    assert len(seen) == len(set(seen)) == sum(counts.values())

@@ -21,11 +21,24 @@ scene's `origin`). Where a world holds two teams (soccer) each robot's heading a
 carry its team: white arrows and the first team's name for one side, black for the other.
 Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds.
 
-Writing costs a fraction of simulating: each message's fixed text is dumped once per trial into a
-template, and the values that change fill it from whole-trace numpy columns (no per-robot dicts
-or json.dumps per step), BLOCK_STEPS steps at a time; the text is byte for byte what json.dumps
-writes for the same message. Messages are written in time order, so the file never exists as a
-list of messages in memory (at most one block's).
+The file: one zstd-compressed (level `ZSTD_LEVEL`), indexed MCAP file, laid out as the `mcap`
+library's Writer lays it out (chunks of about `CHUNK_BYTES` with their message indexes, a summary
+with schemas, channels, statistics, chunk and metadata indexes and summary offsets, a `trial`
+metadata record with the run's identity), read back by the library's reader; the chunks carry no
+CRC (0, "not computed": the store's checkpoints hold each file's sha256). Each channel's messages
+carry sequence numbers from 0, publish time = log time. No wall-clock time anywhere: the same
+trial gives the same bytes.
+
+What writing costs, for a 3000-step trial of 8 foragers (10,874 messages, 60 MB of JSON, 2.6 MB
+written): about as much again as zstd's pass over the JSON (about 40 ms) for the rest, mostly
+joining the text. Each message's fixed text is dumped once per trial into a template, and the
+values that change fill it from whole-trace numpy columns, BLOCK_STEPS steps at a time, turned
+into text by one orjson call per column (no per-robot dicts or json.dumps per step); the text is
+byte for byte what json.dumps writes for the same message. `_McapFile` takes a block's messages
+at once: their record headers packed with one struct call each, each chunk's records joined in
+one call, its message indexes built from numpy columns (none of the library's per-message Python
+record building). Messages are written in time order, so the file never exists as a list of
+messages in memory (at most one block's and one chunk's).
 """
 
 from __future__ import annotations
@@ -33,12 +46,32 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Sequence
+import struct
+import zlib
+from collections.abc import Callable, Sequence
 from importlib import resources
+from itertools import repeat
 from typing import IO, Any
 
 import numpy as np
-from mcap.writer import Writer
+import orjson
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 from pipeline.contract import EVENT_KINDS, Scene, TrialRecord, TrialTrace
 
@@ -118,6 +151,17 @@ BLOCK_STEPS = 256
 """Steps whose `/scene` and `/robots` messages are rendered together; the writer holds at most
 these besides the trace."""
 
+LIBRARY = "balch-teams pipeline.store.mcap_writer"
+"""The Header record's `library`."""
+
+CHUNK_BYTES = 1024 * 1024
+"""A chunk is closed after the message that takes its records past this many bytes (the `mcap`
+library's default chunk size)."""
+
+ZSTD_LEVEL = 1
+"""zstd level of the chunks: level 1 here compresses a trial's JSON faster than the library's
+default (3) and a little smaller."""
+
 
 def _packaged_schema(name: str) -> bytes:
     """A Foxglove JSON schema shipped in `pipeline/store/foxglove_schemas/`."""
@@ -127,6 +171,11 @@ def _packaged_schema(name: str) -> bytes:
 def _dumps(value: Any) -> str:
     """Compact JSON, as every message is written."""
     return json.dumps(value, separators=(",", ":"))
+
+
+def _json(value: Any) -> bytes:
+    """`_dumps` as bytes (ASCII: json.dumps escapes everything else)."""
+    return _dumps(value).encode()
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -296,7 +345,8 @@ def _inner(name: str) -> str:
 
 
 class _Template:
-    """A message as JSON text with slots (`_slot`, `_inner`), rendered for many steps at once.
+    """A message as JSON text (bytes) with slots (`_slot`, `_inner`), rendered for many steps at
+    once.
 
     message: JSON-able data, slot strings among its values.
     """
@@ -305,29 +355,30 @@ class _Template:
         text = _dumps(message)
         pieces, self.fields, last = [], [], 0
         for match in _SLOTS.finditer(text):
-            pieces.append(text[last:match.start()])
+            pieces.append(text[last:match.start()].encode())
             column, _, index = (match.group(1) or match.group(2)).partition(".")
             self.fields.append((column, int(index) if index else None))
             last = match.end()
-        pieces.append(text[last:])
+        pieces.append(text[last:].encode())
         self.pieces = pieces
         """The fixed text around the slots: len(fields) + 1 pieces."""
 
     @property
-    def format(self) -> str:
+    def format(self) -> bytes:
         """The text with one %s per slot, in the order of `fields` (for a small template)."""
-        return "%s".join(piece.replace("%", "%%") for piece in self.pieces)
+        return b"%s".join(piece.replace(b"%", b"%%") for piece in self.pieces)
 
-    def render(self, columns: dict[str, np.ndarray], steps: int) -> list[str]:
+    def render(self, columns: dict[str, np.ndarray], steps: int) -> list[bytes]:
         """The message of each of `steps` steps.
 
-        columns: name -> (steps,) or (steps, K) object arrays of JSON text (`_texts`).
+        columns: name -> (steps,) or (steps, K) object arrays of JSON text (bytes, `_texts`).
         """
-        table = np.empty((steps, 2 * len(self.fields) + 1), dtype=object)
-        table[:, 0::2] = self.pieces
-        for j, (name, index) in enumerate(self.fields):
-            table[:, 2 * j + 1] = columns[name] if index is None else columns[name][:, index]
-        return ["".join(row) for row in table.tolist()]
+        parts: list[Any] = []
+        for piece, (name, index) in zip(self.pieces, self.fields, strict=False):
+            column = columns[name] if index is None else columns[name][:, index]
+            parts += (repeat(piece, steps), column.tolist())
+        parts.append(repeat(self.pieces[-1], steps))
+        return list(map(b"".join, zip(*parts, strict=False)))
 
 
 def _rounded(values: np.ndarray, places: int) -> np.ndarray:
@@ -351,16 +402,27 @@ def _rounded(values: np.ndarray, places: int) -> np.ndarray:
 
 
 def _texts(values: np.ndarray) -> np.ndarray:
-    """Each value as json.dumps writes it (object array of str, same shape): ints in decimal,
-    floats by their repr, NaN and the infinities as `NaN`, `Infinity`, `-Infinity`."""
+    """Each value as json.dumps writes it (object array of bytes, same shape): ints in decimal,
+    floats by their repr, NaN and the infinities as `NaN`, `Infinity`, `-Infinity`.
+
+    orjson writes the whole array in one call: its ints, and its floats of magnitude in
+    [1e-4, 1e16) and zeros, are repr's text (the shortest that reads back, in positional
+    notation); the others (repr's exponent notation, which orjson writes differently, and the
+    non-finite, which it writes as null) are few and go through json.dumps itself.
+    """
     values = np.asarray(values)
     floats = values.dtype.kind == "f"
-    out = np.empty(values.shape, dtype=object)
-    out.reshape(-1)[:] = list(map(repr if floats else str, values.reshape(-1).tolist()))
-    if floats and not np.isfinite(values).all():
-        bad = ~np.isfinite(values)
-        out[bad] = [json.dumps(float(v)) for v in values[bad]]
-    return out
+    flat = np.ascontiguousarray(values.reshape(-1), dtype=np.float64 if floats else np.int64)
+    out = np.empty(flat.shape, dtype=object)
+    if flat.size:
+        out[:] = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+    if floats:
+        size = np.abs(flat)
+        with np.errstate(invalid="ignore"):
+            other = ~((size >= 1e-4) & (size < 1e16)) & (flat != 0)
+        for i in np.flatnonzero(other).tolist():
+            out[i] = json.dumps(flat[i].item()).encode()
+    return out.reshape(values.shape)
 
 
 def _few_texts(values: np.ndarray) -> np.ndarray:
@@ -372,8 +434,8 @@ def _few_texts(values: np.ndarray) -> np.ndarray:
 
 
 def _lookup(codes: np.ndarray, text: Any) -> np.ndarray:
-    """text(code) for every entry of an int array, computed once per distinct code (object array,
-    same shape)."""
+    """text(code) for every entry of an int array (JSON as bytes), computed once per distinct
+    code (object array, same shape)."""
     unique, inverse = np.unique(codes, return_inverse=True)
     table = np.empty(len(unique), dtype=object)
     table[:] = [text(int(c)) for c in unique]
@@ -382,11 +444,11 @@ def _lookup(codes: np.ndarray, text: Any) -> np.ndarray:
 
 def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Quaternion z and w of each yaw (radians), as `_pose` writes them: round(sin(yaw / 2), 6)
-    and round(cos(yaw / 2), 6), with math's sin and cos (float arrays, heading's shape)."""
-    halves = (np.asarray(heading, dtype=float) / 2).reshape(-1).tolist()
-    sin = np.array([math.sin(h) for h in halves]).reshape(np.shape(heading))
-    cos = np.array([math.cos(h) for h in halves]).reshape(np.shape(heading))
-    return _rounded(sin, 6), _rounded(cos, 6)
+    and round(cos(yaw / 2), 6) (float arrays, heading's shape), with numpy's sin and cos (math's
+    bits on the machines tested; a last-bit difference would change a rounded value only within
+    a bit of a tie of its 6th decimal)."""
+    halves = np.asarray(heading, dtype=float) / 2
+    return _rounded(np.sin(halves), 6), _rounded(np.cos(halves), 6)
 
 
 class _Messages:
@@ -414,15 +476,15 @@ class _Messages:
             return _behaviour_name(b, behaviour_names)
 
         # (T, N) JSON text by behaviour: name, robot colour, label, target marker colour
-        self.name = _lookup(behaviour, lambda b: _dumps(name(b)))
-        self.colour = _lookup(behaviour, lambda b: _dumps(
+        self.name = _lookup(behaviour, lambda b: _json(name(b)))
+        self.colour = _lookup(behaviour, lambda b: _json(
             _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)])))
         self.text = np.empty(behaviour.shape, dtype=object)
         for i in range(robots):
-            self.text[:, i] = _lookup(behaviour[:, i], lambda b, i=i: _dumps(
+            self.text[:, i] = _lookup(behaviour[:, i], lambda b, i=i: _json(
                 f"{prefix[teams[i]]}{i}: {name(b)}"))
         self.target_colour = (None if trace.robot_target is None else _lookup(
-            behaviour, lambda b: _dumps(
+            behaviour, lambda b: _json(
                 _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8))))
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
@@ -440,10 +502,12 @@ class _Messages:
         }).format
         self.members = {kind: object_kind == kind for kind in self.kinds}
         """(M,) bool: the objects of each kind."""
-        self.current: list[str] = [""] * len(object_kind)
+        self.slot_of = np.searchsorted(self.kinds, object_kind)
+        """(M,) each object's kind as its position in `kinds`."""
+        self.current: list[bytes] = [b""] * len(object_kind)
         """Each object's sphere JSON as of the last rendered step where it was in play."""
         self.in_play: dict[int, list[int]] = {kind: [] for kind in self.kinds}
-        self.joined = dict.fromkeys(self.kinds, "[]")
+        self.joined = dict.fromkeys(self.kinds, b"[]")
         """Each kind's objects in play and their JSON list, as of the last rendered step."""
 
         stamp = {"sec": _slot("sec"), "nsec": _slot("nsec")}
@@ -461,7 +525,7 @@ class _Messages:
              "behaviour_name": _slot(f"name.{i}"), "state": _slot(f"state.{i}"),
              "reward": _slot(f"reward.{i}")} for i in range(robots)]})
 
-    def block(self, start: int, stop: int) -> tuple[list[str], list[str]]:
+    def block(self, start: int, stop: int) -> tuple[list[bytes], list[bytes]]:
         """(`/scene` messages, `/robots` messages) of steps [start, stop)."""
         columns = self._columns(start, stop)
         return (self.scene.render(columns, stop - start),
@@ -494,8 +558,9 @@ class _Messages:
         """Column `spheres_<kind>`: (n,) JSON lists of the spheres of the kind's objects in play.
 
         An object's sphere is rebuilt at the steps where it is in play and has moved or has just
-        come into play (most lie still), and a kind's list where one of its spheres was rebuilt
-        or left play; `current`, `in_play` and `joined` carry them from block to block.
+        come into play (most lie still), and a kind's list only at the steps where one of its
+        spheres was rebuilt or its objects in play changed; the other steps repeat the list
+        before them. `current`, `in_play` and `joined` carry them from block to block.
         """
         trace, n = self.trace, stop - start
         xy = np.asarray(trace.object_xy[start:stop], dtype=float)  # (n, M, 2)
@@ -505,55 +570,65 @@ class _Messages:
         else:
             before_xy = np.asarray(trace.object_xy[start - 1:start], dtype=float)
             before_active = np.asarray(trace.object_active[start - 1:start], dtype=bool)
-        moved = (xy != np.concatenate((before_xy, xy[:-1]))).any(-1)
+        previous = np.concatenate((before_xy, xy[:-1]))
+        moved = (xy[..., 0] != previous[..., 0]) | (xy[..., 1] != previous[..., 1])
         toggled = active != np.concatenate((before_active, active[:-1]))
         fresh = active & (moved | toggled)
         rows, objects = np.nonzero(fresh)  # row-major: by step
         x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
         y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
-        kind_of = self.kind_of.tolist()
-        built = [self.spheres[kind_of[j]] % (a, b)
-                 for j, a, b in zip(objects.tolist(), x, y, strict=True)]
+        built = [self.spheres[kind] % (a, b)
+                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
         starts = np.searchsorted(rows, np.arange(n + 1)).tolist()
+        # (n, K): the kinds whose objects in play changed, and those whose list is rebuilt
+        changed = np.zeros((n, len(self.kinds)), dtype=bool)
         toggle_rows, toggle_objects = np.nonzero(toggled)
-        toggle_starts = np.searchsorted(toggle_rows, np.arange(n + 1)).tolist()
-        toggle_objects, objects = toggle_objects.tolist(), objects.tolist()
-        columns = {kind: np.empty(n, dtype=object) for kind in self.kinds}
-        current, in_play, joined = self.current, self.in_play, self.joined
-        for r in range(n):
-            dirty = set()
-            for p in range(starts[r], starts[r + 1]):
-                current[objects[p]] = built[p]
-                dirty.add(kind_of[objects[p]])
-            if toggle_starts[r] < toggle_starts[r + 1]:
-                left = toggle_objects[toggle_starts[r]:toggle_starts[r + 1]]
-                dirty.update(kind_of[j] for j in left)
-                for kind in dirty:
-                    in_play[kind] = np.flatnonzero(active[r] & self.members[kind]).tolist()
-            for kind in dirty:
-                joined[kind] = "[" + ",".join([current[j] for j in in_play[kind]]) + "]"
-            for kind in self.kinds:
-                columns[kind][r] = joined[kind]
-        return {f"spheres_{kind}": column for kind, column in columns.items()}
+        changed[toggle_rows, self.slot_of[toggle_objects]] = True
+        dirty = changed.copy()
+        dirty[rows, self.slot_of[objects]] = True
+        dirty_rows, dirty_kinds = np.nonzero(dirty)  # by step, then kind
+        objects = objects.tolist()
+        current, in_play = self.current, self.in_play
+        lists = [[self.joined[kind]] for kind in self.kinds]
+        """Each kind's lists: as the block starts, then as rebuilt, in step order."""
+        updated = -1
+        for r, k, again in zip(dirty_rows.tolist(), dirty_kinds.tolist(),
+                               changed[dirty_rows, dirty_kinds].tolist(), strict=True):
+            if r != updated:
+                for p in range(starts[r], starts[r + 1]):
+                    current[objects[p]] = built[p]
+                updated = r
+            kind = self.kinds[k]
+            if again:
+                in_play[kind] = np.flatnonzero(active[r] & self.members[kind]).tolist()
+            lists[k].append(b"[" + b",".join([current[j] for j in in_play[kind]]) + b"]")
+        versions = np.cumsum(dirty, axis=0)  # (n, K): the list each step shows
+        columns = {}
+        for k, kind in enumerate(self.kinds):
+            table = np.empty(len(lists[k]), dtype=object)
+            table[:] = lists[k]
+            columns[f"spheres_{kind}"] = table[versions[:, k]]
+            self.joined[kind] = lists[k][-1]
+        return columns
 
     def _targets(self, start: int, stop: int) -> np.ndarray:
         """(n,) JSON lists of the target markers: one per robot with a finite target, in robot
         order, in its behaviour colour."""
         target = np.asarray(self.trace.robot_target[start:stop], dtype=float)  # (n, N, 2)
         shown = np.isfinite(target).all(-1)
-        marks = np.full(shown.shape, "", dtype=object)
+        marks = np.full(shown.shape, b"", dtype=object)
         rows, robots = np.nonzero(shown)
         x = _texts(_rounded(target[rows, robots, 0], 4)).tolist()
         y = _texts(_rounded(target[rows, robots, 1], 4)).tolist()
         colour = self.target_colour[start:stop][rows, robots].tolist()
         marks[rows, robots] = [self.marker % v for v in zip(x, y, colour, strict=True)]
         out = np.empty(len(marks), dtype=object)
-        out[:] = ["[" + ",".join(m for m in row if m) + "]" for row in marks.tolist()]
+        out[:] = [b"[" + b",".join([m for m in row if m]) + b"]" for row in marks.tolist()]
         return out
 
 
 def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequence[str],
-                kind_names: Sequence[str]) -> tuple[list[int], list[str]]:
+                kind_names: Sequence[str]) -> tuple[np.ndarray, list[bytes]]:
     """(step, foxglove.Log JSON) of every event, stably sorted by step; each logged at
     (step + 1) * dt_ns by robot `robot/<robot>`. events: columns as in TrialRecord.events."""
     step = np.asarray(events["step"], dtype=np.int64)
@@ -561,21 +636,21 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
     step = step[order]
     columns = {"sec": _texts((step + 1) * dt_ns // 1_000_000_000),
                "nsec": _texts((step + 1) * dt_ns % 1_000_000_000),
-               "name": _lookup(np.asarray(events["robot"])[order], lambda r: _dumps(f"robot/{r}"))}
-    texts: dict[tuple[int, int, int], str] = {}
+               "name": _lookup(np.asarray(events["robot"])[order], lambda r: _json(f"robot/{r}"))}
+    texts: dict[tuple[int, int, int], bytes] = {}
     message = np.empty(len(order), dtype=object)
     kinds, a_s, b_s = (np.asarray(events[c])[order].tolist() for c in ("kind", "a", "b"))
     keys = zip(kinds, a_s, b_s, strict=True)
     for n, key in enumerate(keys):
         if key not in texts:
             kind, a, b = key
-            texts[key] = _dumps(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
+            texts[key] = _json(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
         message[n] = texts[key]
     columns["message"] = message
     log = _Template({"timestamp": {"sec": _slot("sec"), "nsec": _slot("nsec")},
                      "level": _LOG_INFO, "message": _slot("message"), "name": _slot("name"),
                      "file": "", "line": 0})
-    return step.tolist(), log.render(columns, len(order))
+    return step, log.render(columns, len(order))
 
 
 def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float) -> dict[str, Any]:
@@ -612,6 +687,215 @@ def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float) -> d
     )
 
 
+# --- the MCAP file ----------------------------------------------------------------------------
+
+_MAGIC = b"\x89MCAP0\r\n"
+_MESSAGE = struct.Struct("<BQHIQQ")
+"""A Message record's opcode, length and fixed fields (channel, sequence, log and publish time);
+its data follows."""
+_MESSAGE_INDEX = struct.Struct("<BQHI")
+"""A MessageIndex record's opcode, length, channel and the byte length of its (time, offset)
+pairs, which follow."""
+
+
+def _record(record: McapRecord) -> bytes:
+    """One record as the `mcap` library serialises it."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+class _McapFile:
+    """A chunked, indexed MCAP file written to a binary stream in one pass.
+
+    The layout is the one `mcap.writer.Writer` (chunked, every index, statistics, summary
+    offsets, repeated schemas and channels) writes: magic, Header, the Metadata records, the
+    chunks (the schema and channel records open the first), each followed by one MessageIndex
+    record per channel it holds, DataEnd, then the summary (schemas, channels, Statistics,
+    ChunkIndex, the empty attachment index group, MetadataIndex, SummaryOffset records), Footer
+    (with the summary's CRC) and magic. The difference is in how messages enter: many at a time,
+    their records packed with one struct call each and joined into the chunk at once, the
+    chunk's message indexes built from numpy columns.
+
+    compress: the chunks' compressor (None: uncompressed), named `compression` in the records;
+    chunk_crc: whether chunks carry the CRC of their uncompressed records (0, "not computed",
+    otherwise); chunk_size: `CHUNK_BYTES`.
+    """
+
+    def __init__(self, output: IO[bytes], library: str,
+                 compress: Callable[[bytes], bytes] | None, compression: str,
+                 chunk_crc: bool = False, chunk_size: int = CHUNK_BYTES) -> None:
+        self._output, self._offset = output, 0
+        self._compress, self._compression = compress, compression
+        self._chunk_crc, self._chunk_size = chunk_crc, chunk_size
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._sequence: list[int] = []
+        """Next sequence number of each channel (ids from 1)."""
+        self._counts: dict[int, int] = {}
+        """Messages per channel, in the order of each channel's first message."""
+        self._start_time = self._end_time = 0
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._messages = 0
+        # the open chunk: its records, their bytes, its messages and their (time, offset) pairs
+        # per channel, in the order of each channel's first message in it
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._held = 0
+        self._chunk_start = self._chunk_end = 0
+        self._index: dict[int, list[np.ndarray]] = {}
+        self._write(_MAGIC)
+        self._write(_record(Header("", library)))
+
+    def _write(self, data: bytes) -> None:
+        self._output.write(data)
+        self._offset += len(data)
+
+    def _hold(self, data: bytes) -> None:
+        """A record into the open chunk."""
+        self._parts.append(data)
+        self._size += len(data)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A Metadata record (before the first chunk is closed, as write_trial writes it)."""
+        record = _record(Metadata(name=name, metadata=data))
+        self._metadata_indexes.append(MetadataIndex(self._offset, len(record), name))
+        self._write(record)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """A Schema record; returns its id (from 1)."""
+        schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
+        self._schemas.append(schema)
+        self._hold(_record(schema))
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        """A Channel record (no metadata); returns its id (from 1)."""
+        channel = Channel(id=len(self._channels) + 1, topic=topic, schema_id=schema_id,
+                          message_encoding=message_encoding, metadata={})
+        self._channels.append(channel)
+        self._sequence.append(0)
+        self._hold(_record(channel))
+        return channel.id
+
+    def add_messages(self, channels: np.ndarray, times: np.ndarray, datas: list[bytes]) -> None:
+        """Messages in the order given (each channel's sequence counts its messages from 0; log
+        and publish time alike). channels, times: (K,) ints; datas: K messages."""
+        k = len(datas)
+        if not k:
+            return
+        channels = np.asarray(channels, dtype=np.int64)
+        times = np.asarray(times, dtype=np.int64)
+        sequence = np.empty(k, dtype=np.int64)
+        present, first = np.unique(channels, return_index=True)
+        for c in present[np.argsort(first)].tolist():
+            mine = channels == c
+            n = int(np.count_nonzero(mine))
+            sequence[mine] = np.arange(self._sequence[c - 1], self._sequence[c - 1] + n)
+            self._sequence[c - 1] += n
+            self._counts[c] = self._counts.get(c, 0) + n
+        if not self._messages:
+            self._start_time = int(times.min())
+        self._start_time = min(self._start_time, int(times.min()))
+        self._end_time = max(self._end_time, int(times.max()))
+        self._messages += k
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=k)
+        clock = times.tolist()
+        headers = list(map(_MESSAGE.pack, repeat(Opcode.MESSAGE, k), (lengths + 22).tolist(),
+                           channels.tolist(), sequence.tolist(), clock, clock))
+        ends = np.cumsum(lengths + _MESSAGE.size)
+        i = 0
+        while i < k:
+            # messages i..j-1 join the open chunk: it closes after the one that takes it past
+            # chunk_size
+            base = self._size - (int(ends[i - 1]) if i else 0)
+            j = min(k, i + 1 + int(np.searchsorted(ends[i:], self._chunk_size - base,
+                                                   side="right")))
+            parts = [b""] * (2 * (j - i))
+            parts[0::2], parts[1::2] = headers[i:j], datas[i:j]
+            self._parts += parts
+            offsets = base + ends[i:j] - lengths[i:j] - _MESSAGE.size
+            mine, at = channels[i:j], times[i:j]
+            present, first = np.unique(mine, return_index=True)
+            for c in present[np.argsort(first)].tolist():
+                pick = mine == c
+                self._index.setdefault(c, []).append(np.stack((at[pick], offsets[pick]), -1))
+            start, end = int(at.min()), int(at.max())
+            self._chunk_start = min(self._chunk_start, start) if self._held else start
+            self._chunk_end = max(self._chunk_end, end)
+            self._held += j - i
+            self._size = base + int(ends[j - 1])
+            if self._size > self._chunk_size:
+                self._close_chunk()
+            i = j
+
+    def _close_chunk(self) -> None:
+        """The open chunk's Chunk record and MessageIndex records (none if it holds no
+        message)."""
+        if not self._held:
+            return
+        data = b"".join(self._parts)
+        packed = self._compress(data) if self._compress is not None else data
+        start = self._offset
+        self._write(_record(Chunk(
+            compression=self._compression, data=packed,
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            uncompressed_crc=zlib.crc32(data) if self._chunk_crc else 0,
+            uncompressed_size=len(data))))
+        chunk_length = self._offset - start
+        indexes, offsets, at = [], {}, self._offset
+        for c, pairs in self._index.items():
+            body = np.concatenate(pairs).astype("<u8").tobytes()
+            offsets[c] = at
+            indexes.append(_MESSAGE_INDEX.pack(Opcode.MESSAGE_INDEX, 6 + len(body), c,
+                                               len(body)) + body)
+            at += len(indexes[-1])
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=start, chunk_length=chunk_length,
+            message_index_offsets=offsets, message_index_length=at - self._offset,
+            compression=self._compression, compressed_size=len(packed),
+            uncompressed_size=len(data)))
+        self._write(b"".join(indexes))
+        self._parts, self._size, self._held, self._index = [], 0, 0, {}
+
+    def finish(self) -> None:
+        """The last chunk, DataEnd, the summary and the footer (the stream is left open)."""
+        self._close_chunk()
+        self._write(_record(DataEnd(0)))
+        summary_start = self._offset
+        builder = RecordBuilder()
+        groups: list[SummaryOffset] = []
+
+        def group(opcode: int, records: Sequence[McapRecord]) -> None:
+            begin = builder.count
+            for record in records:
+                record.write(builder)
+            groups.append(SummaryOffset(opcode, summary_start + begin, builder.count - begin))
+
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [Statistics(
+            attachment_count=0, channel_count=len(self._channels),
+            channel_message_counts=self._counts, chunk_count=len(self._chunk_indexes),
+            message_count=self._messages, metadata_count=len(self._metadata_indexes),
+            message_start_time=self._start_time, message_end_time=self._end_time,
+            schema_count=len(self._schemas))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offsets_start = summary_start + builder.count
+        for offset in groups:
+            offset.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offsets_start),
+                         zlib.crc32(summary))
+        self._write(summary)
+        self._write(_record(Footer(summary_start, offsets_start, crc)))
+        self._write(_MAGIC)
+
+
 def write_trial(
     output: IO[bytes],
     record: TrialRecord,
@@ -631,10 +915,15 @@ def write_trial(
     steps = trace.behaviour.shape[0]
     dt_ns = round(trace.dt * 1e9)
     kind_names = list(scene.object_kind_names) if scene is not None else []
+    messages = _Messages(trace, scene, behaviour_names, dt_ns)
+    event_steps, event_logs = _event_logs(record.events, dt_ns, behaviour_names, kind_names)
+    if len(event_steps) and not 0 <= event_steps[0] <= event_steps[-1] < steps:
+        raise ValueError(f"event at step {event_steps[0]} or {event_steps[-1]} outside the "
+                         f"trace's {steps} steps")
 
-    writer = Writer(output)
-    writer.start(profile="", library="balch-teams pipeline.store.mcap_writer")
-    writer.add_metadata(
+    mcap = _McapFile(output, LIBRARY, zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress,
+                     "zstd")
+    mcap.add_metadata(
         "trial",
         {
             "run_id": record.run.run_id,
@@ -653,29 +942,23 @@ def write_trial(
         "/robots": ("balch.RobotStates", json.dumps(ROBOT_STATES_SCHEMA).encode()),
         "/events": ("foxglove.Log", _packaged_schema("Log")),
     }
-    ids = {}
-    for topic, (schema_name, schema_data) in channels.items():
-        schema_id = writer.register_schema(schema_name, "jsonschema", schema_data)
-        ids[topic] = writer.register_channel(topic, "json", schema_id)
-    counts = dict.fromkeys(channels, 0)
-
-    def emit(topic: str, ns: int, message: str) -> None:
-        writer.add_message(ids[topic], ns, message.encode(), ns, sequence=counts[topic])
-        counts[topic] += 1
-
-    messages = _Messages(trace, scene, behaviour_names, dt_ns)
-    event_steps, event_logs = _event_logs(record.events, dt_ns, behaviour_names, kind_names)
-    if event_steps and event_steps[-1] >= steps:
-        raise ValueError(f"event at step {event_steps[-1]} beyond the trace's {steps} steps")
-    e = 0
+    scene_id, robots_id, events_id = (
+        mcap.register_channel(topic, "json", mcap.register_schema(name, "jsonschema", data))
+        for topic, (name, data) in channels.items())
     for start in range(0, steps, BLOCK_STEPS):
-        scenes, states = messages.block(start, min(start + BLOCK_STEPS, steps))
-        for k, (scene_json, states_json) in enumerate(zip(scenes, states, strict=True), start):
-            ns = (k + 1) * dt_ns
-            emit("/scene", ns, scene_json)
-            emit("/robots", ns, states_json)
-            while e < len(event_steps) and event_steps[e] <= k:
-                emit("/events", (event_steps[e] + 1) * dt_ns, event_logs[e])
-                e += 1
-    writer.finish()
-    return counts
+        stop = min(start + BLOCK_STEPS, steps)
+        scenes, states = messages.block(start, stop)
+        # step k's /scene, its /robots, then its events, in time order
+        first, last = np.searchsorted(event_steps, (start, stop))
+        at = event_steps[first:last] - start
+        held = 2 + np.bincount(at, minlength=stop - start)
+        base = np.cumsum(held) - held
+        spots = base[at] + 2 + (np.arange(first, last) - np.searchsorted(event_steps, at + start))
+        order = np.empty(int(held.sum()), dtype=object)
+        order[base], order[base + 1], order[spots] = scenes, states, event_logs[first:last]
+        channel = np.full(len(order), events_id)
+        channel[base], channel[base + 1] = scene_id, robots_id
+        step = np.repeat(np.arange(start, stop), held)
+        mcap.add_messages(channel, (step + 1) * dt_ns, order.tolist())
+    mcap.finish()
+    return {"/scene": steps, "/robots": steps, "/events": len(event_steps)}
