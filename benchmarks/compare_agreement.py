@@ -3,6 +3,7 @@ rounding): every row's mean, the difference and the combined 95 % half-width
 sqrt(ci_a^2 + ci_b^2). Usage: python benchmarks/compare_agreement.py OLD_FOLDER NEW_FOLDER"""
 
 import sys
+from pathlib import Path
 
 import pyarrow.parquet as pq
 
@@ -17,6 +18,8 @@ TABLES = {  # table: (key columns, value column, its CI column)
 def main(old: str, new: str) -> int:
     rows = agree = 0
     for table, (keys, value, ci) in TABLES.items():
+        if not all(Path(f"{folder}/tables/{table}.parquet").exists() for folder in (old, new)):
+            continue  # a study without this task
         a = {tuple(r[k] for k in keys): r for r in pq.read_table(
             f"{old}/tables/{table}.parquet").to_pylist()}
         b = {tuple(r[k] for k in keys): r for r in pq.read_table(

@@ -132,18 +132,20 @@ def _fine_masks() -> Iterator[list[np.ndarray | None]]:
         sim.physics.PhysicsBatch.drive = original
 
 
-def _time_full(batch: engine.Batch, sink: Any, trace: bool = False) -> tuple[tuple, int, list]:
-    """(wall, CPU) seconds of trial 0 of `batch` through the engine, world-cycles played (from
-    `sink` when it counts them, else from the runs' trial lengths), the physics' fine masks."""
+def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,
+               trials: int = 1) -> tuple[tuple, int, list]:
+    """(wall, CPU) seconds of trials [0, trials) of `batch` through the engine, world-cycles
+    played (from `sink` when it counts them, else from the runs' trial lengths), the physics'
+    fine masks."""
     with _fine_masks() as masks:
         start = _clock()
-        engine.run_batch(batch, sink, 0, 1, trace=lambda trial: trace)
+        engine.run_batch(batch, sink, 0, trials, trace=lambda trial: trace)
         took = _since(start)
     cycles = getattr(sink, "world_cycles", None)
     if cycles is None:
         r = batch.runs[0]
         task = tasks.get(r.task)
-        cycles = len(batch.runs) * task.sim.max_steps(task.make_params(dict(r.params)))
+        cycles = trials * len(batch.runs) * task.sim.max_steps(task.make_params(dict(r.params)))
     return took, cycles, masks
 
 
@@ -372,23 +374,27 @@ def _plan_robot_steps(b: planning.BatchPlan) -> float:
 
 
 def time_slice(b: planning.BatchPlan, steps: int, seed: int) -> float:
-    """Robot-steps per second per core of one trial of the real batch `b`, cut to `steps`."""
+    """Robot-steps per second per core of the real batch `b`'s first trials, cut to `steps`
+    cycles: one trial of a learning batch, one cycle's worth of side-by-side trials of a
+    hand-coded one (`engine.trial_groups`), as `pipeline run` plays them."""
     runs = tuple(
         RunSpec(r.task, r.experiment, r.condition, r.learning, r.team_size, r.world, r.trials,
                 slice_params(r, steps), r.sweep)
         for r in b.runs
     )
     sink = _NullSink()
-    (_, cpu), cycles, _ = _time_full(engine.Batch(runs, seed), sink)
+    lanes = 1 if runs[0].learning else max(1, engine.LANE_WORLDS // len(runs))
+    trials = min(runs[0].trials, lanes)
+    (_, cpu), cycles, _ = _time_full(engine.Batch(runs, seed), sink, trials=trials)
     return tasks.get(runs[0].task).sim.robots_per_world(runs[0].team_size) * cycles / cpu
 
 
 def measure_plan(study: studies.Study, workers: int, steps: int,
                  task: str | None = None) -> dict:
     """The rate each batch shape of the study's plan (made for `workers` CPUs, as `pipeline run`
-    makes it) reaches, timed on its first batch for one trial of at most `steps` cycles, and the
-    plan's core-time estimated from them: every trial of a shape's batches at the shape's rate,
-    at its task's typical length. `task`: only that task's batches."""
+    makes it) reaches, timed on its first batch (`time_slice`, trials cut to at most `steps`
+    cycles), and the plan's core-time estimated from them: every trial of a shape's batches at
+    the shape's rate, at its task's typical length. `task`: only that task's batches."""
     batch_size = planning.batch_size_for(study, workers)
     plan = planning.make_plan(study, batch_size)
     warmed: set[str] = set()

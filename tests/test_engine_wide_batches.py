@@ -88,3 +88,41 @@ def test_movement_rewards_share_a_batch_and_games_of_any_length_count_alike():
     for r in together.runs:  # the visit window (the last trial) counts each played cycle once
         last = next(t for t in together.trials if t.run == r.run and t.trial == 2)
         assert r.visits.sum() == last.metrics["steps"] * r.run.team_size
+
+
+def test_trial_groups_keep_traced_trials_alone_and_cap_the_lanes():
+    from pipeline.simulate.engine import trial_groups
+
+    traced = {0, 5}
+    groups = trial_groups(0, 9, lambda k: k in traced, 3)
+    assert groups == [[0], [1, 2, 3], [4], [5], [6, 7, 8]]
+    assert trial_groups(2, 4, lambda k: False, 1) == [[2], [3]]
+
+
+@pytest.mark.parametrize("task, size, conditions, params", [
+    ("foraging", 3, ("homogeneous", "colour"), FORAGE),
+    ("soccer", 2, ("control", "kechze"), {"trial_seconds": 10.0}),
+    ("movement", 3, ("line", "diamond"), {"field_length": 30.0, "obstacle_zone_start": 10.0,
+                                          "obstacle_zone_end": 25.0, "obstacles": 12}),
+])
+def test_hand_coded_trials_side_by_side_match_one_at_a_time(monkeypatch, task, size, conditions,
+                                                           params):
+    """Lanes (several trials of each run in one cycle) change no number: records, events, visit
+    profiles and traces equal those of trials played one at a time, traced trials included."""
+    from pipeline.simulate import engine
+
+    specs = tuple(spec(task, c, False, size, w, 6, **params) for c in conditions for w in (0, 1))
+    traced = lambda k: k == 2  # noqa: E731
+    wide = Collect()
+    state = run_batch(Batch(specs, 4), wide, 0, 4, trace=traced)
+    run_batch(Batch(specs, 4), wide, 4, 6, state, trace=traced)
+    monkeypatch.setattr(engine, "LANE_WORLDS", 1)
+    single = Collect()
+    run_batch(Batch(specs, 4), single, 0, 6, trace=traced)
+    same(wide, single)
+    assert [r.trial for r in wide.trials] == [r.trial for r in single.trials]
+    for x, y in zip(wide.trials, single.trials, strict=True):
+        assert (x.trace is None) == (y.trace is None) == (x.trial != 2)
+        if x.trace is not None:
+            assert np.array_equal(x.trace.robot_xy, y.trace.robot_xy)
+    assert len({r.performance for r in wide.trials}) > 1  # the trials are different draws

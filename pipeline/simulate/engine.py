@@ -24,6 +24,11 @@ opponent's FSA where the task has one) -> motor schemas, physics and task rules 
 `step`) -> rewards for the next cycle -> events. A world whose trial has ended (a simplified
 soccer game at its tenth goal) is no longer stepped by its task, and its learners neither query
 nor update; the batch's trial ends when every world's has.
+
+Hand-coded runs carry nothing from trial to trial, so a hand-coded batch plays several trials of
+every run side by side (lanes, `trial_groups`, up to LANE_WORLDS worlds a cycle): world
+l * B + w of the cycle is run w's trial group[l], with that trial's own draws, so its numbers
+are those it has played alone. Learning runs play one trial at a time.
 """
 
 from __future__ import annotations
@@ -73,6 +78,26 @@ class BatchState:
     q: np.ndarray | None
     epsilon: np.ndarray | None
     visits: np.ndarray
+
+
+LANE_WORLDS = 64
+"""Worlds a hand-coded batch steps side by side: its runs' trials are independent draws, so
+`run_batch` plays several trials of every run at once (lanes) until about this many worlds share
+each control cycle (`pipeline bench`: 16 to 64 worlds of 8 foraging robots go from 317k to 444k
+robot-steps/s; wider gains little)."""
+
+
+def trial_groups(start: int, stop: int, trace: Callable[[int], bool],
+                 lanes: int) -> list[list[int]]:
+    """Trials [start, stop) in the groups `run_batch` plays side by side: consecutive untraced
+    trials, at most `lanes` a group; a traced trial alone (its trace holds one world per run)."""
+    groups: list[list[int]] = []
+    for trial in range(start, stop):
+        if trace(trial) or not groups or len(groups[-1]) >= lanes or trace(groups[-1][0]):
+            groups.append([trial])
+        else:
+            groups[-1].append(trial)
+    return groups
 
 
 def visit_window(trials: int) -> int:
@@ -177,36 +202,42 @@ def run_batch(
     scenes = [Scene(**world.scene(p, layout)) for layout in layouts]
     names = (world.BEHAVIOURS, world.FEATURES)
     learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
-    worlds_of = _Conditions([r.condition for r in runs])
+    conditions = [r.condition for r in runs]
+    names_of = list(dict.fromkeys(conditions))
     teams = None if first.learning else {
-        c: team_module.make_team(c, N, p, *names) for c in worlds_of.names}
+        c: team_module.make_team(c, N, p, *names) for c in names_of}
     opponent = team_module.opponent(p, N, *names)
-    options = _world_options(team_module, p, N, [None if teams is None else teams[r.condition]
-                                                 for r in runs])
-    reward_fns = {c: team_module.REWARD_FUNCTIONS[c] for c in worlds_of.names} \
+    team_of = [None if teams is None else teams[c] for c in conditions]
+    reward_fns = {c: team_module.REWARD_FUNCTIONS[c] for c in names_of} \
         if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
+    lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
-    for trial in range(start, stop):
-        streams = [seeding.trial_rngs(seed, r, trial, 2) for r in runs]
-        worlds = world.Worlds(p, layouts, [s[0] for s in streams], **options)
+    for group in trial_groups(start, stop, trace, lanes):
+        L = len(group)  # trials played side by side: world l * B + w is run w's trial group[l]
+        BL = L * B
+        lane_of = _Conditions(conditions * L)
+        streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group for r in runs]
+        worlds = world.Worlds(p, layouts * L, [s[0] for s in streams],
+                              **_world_options(team_module, p, N, team_of * L))
         R = worlds.n_robots
         log = _EventLog()
-        rec = _Trace(T, B, R, worlds.object_xy().shape[1]) if trace(trial) else None
-        states = np.full((T, B, N), -1, dtype=np.int64)  # -1: not played (uncounted)
-        played = np.zeros(B, dtype=np.int64)
-        reward = np.zeros((B, N))
-        reward_sum = np.zeros(B)
-        if learners is not None:
+        rec = _Trace(T, BL, R, worlds.object_xy().shape[1]) if trace(group[0]) else None
+        states = np.full((T, BL, N), -1, dtype=np.int64)  # -1: not played (uncounted)
+        played = np.zeros(BL, dtype=np.int64)
+        reward = np.zeros((BL, N))
+        reward_sum = np.zeros(BL)
+        if learners is not None:  # one trial at a time (L = 1)
+            trial = group[0]
             learners.learning = trial < eval_start
             u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
             a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
             learners.begin_trial(u, a)
             behaviour = np.full((B, N), -1, dtype=np.int64)
         else:
-            behaviour = worlds_of.initial(teams, N)
-        rivals = opponent.initial(B) if opponent is not None else np.zeros((B, 0), np.int64)
+            behaviour = lane_of.initial(teams, N)
+        rivals = opponent.initial(BL) if opponent is not None else np.zeros((BL, 0), np.int64)
         for t in range(T):
             active = ~worlds.done
             if not active.any():
@@ -221,7 +252,7 @@ def run_batch(
                     log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
                 new = _held(playing, actions[chosen], behaviour)
             else:
-                new = _held(playing, worlds_of.act(teams, behaviour, observed[:, :N]), behaviour)
+                new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
             switched = new != behaviour
             if t > 0 and switched.any():
                 bi, ni = np.nonzero(switched)
@@ -236,7 +267,7 @@ def run_batch(
             for kind, bi, ni, ai, vi in worlds.step_events(ev):
                 log.add(t, kind, bi, ni, ai, vi)
             if reward_fns is not None:
-                reward = _held(playing, worlds_of.reward(reward_fns, ev, N, p), reward)
+                reward = _held(playing, lane_of.reward(reward_fns, ev, N, p), reward)
                 reward_sum += reward.sum(-1) * active
             if rec is not None:
                 rec.record(t, worlds, commands, observed, reward)
@@ -245,36 +276,39 @@ def run_batch(
             if changes is not None:  # at each world's last step
                 log.add(played[changes.b] - 1, "policy_change", changes.b, changes.n,
                         changes.state, changes.action)
-        if trial >= window_start:
-            seen = states >= 0
-            flat = ((np.arange(B * N).reshape(1, B, N) * S + states)[seen]).ravel()
-            state.visits += np.bincount(flat, minlength=B * N * S).reshape(B, N, S)
+        counted = np.repeat(np.array(group) >= window_start, B)  # (BL,) in the visit window
+        if counted.any():
+            seen = (states >= 0) & counted[None, :, None]
+            flat = ((np.arange(BL * N).reshape(1, BL, N) * S + states)[seen]).ravel()
+            state.visits += np.bincount(flat, minlength=BL * N * S).reshape(L, B, N, S).sum(0)
         performance = worlds.performance()
         task_metrics = worlds.trial_metrics()
         robot_metrics = worlds.robot_metrics()
-        events = log.per_world(B)
-        changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(B, np.int64)
-        for w, run in enumerate(runs):
-            metrics = {
-                "policy_changes": float(changes_total[w]),
-                "policy_changes_mean": float(changes_total[w]) / N,
-                "steps": float(played[w]),
-                **task_metrics[w],
-                "reward_mean": float(reward_sum[w]) / (int(played[w]) * N),
-            }
-            sink.trial(
-                TrialRecord(
-                    run,
-                    trial,
-                    float(performance[w]),
-                    metrics,
-                    events[w],
-                    rec.trace(w, p.dt, worlds, scenes[w], world.BEHAVIOURS, int(played[w]))
-                    if rec is not None else None,
-                    {k: np.asarray(v).tolist() for k, v in robot_metrics[w].items()},
+        events = log.per_world(BL)
+        changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(BL, np.int64)
+        for lane, trial in enumerate(group):
+            for w, run in enumerate(runs):
+                k = lane * B + w
+                metrics = {
+                    "policy_changes": float(changes_total[k]),
+                    "policy_changes_mean": float(changes_total[k]) / N,
+                    "steps": float(played[k]),
+                    **task_metrics[k],
+                    "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
+                }
+                sink.trial(
+                    TrialRecord(
+                        run,
+                        trial,
+                        float(performance[k]),
+                        metrics,
+                        events[k],
+                        rec.trace(k, p.dt, worlds, scenes[w], world.BEHAVIOURS, int(played[k]))
+                        if rec is not None else None,
+                        {key: np.asarray(v).tolist() for key, v in robot_metrics[k].items()},
+                    )
                 )
-            )
-        state.next_trial = trial + 1
+        state.next_trial = group[-1] + 1
         if learners is not None:
             state.q, state.epsilon = learners.q, learners.epsilon
 
