@@ -21,13 +21,13 @@ scene's `origin`). Where a world holds two teams (soccer) each robot's heading a
 carry its team: white arrows and the first team's name for one side, black for the other.
 Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds.
 
-The file: one zstd-compressed (level `ZSTD_LEVEL`), indexed MCAP file, laid out as the `mcap`
-library's Writer lays it out (chunks of about `CHUNK_BYTES` with their message indexes, a summary
-with schemas, channels, statistics, chunk and metadata indexes and summary offsets, a `trial`
-metadata record with the run's identity), read back by the library's reader; the chunks carry no
-CRC (0, "not computed": the store's checkpoints hold each file's sha256). Each channel's messages
-carry sequence numbers from 0, publish time = log time. No wall-clock time anywhere: the same
-trial gives the same bytes.
+The file: one indexed MCAP file, its chunks zstd-compressed (`ZSTD_LEVEL`, `ZSTD_WINDOW_LOG`),
+laid out as the `mcap` library's Writer lays it out (chunks of about `CHUNK_BYTES` with their
+message indexes, a summary with schemas, channels, statistics, chunk and metadata indexes and
+summary offsets, a `trial` metadata record with the run's identity), read back by the library's
+reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold each file's
+sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
+wall-clock time anywhere: the same trial gives the same bytes.
 
 What writing costs, for a 3000-step trial of 8 foragers (10,874 messages, 60 MB of JSON, 2.6 MB
 written): about as much again as zstd's pass over the JSON (about 40 ms) for the rest, mostly
@@ -161,6 +161,18 @@ library's default chunk size)."""
 ZSTD_LEVEL = 1
 """zstd level of the chunks: level 1 here compresses a trial's JSON faster than the library's
 default (3) and a little smaller."""
+
+ZSTD_WINDOW_LOG = 18
+"""zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): many steps' messages,
+where the matches are (the step before's message), and a sixth faster than the wider window at
+the same size (a 3000-step trial of each task)."""
+
+
+def _compressor() -> Callable[[bytes], bytes]:
+    """The chunks' zstd compressor (deterministic: single-threaded, fixed parameters)."""
+    parameters = zstandard.ZstdCompressionParameters.from_level(
+        ZSTD_LEVEL, window_log=ZSTD_WINDOW_LOG, write_content_size=True)
+    return zstandard.ZstdCompressor(compression_params=parameters).compress
 
 
 def _packaged_schema(name: str) -> bytes:
@@ -436,10 +448,30 @@ def _few_texts(values: np.ndarray) -> np.ndarray:
 def _lookup(codes: np.ndarray, text: Any) -> np.ndarray:
     """text(code) for every entry of an int array (JSON as bytes), computed once per distinct
     code (object array, same shape)."""
-    unique, inverse = np.unique(codes, return_inverse=True)
-    table = np.empty(len(unique), dtype=object)
-    table[:] = [text(int(c)) for c in unique]
-    return table[inverse.reshape(codes.shape)]
+    codes = np.asarray(codes)
+    distinct, which = _distinct(codes)
+    table = np.empty(len(distinct), dtype=object)
+    table[:] = [text(c) for (c,) in distinct]
+    return table[which.reshape(codes.shape)]
+
+
+def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
+    """The distinct rows of equally long int columns (as tuples, sorted) and each row's index
+    among them ((K,) ints); rows are told apart by one int64 code where the columns' ranges fit
+    in it, else by numpy's (slower) row-wise unique."""
+    ints = [np.asarray(c, dtype=np.int64).reshape(-1) for c in columns]
+    if not len(ints[0]):
+        return [], np.zeros(0, dtype=np.int64)
+    code, span = np.zeros(len(ints[0]), dtype=np.int64), 1
+    for column in ints:
+        low, width = int(column.min()), int(column.max()) - int(column.min()) + 1
+        span *= width
+        if span >= 2**62:
+            rows, which = np.unique(np.stack(ints, axis=-1), axis=0, return_inverse=True)
+            return [tuple(row) for row in rows.tolist()], which.reshape(-1)
+        code = code * width + (column - low)
+    _, first, which = np.unique(code, return_index=True, return_inverse=True)
+    return list(zip(*(column[first].tolist() for column in ints), strict=True)), which
 
 
 def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -471,21 +503,30 @@ class _Messages:
                   for team in set(teams) | {0}}
         teams += [0] * (robots - len(teams))
         behaviour = np.asarray(trace.behaviour)
+        played, played_at = np.unique(behaviour, return_inverse=True)
+        played_at = played_at.reshape(behaviour.shape)
 
         def name(b: int) -> str:
             return _behaviour_name(b, behaviour_names)
 
+        def by_behaviour(text: Callable[[int], Any]) -> np.ndarray:
+            """_json(text(b)) of each behaviour played, as an object array indexed by
+            `played_at`."""
+            table = np.empty(len(played), dtype=object)
+            table[:] = [_json(text(b)) for b in played.tolist()]
+            return table
+
         # (T, N) JSON text by behaviour: name, robot colour, label, target marker colour
-        self.name = _lookup(behaviour, lambda b: _json(name(b)))
-        self.colour = _lookup(behaviour, lambda b: _json(
-            _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)])))
+        self.name = by_behaviour(name)[played_at]
+        self.colour = by_behaviour(
+            lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)]))[played_at]
         self.text = np.empty(behaviour.shape, dtype=object)
         for i in range(robots):
-            self.text[:, i] = _lookup(behaviour[:, i], lambda b, i=i: _json(
-                f"{prefix[teams[i]]}{i}: {name(b)}"))
-        self.target_colour = (None if trace.robot_target is None else _lookup(
-            behaviour, lambda b: _json(
-                _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8))))
+            self.text[:, i] = by_behaviour(
+                lambda b, i=i: f"{prefix[teams[i]]}{i}: {name(b)}")[played_at[:, i]]
+        self.target_colour = (None if trace.robot_target is None else by_behaviour(
+            lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8)
+        )[played_at])
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
         self.kinds = sorted(set(object_kind.tolist()))
@@ -637,16 +678,11 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
     columns = {"sec": _texts((step + 1) * dt_ns // 1_000_000_000),
                "nsec": _texts((step + 1) * dt_ns % 1_000_000_000),
                "name": _lookup(np.asarray(events["robot"])[order], lambda r: _json(f"robot/{r}"))}
-    texts: dict[tuple[int, int, int], bytes] = {}
-    message = np.empty(len(order), dtype=object)
-    kinds, a_s, b_s = (np.asarray(events[c])[order].tolist() for c in ("kind", "a", "b"))
-    keys = zip(kinds, a_s, b_s, strict=True)
-    for n, key in enumerate(keys):
-        if key not in texts:
-            kind, a, b = key
-            texts[key] = _json(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
-        message[n] = texts[key]
-    columns["message"] = message
+    distinct, which = _distinct(*(np.asarray(events[c])[order] for c in ("kind", "a", "b")))
+    texts = np.empty(len(distinct), dtype=object)
+    texts[:] = [_json(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
+                for kind, a, b in distinct]
+    columns["message"] = texts[which]
     log = _Template({"timestamp": {"sec": _slot("sec"), "nsec": _slot("nsec")},
                      "level": _LOG_INFO, "message": _slot("message"), "name": _slot("name"),
                      "file": "", "line": 0})
@@ -921,8 +957,7 @@ def write_trial(
         raise ValueError(f"event at step {event_steps[0]} or {event_steps[-1]} outside the "
                          f"trace's {steps} steps")
 
-    mcap = _McapFile(output, LIBRARY, zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress,
-                     "zstd")
+    mcap = _McapFile(output, LIBRARY, _compressor(), "zstd")
     mcap.add_metadata(
         "trial",
         {
