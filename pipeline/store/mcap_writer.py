@@ -43,6 +43,7 @@ messages in memory (at most one block's and one chunk's).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -175,8 +176,9 @@ def _compressor() -> Callable[[bytes], bytes]:
     return zstandard.ZstdCompressor(compression_params=parameters).compress
 
 
+@functools.cache
 def _packaged_schema(name: str) -> bytes:
-    """A Foxglove JSON schema shipped in `pipeline/store/foxglove_schemas/`."""
+    """A Foxglove JSON schema shipped in `pipeline/store/foxglove_schemas/` (read once)."""
     return (resources.files("pipeline.store") / "foxglove_schemas" / f"{name}.json").read_bytes()
 
 
