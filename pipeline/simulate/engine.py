@@ -106,10 +106,13 @@ def visit_window(trials: int) -> int:
 
 
 class _EventLog:
-    """Collects a trial's events for the whole batch as flat arrays, then splits per world."""
+    """Collects a trial's events for the whole batch as flat arrays, then splits per world.
+
+    parts: per `add`, its step (an int, or (K,) steps), kind code and (K,) world, robot and two
+    value arrays; the step and kind columns are expanded once, in `per_world`."""
 
     def __init__(self) -> None:
-        self.parts: list[tuple[np.ndarray, ...]] = []
+        self.parts: list[tuple[Any, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def add(
         self, step: int | np.ndarray, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray,
@@ -117,13 +120,20 @@ class _EventLog:
     ) -> None:
         """Events of one kind at `step` (or one step per event, (K,))."""
         if len(b):
-            steps = np.full(len(b), step, np.int32) if np.ndim(step) == 0 else \
-                np.asarray(step, np.int32)
-            self.parts.append((steps, np.full(len(b), _KIND[kind], np.int8), b, n, a, v))
+            self.parts.append((step, _KIND[kind], b, n, a, v))
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
         if self.parts:
-            step, kind, b, n, a, v = (np.concatenate(c) for c in zip(*self.parts, strict=True))
+            sizes = np.array([len(part[2]) for part in self.parts])
+            scalar = [np.ndim(part[0]) == 0 for part in self.parts]
+            step = np.repeat(np.array([part[0] if one else -1 for part, one in
+                                       zip(self.parts, scalar, strict=True)], np.int32), sizes)
+            ends = np.cumsum(sizes)
+            for part, one, end, size in zip(self.parts, scalar, ends, sizes, strict=True):
+                if not one:
+                    step[end - size : end] = part[0]
+            kind = np.repeat(np.array([part[1] for part in self.parts], np.int8), sizes)
+            b, n, a, v = (np.concatenate([part[k] for part in self.parts]) for k in range(2, 6))
         else:
             step, kind, b, n, a, v = (
                 np.zeros(0, dt)
@@ -240,9 +250,10 @@ def run_batch(
         rivals = opponent.initial(BL) if opponent is not None else np.zeros((BL, 0), np.int64)
         for t in range(T):
             active = ~worlds.done
-            if not active.any():
+            count = np.count_nonzero(active)
+            if count == 0:
                 break
-            playing = None if active.all() else active  # None: no mask to apply this step
+            playing = None if count == BL else active  # None: no mask to apply this step
             observed = worlds.observe()
             s = team_module.learning_state(observed[:, :N])
             states[t] = _held(playing, s, -1)
@@ -253,9 +264,8 @@ def run_batch(
                 new = _held(playing, actions[chosen], behaviour)
             else:
                 new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
-            switched = new != behaviour
-            if t > 0 and switched.any():
-                bi, ni = np.nonzero(switched)
+            if t > 0:
+                bi, ni = np.nonzero(new != behaviour)
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
             commands = behaviour
