@@ -29,16 +29,19 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs, for a 3000-step trial of 8 foragers (10,874 messages, 60 MB of JSON, 2.6 MB
-written): about as much again as zstd's pass over the JSON (about 40 ms) for the rest, mostly
-joining the text. Each message's fixed text is dumped once per trial into a template, and the
-values that change fill it from whole-trace numpy columns, BLOCK_STEPS steps at a time, turned
-into text by one orjson call per column (no per-robot dicts or json.dumps per step); the text is
-byte for byte what json.dumps writes for the same message. `_McapFile` takes a block's messages
-at once: their record headers packed with one struct call each, each chunk's records joined in
-one call, its message indexes built from numpy columns (none of the library's per-message Python
-record building). Messages are written in time order, so the file never exists as a list of
-messages in memory (at most one block's and one chunk's).
+What writing costs (a 3000-step trial of 8 learning foragers: 10,874 messages, 60 MB of JSON,
+2.6 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): about
+a third is zstd's pass over the JSON, a fifth joining each message's text, the rest turning the
+numbers into text, the objects' sphere lists and the records; all of it grows with the JSON's
+bytes and pieces, not with per-message Python. Each message's fixed text is dumped once per
+trial into a template, and the values that change fill it from whole-trace numpy columns,
+BLOCK_STEPS steps at a time, turned into text by one orjson call per block and dtype (no
+per-robot dicts or json.dumps per step); the text is byte for byte what json.dumps writes for
+the same message. `_McapFile` takes a block's messages at once: their record headers packed with
+one struct call each, each chunk's records joined in one call, its message indexes built from
+numpy columns (none of the library's per-message record objects). Messages are written in time
+order, so the file never exists as a list of messages in memory (at most one block's and one
+chunk's).
 """
 
 from __future__ import annotations
@@ -439,6 +442,16 @@ def _texts(values: np.ndarray) -> np.ndarray:
     return out.reshape(values.shape)
 
 
+def _texts_of(arrays: dict[str, Any], dtype: Any) -> dict[str, np.ndarray]:
+    """`_texts` of several arrays, each cast to `dtype`, at once (one orjson call): name ->
+    object array of the array's shape."""
+    arrays = {name: np.asarray(a, dtype=dtype) for name, a in arrays.items()}
+    texts = _texts(np.concatenate([a.reshape(-1) for a in arrays.values()]))
+    ends = np.cumsum([a.size for a in arrays.values()])
+    return {name: part.reshape(a.shape) for (name, a), part in zip(
+        arrays.items(), np.split(texts, ends[:-1]), strict=True)}
+
+
 def _few_texts(values: np.ndarray) -> np.ndarray:
     """`_texts` of values that take few distinct values (rewards), each written once (told apart
     by their bits, so 0.0 and -0.0 keep their own text)."""
@@ -581,17 +594,15 @@ class _Messages:
         xy = np.asarray(trace.robot_xy[steps], dtype=float)
         heading = np.asarray(trace.robot_heading[steps], dtype=float)
         qz, qw = _half_turns(heading)
-        columns = {
-            "sec": _texts(ns // 1_000_000_000), "nsec": _texts(ns % 1_000_000_000),
-            "step": _texts(np.arange(start, stop)),
-            "x": _texts(xy[..., 0]), "y": _texts(xy[..., 1]), "heading": _texts(heading),
-            "x4": _texts(_rounded(xy[..., 0], 4)), "y4": _texts(_rounded(xy[..., 1], 4)),
-            "qz": _texts(qz), "qw": _texts(qw),
-            "behaviour": _texts(np.asarray(trace.behaviour[steps], dtype=np.int64)),
-            "state": _texts(np.asarray(trace.state[steps], dtype=np.int64)),
-            "reward": _few_texts(trace.reward[steps]),
-            "name": self.name[steps], "colour": self.colour[steps], "text": self.text[steps],
-        }
+        floats = {"x": xy[..., 0], "y": xy[..., 1], "heading": heading,
+                  "x4": _rounded(xy[..., 0], 4), "y4": _rounded(xy[..., 1], 4), "qz": qz, "qw": qw}
+        ints = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000,
+                "step": np.arange(start, stop), "behaviour": trace.behaviour[steps],
+                "state": trace.state[steps]}
+        columns = {**_texts_of(floats, float), **_texts_of(ints, np.int64),
+                   "reward": _few_texts(trace.reward[steps]),
+                   "name": self.name[steps], "colour": self.colour[steps],
+                   "text": self.text[steps]}
         columns.update(self._objects(start, stop))
         if trace.robot_target is not None:
             columns["targets"] = self._targets(start, stop)
