@@ -385,15 +385,23 @@ class _Template:
         """The text with one %s per slot, in the order of `fields` (for a small template)."""
         return b"%s".join(piece.replace(b"%", b"%%") for piece in self.pieces)
 
-    def render(self, columns: dict[str, np.ndarray], steps: int) -> list[bytes]:
+    def render(self, columns: dict[str, Any], steps: int) -> list[bytes]:
         """The message of each of `steps` steps.
 
-        columns: name -> (steps,) or (steps, K) object arrays of JSON text (bytes, `_texts`).
+        columns: name -> the JSON text (bytes) of each step: (steps,) or (steps, K) object arrays
+        (`_texts`), a list (steps,), or (flat, K): a list of the (steps, K) texts in row-major
+        order (`_texts_of`).
         """
         parts: list[Any] = []
         for piece, (name, index) in zip(self.pieces, self.fields, strict=False):
-            column = columns[name] if index is None else columns[name][:, index]
-            parts += (repeat(piece, steps), column.tolist())
+            column = columns[name]
+            if isinstance(column, tuple):
+                values = column[0][index::column[1]]
+            elif isinstance(column, list):
+                values = column
+            else:
+                values = (column if index is None else column[:, index]).tolist()
+            parts += (repeat(piece, steps), values)
         parts.append(repeat(self.pieces[-1], steps))
         return list(map(b"".join, zip(*parts, strict=False)))
 
@@ -418,9 +426,9 @@ def _rounded(values: np.ndarray, places: int) -> np.ndarray:
     return out
 
 
-def _texts(values: np.ndarray) -> np.ndarray:
-    """Each value as json.dumps writes it (object array of bytes, same shape): ints in decimal,
-    floats by their repr, NaN and the infinities as `NaN`, `Infinity`, `-Infinity`.
+def _text_list(values: np.ndarray) -> list[bytes]:
+    """Each value as json.dumps writes it, in row-major order: ints in decimal, floats by their
+    repr, NaN and the infinities as `NaN`, `Infinity`, `-Infinity`.
 
     orjson writes the whole array in one call: its ints, and its floats of magnitude in
     [1e-4, 1e16) and zeros, are repr's text (the shortest that reads back, in positional
@@ -430,26 +438,37 @@ def _texts(values: np.ndarray) -> np.ndarray:
     values = np.asarray(values)
     floats = values.dtype.kind == "f"
     flat = np.ascontiguousarray(values.reshape(-1), dtype=np.float64 if floats else np.int64)
-    out = np.empty(flat.shape, dtype=object)
-    if flat.size:
-        out[:] = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+    if not flat.size:
+        return []
+    out = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
     if floats:
         size = np.abs(flat)
         with np.errstate(invalid="ignore"):
             other = ~((size >= 1e-4) & (size < 1e16)) & (flat != 0)
         for i in np.flatnonzero(other).tolist():
             out[i] = json.dumps(flat[i].item()).encode()
+    return out
+
+
+def _texts(values: np.ndarray) -> np.ndarray:
+    """`_text_list` as an object array of values' shape."""
+    values = np.asarray(values)
+    out = np.empty(values.size, dtype=object)
+    out[:] = _text_list(values)
     return out.reshape(values.shape)
 
 
-def _texts_of(arrays: dict[str, Any], dtype: Any) -> dict[str, np.ndarray]:
-    """`_texts` of several arrays, each cast to `dtype`, at once (one orjson call): name ->
-    object array of the array's shape."""
+def _texts_of(arrays: dict[str, Any], dtype: Any) -> dict[str, Any]:
+    """`_text_list` of several 1-D or 2-D arrays, each cast to `dtype`, at once (one orjson
+    call): name -> the list of a (n,) array's texts, or (flat, K) for a (n, K) array (the
+    row-major list and K, as `_Template.render` takes them)."""
     arrays = {name: np.asarray(a, dtype=dtype) for name, a in arrays.items()}
-    texts = _texts(np.concatenate([a.reshape(-1) for a in arrays.values()]))
-    ends = np.cumsum([a.size for a in arrays.values()])
-    return {name: part.reshape(a.shape) for (name, a), part in zip(
-        arrays.items(), np.split(texts, ends[:-1]), strict=True)}
+    texts = _text_list(np.concatenate([a.reshape(-1) for a in arrays.values()]))
+    out, at = {}, 0
+    for name, a in arrays.items():
+        part, at = texts[at:at + a.size], at + a.size
+        out[name] = part if a.ndim == 1 else (part, a.shape[1])
+    return out
 
 
 def _few_texts(values: np.ndarray) -> np.ndarray:
@@ -555,7 +574,7 @@ class _Messages:
             "pose": _pose_of(_slot("x"), _slot("y"), 0.02),
             "size": _size(0.4 * robot_r, 0.4 * robot_r, 0.04),
             "color": _slot("colour"),
-        }).format
+        })
         self.members = {kind: object_kind == kind for kind in self.kinds}
         """(M,) bool: the objects of each kind."""
         self.slot_of = np.searchsorted(self.kinds, object_kind)
@@ -669,15 +688,15 @@ class _Messages:
         """(n,) JSON lists of the target markers: one per robot with a finite target, in robot
         order, in its behaviour colour."""
         target = np.asarray(self.trace.robot_target[start:stop], dtype=float)  # (n, N, 2)
-        shown = np.isfinite(target).all(-1)
-        marks = np.full(shown.shape, b"", dtype=object)
-        rows, robots = np.nonzero(shown)
-        x = _texts(_rounded(target[rows, robots, 0], 4)).tolist()
-        y = _texts(_rounded(target[rows, robots, 1], 4)).tolist()
-        colour = self.target_colour[start:stop][rows, robots].tolist()
-        marks[rows, robots] = [self.marker % v for v in zip(x, y, colour, strict=True)]
-        out = np.empty(len(marks), dtype=object)
-        out[:] = [b"[" + b",".join([m for m in row if m]) + b"]" for row in marks.tolist()]
+        rows, robots = np.nonzero(np.isfinite(target).all(-1))  # by step, then robot
+        columns = _texts_of({"x": _rounded(target[rows, robots, 0], 4),
+                             "y": _rounded(target[rows, robots, 1], 4)}, float)
+        columns["colour"] = self.target_colour[start:stop][rows, robots]
+        marks = self.marker.render(columns, len(rows))
+        bounds = np.searchsorted(rows, np.arange(stop - start + 1)).tolist()
+        out = np.empty(stop - start, dtype=object)
+        out[:] = [b"[" + b",".join(marks[a:b]) + b"]"
+                  for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         return out
 
 
