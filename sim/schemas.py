@@ -212,6 +212,13 @@ def repel_zone(away: np.ndarray, sphere: float) -> np.ndarray:
         return _repel_zone(np.asarray(away, dtype=np.complex128), float(sphere))
 
 
+def as_xy(z: np.ndarray) -> np.ndarray:
+    """Complex positions (...) as a new (..., 2) float array of x, y (one copy: a complex128
+    array's memory is already x, y pairs)."""
+    z = np.ascontiguousarray(z, dtype=np.complex128)
+    return z.view(np.float64).reshape(z.shape + (2,)).copy()
+
+
 def noise(angle: np.ndarray) -> np.ndarray:
     """noise: unit vector in a pseudo-random direction; angle (...) radians -> (...) complex."""
     return np.exp(1j * angle)

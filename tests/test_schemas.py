@@ -105,3 +105,13 @@ def test_gains_table_reproduces_table_a1():
     assert (p.avoid_home_sphere, p.home_controlled, p.home_dead) == (4.0, 4.0, 3.0)
     assert (p.avoid_delivered_sphere, p.attractor_controlled, p.attractor_dead) == (1.0, 0.4, 0.0)
     assert (p.bin_controlled, p.bin_dead) == (0.4, 0.0)
+
+
+def test_as_xy_is_a_copy_of_x_and_y_in_pairs():
+    z = np.array([[1.5 - 2j, -0.25 + 4j], [0j, 3 + 0.5j]])
+    flipped = z[:, ::-1]  # not contiguous: still x, y per element
+    xy = schemas.as_xy(flipped)
+    assert xy.shape == (2, 2, 2)
+    assert np.array_equal(xy[..., 0], flipped.real) and np.array_equal(xy[..., 1], flipped.imag)
+    xy[0, 0, 0] = 99.0
+    assert z[0, 1].real == -0.25  # a copy, not a view of the positions

@@ -588,11 +588,11 @@ class ForagingWorlds:
 
     def attractor_xy(self) -> np.ndarray:
         """Attractor positions as (B, M, 2) floats."""
-        return np.stack((self.attractors.real, self.attractors.imag), -1)
+        return schemas.as_xy(self.attractors)
 
     def robot_xy(self) -> np.ndarray:
         """Robot positions as (B, N, 2) floats."""
-        return np.stack((self.pos.real, self.pos.imag), -1)
+        return schemas.as_xy(self.pos)
 
 
 Worlds = ForagingWorlds

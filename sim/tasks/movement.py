@@ -494,10 +494,10 @@ class MovementWorlds:
         """(B, N, 2) the attachment site each robot steered to this cycle (NaN where none: in
         no_formation, or no free site in range), for replays (8.3)."""
         targets = getattr(self, "_targets", np.full((self.B, self.N), np.nan + 1j * np.nan))
-        return np.stack((targets.real, targets.imag), -1)
+        return schemas.as_xy(targets)
 
     def robot_xy(self) -> np.ndarray:
-        return np.stack((self.pos.real, self.pos.imag), -1)
+        return schemas.as_xy(self.pos)
 
     def heading_angle(self) -> np.ndarray:
         return np.angle(self.heading)

@@ -1093,7 +1093,7 @@ class SoccerWorlds:
 
     def robot_xy(self) -> np.ndarray:
         """Robot positions (B, N, 2)."""
-        return np.stack((self.pos.real, self.pos.imag), -1)
+        return schemas.as_xy(self.pos)
 
     def heading_angle(self) -> np.ndarray:
         """Headings in radians (B, N)."""
@@ -1101,7 +1101,7 @@ class SoccerWorlds:
 
     def object_xy(self) -> np.ndarray:
         """The ball's position (B, 1, 2)."""
-        return np.stack((self.ball.real, self.ball.imag), -1)[:, None, :]
+        return schemas.as_xy(self.ball[:, None])
 
 
 Worlds = SoccerWorlds
