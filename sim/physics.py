@@ -236,8 +236,8 @@ class PhysicsBatch:
     def read(self) -> np.ndarray:
         """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
         self.io.read()
-        xy = self._rows[:, : self.n_robots, :2]
-        return xy[..., 0] + 1j * xy[..., 1]
+        xy = np.ascontiguousarray(self._rows[:, : self.n_robots, :2])  # x, y pairs: one copy
+        return xy.view(np.complex128)[..., 0]
 
     def drive(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None) -> None:
         """Command each robot's velocity (B, N) complex through its control body; step dt seconds.
