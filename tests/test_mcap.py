@@ -335,8 +335,9 @@ def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
     """Given the library's compression (zstd at its default level) and chunk CRCs, the writer
     gives the bytes `mcap.writer.Writer` gives for the same records, messages added in batches
     of any size: every chunk, message index, summary record and offset where the library puts
-    it."""
+    it; times that go back (the last 50 messages repeat earlier ones) included."""
     messages = _messages_of(traced)[:1500]
+    messages += messages[100:150]
     schemas = {"/scene": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
                "/robots": ("balch.RobotStates", b"{}"),
                "/events": ("foxglove.Log", mcap_writer._packaged_schema("Log"))}

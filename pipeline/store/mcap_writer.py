@@ -30,18 +30,18 @@ sha256). Each channel's messages carry sequence numbers from 0, publish time = l
 wall-clock time anywhere: the same trial gives the same bytes.
 
 What writing costs (a 3000-step trial of 8 learning foragers: 10,874 messages, 60 MB of JSON,
-2.6 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): about
-a third is zstd's pass over the JSON, a fifth joining each message's text, the rest turning the
-numbers into text, the objects' sphere lists and the records; all of it grows with the JSON's
-bytes and pieces, not with per-message Python. Each message's fixed text is dumped once per
-trial into a template, and the values that change fill it from whole-trace numpy columns,
-BLOCK_STEPS steps at a time, turned into text by one orjson call per block and dtype (no
-per-robot dicts or json.dumps per step); the text is byte for byte what json.dumps writes for
-the same message. `_McapFile` takes a block's messages at once: their record headers packed with
-one struct call each, each chunk's records joined in one call, its message indexes built from
-numpy columns (none of the library's per-message record objects). Messages are written in time
-order, so the file never exists as a list of messages in memory (at most one block's and one
-chunk's).
+2.6 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): a
+quarter to a third is zstd's pass over the JSON, a fifth joining each message's text, the rest
+turning the numbers into text, the objects' sphere lists and the records; all of it grows with
+the JSON's bytes and pieces, not with per-message Python. Each message's fixed text is dumped
+once per trial into a template, and the values that change fill it from whole-trace numpy
+columns, BLOCK_STEPS steps at a time, turned into text by one orjson call per block and dtype
+(no per-robot dicts or json.dumps per step); the text is byte for byte what json.dumps writes
+for the same message. `_McapFile` takes a block's messages at once: their record headers packed
+with one struct call each, each chunk's records joined in one call, its message indexes built
+from numpy columns (none of the library's per-message record objects). Messages are written in
+time order, so the file never exists as a list of messages in memory (at most one block's and
+one chunk's).
 """
 
 from __future__ import annotations
@@ -167,9 +167,9 @@ ZSTD_LEVEL = 1
 default (3) and a little smaller."""
 
 ZSTD_WINDOW_LOG = 18
-"""zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): many steps' messages,
-where the matches are (the step before's message), and a sixth faster than the wider window at
-the same size (a 3000-step trial of each task)."""
+"""zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): it spans several steps'
+messages, and the matches that count are in the step before's; on a 3000-step trial of each
+task it compresses a sixth faster than 2**19, to the same size."""
 
 
 def _compressor() -> Callable[[bytes], bytes]:
@@ -510,9 +510,9 @@ def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
 
 def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Quaternion z and w of each yaw (radians), as `_pose` writes them: round(sin(yaw / 2), 6)
-    and round(cos(yaw / 2), 6) (float arrays, heading's shape), with numpy's sin and cos (math's
-    bits on the machines tested; a last-bit difference would change a rounded value only within
-    a bit of a tie of its 6th decimal)."""
+    and round(cos(yaw / 2), 6) (float arrays, heading's shape), with numpy's sin and cos (the
+    bits of math's for 2 million random yaws on this project's machine; a last-bit difference
+    would change a rounded value only within a bit of a tie of its 6th decimal)."""
     halves = np.asarray(heading, dtype=float) / 2
     return _rounded(np.sin(halves), 6), _rounded(np.cos(halves), 6)
 
@@ -863,10 +863,9 @@ class _McapFile:
             sequence[mine] = np.arange(self._sequence[c - 1], self._sequence[c - 1] + n)
             self._sequence[c - 1] += n
             self._counts[c] = self._counts.get(c, 0) + n
-        if not self._messages:
-            self._start_time = int(times.min())
-        self._start_time = min(self._start_time, int(times.min()))
-        self._end_time = max(self._end_time, int(times.max()))
+        low, high = int(times.min()), int(times.max())
+        self._start_time = min(self._start_time, low) if self._messages else low
+        self._end_time = max(self._end_time, high)
         self._messages += k
         lengths = np.fromiter(map(len, datas), dtype=np.int64, count=k)
         clock = times.tolist()
@@ -891,7 +890,7 @@ class _McapFile:
                 self._index.setdefault(c, []).append(np.stack((at[pick], offsets[pick]), -1))
             start, end = int(at.min()), int(at.max())
             self._chunk_start = min(self._chunk_start, start) if self._held else start
-            self._chunk_end = max(self._chunk_end, end)
+            self._chunk_end = max(self._chunk_end, end) if self._held else end
             self._held += j - i
             self._size = base + int(ends[j - 1])
             if self._size > self._chunk_size:
