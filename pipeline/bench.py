@@ -397,14 +397,14 @@ def measure_plan(study: studies.Study, workers: int, steps: int,
     the shape's rate, at its task's typical length. `task`: only that task's batches."""
     batch_size = planning.batch_size_for(study, workers)
     plan = planning.make_plan(study, batch_size)
-    warmed: set[str] = set()
+    warmed: set[tuple[str, bool]] = set()
     rows, work = [], 0.0
     for (name, size, width, learning), batches in plan_shapes(plan).items():
         if task is not None and name != task:
             continue
-        if name not in warmed:  # one untimed slice per task: imports, caches
-            time_slice(batches[0], min(steps, 20), study.seed)
-            warmed.add(name)
+        if (name, learning) not in warmed:  # one untimed slice per task and kind: imports and
+            time_slice(batches[0], min(steps, 20), study.seed)  # compiling (the learners' too)
+            warmed.add((name, learning))
         rate = time_slice(batches[0], steps, study.seed)
         shape_work = sum(_plan_robot_steps(b) for b in batches)
         work += shape_work
