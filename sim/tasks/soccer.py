@@ -848,17 +848,6 @@ class SoccerWorlds:
         _observe_kernel(self.pos, self.ball, self.team, self._att, self.p.centre_radius, late, out)
         return out
 
-    def schema_vectors(self) -> np.ndarray:
-        """Every motor schema of SCHEMAS for every robot, (B, N, K) complex (`_schema_one`; a
-        cycle computes only those its robots' behaviours use)."""
-        out = np.zeros((self.B, self.n_robots, len(SCHEMAS)), dtype=np.complex128)
-        for b in range(self.B):
-            for i in range(self.n_robots):
-                for k in range(len(SCHEMAS)):
-                    out[b, i, k] = _schema_one(k, b, i, self.pos, self.ball, self.team,
-                                               self._att, self._geometry)
-        return out
-
     # --- one control cycle ------------------------------------------------------------------
 
     def place(
