@@ -36,6 +36,9 @@ and a team module provides:
     LEARNING_ACTIONS                            behaviour names a learner chooses among
     learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
     REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
+    PER_WORLD_PARAMS                            optional: task parameters only its teams,
+                                                rewards and opponent read (never the world), so
+                                                worlds of one batch may differ in them
     policy_name(actions (S,)) -> str            optional: a learned policy's name (Table 7.2)
 
 and, where the task has tables of its own (soccer's Table 7.3), a results module under
@@ -45,7 +48,7 @@ table_rows(runs, trials, entropy) -> rows, computed per experiment like the gene
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from types import ModuleType
 from typing import Any
 
@@ -94,6 +97,12 @@ class Task:
     @property
     def learning_states(self) -> int:
         return self.team.N_LEARNING_STATES
+
+    @property
+    def per_world_params(self) -> tuple[str, ...]:
+        """Task parameters the worlds of one batch may differ in (the team module's
+        PER_WORLD_PARAMS; none by default)."""
+        return tuple(getattr(self.team, "PER_WORLD_PARAMS", ()))
 
 
 TASKS: dict[str, Task] = {
@@ -155,7 +164,11 @@ def split_params(run: Any) -> tuple[Any, qlearning.QParams, dict[str, Any]]:
 def batch_key(run: Any) -> tuple:
     """What runs stepped in one batch must share (`pipeline.simulate.engine.Batch`): task,
     experiment, learning or not, team size, trials, the task's parameters and the engine's.
-    Conditions (teams, rewards) and learner parameters may differ within a batch."""
+    Conditions (teams, rewards), learner parameters and the task's `per_world_params` (read by
+    its teams, rewards and opponent only) may differ within a batch."""
     task_p, _, engine_p = split_params(run)
+    task = get(run.task)
+    defaults = task.defaults()
+    task_p = replace(task_p, **{name: defaults[name] for name in task.per_world_params})
     return (run.task, run.experiment, run.learning, run.team_size, run.trials, task_p,
             tuple(sorted(engine_p.items())))

@@ -69,6 +69,39 @@ def test_soccer_rewards_share_a_batch_and_games_of_any_length_count_alike():
     alone_vs_together(specs)
 
 
+def test_soccer_gammas_and_opponents_share_a_batch():
+    """touch_gamma and opponent are per-world parameters (read by the reward and the opposing
+    team only): a sweep over them plays in one batch, each world as it plays alone."""
+    from pipeline import tasks
+
+    specs = tuple(spec("soccer", "touch", True, 2, w, 3, trial_seconds=6.0, touch_gamma=g,
+                       opponent=o)
+                  for g, o in ((0.1, "control"), (1.0, "control"), (0.5, "kechze"),
+                               (1.0, "dteam")) for w in (0, 1))
+    assert len({tasks.batch_key(r) for r in specs}) == 1
+    together = alone_vs_together(specs)
+    # each world's scene names its own opponent (the rewards: the next test)
+    names = {dict(r.run.params)["opponent"]: r.scene.team_names[1] for r in together.runs}
+    assert names == {o: f"east ({o})" for o in ("control", "kechze", "dteam")}
+
+
+def test_each_world_gets_its_own_reward_parameters():
+    """The engine's groups give each world the reward of its own parameters: R_touch with
+    gamma 0.5 and 1.0 side by side, the same goal and touch times."""
+    from types import SimpleNamespace
+
+    from learners.soccer import reward_touch
+    from pipeline.simulate.engine import _Groups
+    from pipeline.tasks import get
+
+    groups = [("touch", (0.5,)), ("touch", (1.0,)), ("touch", (0.5,))]
+    params = {g: get("soccer").make_params({"touch_gamma": g[1][0]}) for g in groups}
+    ev = SimpleNamespace(scored=np.array([1, 1, -1]), closest=np.array([0, 0, 0]),
+                         since_touch_s=np.full((3, 2), 0.002))  # 2 ms since each robot's touch
+    reward = _Groups(groups).reward({g: reward_touch for g in groups}, ev, 2, params)
+    assert reward == pytest.approx(np.array([[0.25, 0.25], [1.0, 1.0], [-0.25, -0.25]]))
+
+
 def test_movement_formations_share_a_batch():
     short = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,
              "obstacles": 12}

@@ -39,9 +39,15 @@ def test_runs_expand_every_condition_size_and_world() -> None:
     learning8 = next(g for g in groups if g[0].experiment == "learning" and g[0].team_size == 8)
     assert [(r.condition, r.world) for r in learning8] == [
         (c, w) for c in ("local", "global", "shaped") for w in range(5)]
-    # the gamma sweep sets a reward parameter of the task's: one group per value
+    # gamma (a reward parameter) and the opponent are per-world parameters of soccer's: each
+    # sweep is one group, every value in it; a swept world parameter still splits groups
     gamma = [g for g in groups if g[0].experiment == "soccer-robocup-gamma"]
-    assert len(gamma) == 10 and all(len({r.condition for r in g}) == 1 for g in gamma)
+    assert len(gamma) == 1 and len(gamma[0]) == 100
+    assert sorted({dict(r.sweep)["touch_gamma"] for r in gamma[0]}) == pytest.approx(
+        [0.1 * k for k in range(1, 11)])
+    human = [g for g in groups if g[0].experiment == "soccer-robocup-human"]
+    assert len(human) == 1 and {dict(r.sweep)["opponent"] for r in human[0]} == {
+        "brispec", "dteam", "kechze"}
 
 
 def test_plan_is_deterministic_and_json_stable() -> None:
@@ -68,9 +74,12 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     assert plan.trials() == s.total_trials()
     whole = make_plan(s, 20)
     # foraging: hand-coded and learning 8 sizes each, the lab's 2 kinds x 2 sizes; soccer:
-    # simplified, 10 gamma values and 3 human-designed opponents (task parameters), 2 control
-    # rows; movement: fixed and learning x 8 sizes; a batch per group
-    assert len(whole.batches) == 8 + 8 + 4 + (1 + 10 + 3 + 2) + 2 * 8
+    # simplified, 10 gamma values x 10 worlds in 5 batches of 20 and 3 human-designed opponents
+    # x 10 in 2 of 15 (per-world parameters share a group), 2 control rows; movement: fixed and
+    # learning x 8 sizes; a batch per group of at most 20
+    assert len(whole.batches) == 8 + 8 + 4 + (1 + 5 + 2 + 2) + 2 * 8
+    gamma = [b for b in whole.batches if b.experiment == "soccer-robocup-gamma"]
+    assert [len(b.runs) for b in gamma] == [20] * 5
     assert {len(b.runs) for b in whole.batches if b.experiment == "learning"} == {15}
     lab = [b.batch_id for b in whole.batches if b.experiment == "lab"]
     assert lab == ["foraging.lab.n1.g0.r0-4", "foraging.lab.n1.g1.r0-4",
@@ -80,12 +89,12 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
 def test_batch_size_leaves_several_tasks_per_cpu() -> None:
     s = studies.load("full-study")
     runs = sum(len(g) for g in run_groups(s))
-    assert batch_size_for(s, 1) == 20  # the largest groups: 2 soccer rewards x 10, 4 formations x 5
+    assert batch_size_for(s, 1) == 100  # the largest group: 10 soccer gammas x 10 worlds
     for cpus in (1, 2, 16, 64, 1000):
         size = batch_size_for(s, cpus)
         batches = len(make_plan(s, size).batches)
         assert batches >= min(TASKS_PER_CPU * cpus, runs)
-        if size < 20:
+        if size < 100:
             assert len(make_plan(s, size + 1).batches) < TASKS_PER_CPU * cpus
     assert batch_size_for(s, 1000) == 1
 
@@ -108,8 +117,9 @@ def test_scale_shrinks_the_plan() -> None:
     small = make_plan(studies.load("full-study", scale=0.2), 5)
     # one world: 3 conditions a group, 1 in the lab's (hand-coded and learning groups apart)
     assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {1, 3}
-    # 2 runs, or simplified soccer's 2 rewards x 2 runs
-    assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2, 4}
+    # 2 control runs, simplified soccer's 2 rewards x 2 runs, 3 opponents x 2 runs in 2 batches
+    # of 3, 10 gammas x 2 runs in 4 batches of 5
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2, 3, 4, 5}
     hand = next(b for b in small.batches if b.experiment == "hand-coded")
     assert hand.segments == ((0, 20),)
     assert small.trials() == studies.load("full-study", scale=0.2).total_trials()

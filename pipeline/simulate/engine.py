@@ -15,9 +15,11 @@ the run key and the trial index, so results do not depend on which batch a run i
 
 A batch's runs share the task, experiment, team size, trial count, kind (learning or
 hand-coded) and the world's and engine's parameters; their conditions (hand-coded team or
-reward) and learner parameters (`learners.qlearning.QParams`, e.g. the variants of a sweep) may
-differ from world to world: each world is stepped with its own team or reward and learner
-settings, and its numbers are those it would have in a batch of its own.
+reward), learner parameters (`learners.qlearning.QParams`, e.g. the variants of a sweep) and
+the task parameters its teams, rewards and opponent alone read (the task's per_world_params:
+soccer's touch_gamma and opponent) may differ from world to world: each world is stepped with
+its own team, reward, opponent and learner settings, and its numbers are those it would have in
+a batch of its own.
 
 One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query, and the
 opponent's FSA where the task has one) -> motor schemas, physics and task rules (the task's
@@ -51,7 +53,8 @@ _KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
 @dataclass(frozen=True)
 class Batch:
     """Runs stepped in lockstep: same task, experiment, kind, team size, trials, and world and
-    engine parameters (`batch_key`); conditions and learner parameters may differ."""
+    engine parameters (`batch_key`); conditions, learner parameters and the task's per-world
+    parameters may differ."""
 
     runs: tuple[RunSpec, ...]
     study_seed: int
@@ -209,16 +212,23 @@ def run_batch(
         )
         for r in runs
     ]
-    scenes = [Scene(**world.scene(p, layout)) for layout in layouts]
+    # Each run's own task parameters: the world reads those all runs share (`p`, batch_key);
+    # teams, rewards, opponents and scenes read the run's own (the task's per_world_params).
+    own_p = [task_p for task_p, _, _ in splits]
+    scenes = [Scene(**world.scene(own_p[w], layout)) for w, layout in enumerate(layouts)]
     names = (world.BEHAVIOURS, world.FEATURES)
     learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
-    conditions = [r.condition for r in runs]
-    names_of = list(dict.fromkeys(conditions))
+    # worlds in groups of the same condition and per-world parameters, in batch order
+    groups = [(r.condition, tuple(getattr(own_p[w], k) for k in task.per_world_params))
+              for w, r in enumerate(runs)]
+    group_p = {g: own_p[groups.index(g)] for g in dict.fromkeys(groups)}
     teams = None if first.learning else {
-        c: team_module.make_team(c, N, p, *names) for c in names_of}
-    opponent = team_module.opponent(p, N, *names)
-    team_of = [None if teams is None else teams[c] for c in conditions]
-    reward_fns = {c: team_module.REWARD_FUNCTIONS[c] for c in names_of} \
+        g: team_module.make_team(g[0], N, q, *names) for g, q in group_p.items()}
+    opponents = {g: team_module.opponent(q, N, *names) for g, q in group_p.items()}
+    if all(o is None for o in opponents.values()):
+        opponents = None
+    team_of = [None if teams is None else teams[g] for g in groups]
+    reward_fns = {g: team_module.REWARD_FUNCTIONS[g[0]] for g in group_p} \
         if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
@@ -227,7 +237,7 @@ def run_batch(
     for group in trial_groups(start, stop, trace, lanes):
         L = len(group)  # trials played side by side: world l * B + w is run w's trial group[l]
         BL = L * B
-        lane_of = _Conditions(conditions * L)
+        lane_of = _Groups(groups * L)
         streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group for r in runs]
         worlds = world.Worlds(p, layouts * L, [s[0] for s in streams],
                               **_world_options(team_module, p, N, team_of * L))
@@ -247,7 +257,8 @@ def run_batch(
             behaviour = np.full((B, N), -1, dtype=np.int64)
         else:
             behaviour = lane_of.initial(teams, N)
-        rivals = opponent.initial(BL) if opponent is not None else np.zeros((BL, 0), np.int64)
+        rivals = lane_of.initial(opponents, R - N) if opponents is not None \
+            else np.zeros((BL, 0), np.int64)
         for t in range(T):
             active = ~worlds.done
             count = np.count_nonzero(active)
@@ -269,15 +280,15 @@ def run_batch(
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
             commands = behaviour
-            if opponent is not None:
-                rivals = _held(playing, opponent.act(rivals, observed[:, N:]), rivals)
+            if opponents is not None:
+                rivals = _held(playing, lane_of.act(opponents, rivals, observed[:, N:]), rivals)
                 commands = np.concatenate((behaviour, rivals), axis=1)
             ev = worlds.step(commands)
             played += active
             for kind, bi, ni, ai, vi in worlds.step_events(ev):
                 log.add(t, kind, bi, ni, ai, vi)
             if reward_fns is not None:
-                reward = _held(playing, lane_of.reward(reward_fns, ev, N, p), reward)
+                reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
                 reward_sum += reward.sum(-1) * active
             if rec is not None:
                 rec.record(t, worlds, commands, observed, reward)
@@ -330,7 +341,7 @@ def run_batch(
                     run,
                     final_policy=policy[w].copy() if policy is not None else None,
                     visits=state.visits[w].copy(),
-                    roles=None if teams is None else teams[run.condition].roles.copy(),
+                    roles=None if teams is None else teams[groups[w]].roles.copy(),
                     behaviour_names=list(team_module.LEARNING_ACTIONS if first.learning
                                          else world.BEHAVIOURS),
                     scene=scenes[w],
@@ -339,40 +350,43 @@ def run_batch(
     return state
 
 
-class _Conditions:
-    """The worlds of a batch by condition (hand-coded team or reward), in batch order."""
+class _Groups:
+    """The worlds of a batch by group (condition, i.e. hand-coded team or reward, and the
+    task's per-world parameters), in batch order."""
 
-    def __init__(self, conditions: list[str]) -> None:
-        self.names = list(dict.fromkeys(conditions))
-        labels = np.array(conditions)
-        self.index = {c: np.flatnonzero(labels == c) for c in self.names}  # (K,) each
-        self.B = len(conditions)
+    def __init__(self, groups: list[Any]) -> None:
+        self.names = list(dict.fromkeys(groups))
+        self.index = {g: np.array([k for k, h in enumerate(groups) if h == g], dtype=np.int64)
+                      for g in self.names}  # (K,) each
+        self.B = len(groups)
 
-    def initial(self, teams: dict[str, Any], N: int) -> np.ndarray:
-        """Starting behaviours (B, N), each world's from its hand-coded team."""
-        return self._rows(lambda c, idx: teams[c].initial(len(idx)), N)
+    def initial(self, teams: dict[Any, Any], N: int) -> np.ndarray:
+        """Starting behaviours (B, N), each world's from its group's team."""
+        return self._rows(lambda g, idx: teams[g].initial(len(idx)), N)
 
-    def act(self, teams: dict[str, Any], behaviour: np.ndarray, state: np.ndarray) -> np.ndarray:
+    def act(self, teams: dict[Any, Any], behaviour: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Next behaviours (B, N) from behaviours and perceptual states (B, N), each world's
-        from its hand-coded team (a team acts on each world's rows alone)."""
-        return self._rows(lambda c, idx: teams[c].act(behaviour[idx], state[idx]), state.shape[1],
-                          whole=lambda c: teams[c].act(behaviour, state))
+        from its group's team (a team acts on each world's rows alone)."""
+        return self._rows(lambda g, idx: teams[g].act(behaviour[idx], state[idx]), state.shape[1],
+                          whole=lambda g: teams[g].act(behaviour, state))
 
-    def reward(self, fns: dict[str, Callable], ev: Any, N: int, p: Any) -> np.ndarray:
-        """Rewards (B, N), each world's from its reward function (which reads the whole batch's
-        events; each condition's own rows are kept)."""
-        return self._rows(lambda c, idx: fns[c](ev, N, p)[idx], N, whole=lambda c: fns[c](ev, N, p))
+    def reward(self, fns: dict[Any, Callable], ev: Any, N: int,
+               params: dict[Any, Any]) -> np.ndarray:
+        """Rewards (B, N), each world's from its group's reward function and parameters (which
+        reads the whole batch's events; each group's own rows are kept)."""
+        return self._rows(lambda g, idx: fns[g](ev, N, params[g])[idx], N,
+                          whole=lambda g: fns[g](ev, N, params[g]))
 
-    def _rows(self, part: Callable[[str, np.ndarray], np.ndarray], N: int,
-              whole: Callable[[str], np.ndarray] | None = None) -> np.ndarray:
-        """(B, N) rows, each condition's from part(condition, worlds) (K, N); with one
-        condition, whole(condition) (or part) as it is."""
+    def _rows(self, part: Callable[[Any, np.ndarray], np.ndarray], N: int,
+              whole: Callable[[Any], np.ndarray] | None = None) -> np.ndarray:
+        """(B, N) rows, each group's from part(group, worlds) (K, N); with one group,
+        whole(group) (or part) as it is."""
         if len(self.names) == 1:
-            c = self.names[0]
-            return whole(c) if whole is not None else part(c, self.index[c])
+            g = self.names[0]
+            return whole(g) if whole is not None else part(g, self.index[g])
         out = None
-        for c, idx in self.index.items():
-            rows = part(c, idx)
+        for g, idx in self.index.items():
+            rows = part(g, idx)
             if out is None:
                 out = np.zeros((self.B, N), dtype=rows.dtype)
             out[idx] = rows
