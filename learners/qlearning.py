@@ -159,7 +159,7 @@ class QLearners:
             self._decay, self._max_steps, self._every, self._step, self._accumulate,
             self._decay_per_query))
         self._everyone = np.ones(B, dtype=bool)  # every world playing
-        self.learning = True
+        self.learning = np.ones(B, dtype=bool)  # (B,) False: acting greedily, not updating
         self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
 
     @staticmethod
@@ -179,19 +179,31 @@ class QLearners:
                 raise ValueError(f"q_init must be 'zero' or 'uniform', not {init!r}")
         return np.stack(tables)
 
-    def begin_trial(self, explore_u: np.ndarray, explore_a: np.ndarray) -> None:
-        """Start a trial. explore_u (T, B, N) uniform [0, 1) draws for the epsilon test and
-        explore_a (T, B, N) random actions, one per step (drawn per world from its trial seed)."""
+    def begin_trial(self, explore_u: np.ndarray, explore_a: np.ndarray,
+                    worlds: np.ndarray | None = None) -> None:
+        """Start a trial in every world, or in the worlds (K,) given (each world may be at its
+        own trial and step). explore_u (T, K, N) uniform [0, 1) draws for the epsilon test and
+        explore_a (T, K, N) random actions, one per step (drawn per world from its trial seed)."""
         B, N = self.epsilon.shape
-        self._u = np.ascontiguousarray(explore_u, dtype=np.float64)
-        self._a = np.ascontiguousarray(explore_a, dtype=np.int64)
-        self.prev_state = np.full((B, N), -1, dtype=np.int64)
-        self.action = np.zeros((B, N), dtype=np.int64)
-        self.changes = np.zeros((B, N), dtype=np.int64)
-        self.last_reward = np.full((B, N), np.nan)  # "step": the reward of the previous cycle
-        self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": cycle of the last query
-        self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
-        self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action per change
+        if worlds is None:
+            self._u = np.ascontiguousarray(explore_u, dtype=np.float64)
+            self._a = np.ascontiguousarray(explore_a, dtype=np.int64)
+            self.prev_state = np.full((B, N), -1, dtype=np.int64)
+            self.action = np.zeros((B, N), dtype=np.int64)
+            self.changes = np.zeros((B, N), dtype=np.int64)
+            self.last_reward = np.full((B, N), np.nan)  # "step": the previous cycle's reward
+            self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": last query's cycle
+            self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
+            self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action
+            return
+        self._u[:, worlds] = explore_u
+        self._a[:, worlds] = explore_a
+        self.prev_state[worlds] = -1
+        self.action[worlds] = 0
+        self.changes[worlds] = 0
+        self.last_reward[worlds] = np.nan
+        self.last_query[worlds] = 0
+        self.reward_since[worlds] = 0.0
 
     def _update(
         self, mask: np.ndarray, reward: np.ndarray, next_state: np.ndarray | None
@@ -210,35 +222,44 @@ class QLearners:
         return PolicyChanges(b, n, s, a)
 
     def act(
-        self, step: int, state: np.ndarray, reward: np.ndarray, active: np.ndarray | None = None
+        self, step: int | np.ndarray, state: np.ndarray, reward: np.ndarray,
+        active: np.ndarray | None = None,
     ) -> tuple[np.ndarray, PolicyChanges | None]:
         """Query the learners that `QParams.query` says to query at this step.
 
-        state: (B, N) perceptual states; reward: (B, N) reward of this step; active: (B,) bool,
-        the worlds still playing (the learners of a world whose trial has ended are not
-        queried; default: all). Returns the active actions (B, N) and the policy changes of this
-        step's updates (None if no update ran).
+        step: the cycle of the trial, one for all worlds or (B,) each world's own; state: (B, N)
+        perceptual states; reward: (B, N) reward of this step; active: (B,) bool, the worlds
+        still playing (the learners of a world whose trial has ended are not queried; default:
+        all). Returns the active actions (B, N) and the policy changes of this step's updates
+        (None if no update ran).
         """
         playing = self._everyone if active is None else np.asarray(active, dtype=bool)
+        steps = np.broadcast_to(np.asarray(step, dtype=np.int64), playing.shape)
         count = _act_kernel(
-            step, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
+            steps, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
             playing, self.learning, self.q, self.epsilon, self.prev_state, self.action,
-            self.last_reward, self.last_query, self.reward_since, self._u[step], self._a[step],
+            self.last_reward, self.last_query, self.reward_since, self._u, self._a,
             self._alpha, self._gamma, *self._settings, self.changes, self._changed)
         return self.action, (self._policy_changes(count) if count >= 0 else None)
 
-    def end_trial(self, reward: np.ndarray) -> PolicyChanges | None:
+    def end_trial(self, reward: np.ndarray,
+                  worlds: np.ndarray | None = None) -> PolicyChanges | None:
         """The end-of-trial update (`QParams.terminal`) with the last reward (B, N) (or, with
         "accumulated", the rewards since each robot's last query) for every robot that acted this
-        trial; with epsilon_decay_per = "trial", epsilon decays once here."""
-        if not self.learning:
+        trial, in every world or in the worlds (K,) given whose trials end now; with
+        epsilon_decay_per = "trial", epsilon decays once here. Worlds not learning (greedy
+        evaluation trials) are left alone."""
+        ending = self.learning.copy()
+        if worlds is not None:
+            ending &= np.isin(np.arange(len(ending)), worlds)
+        if not ending.any():
             return None
         if self._any["decay_per_trial"]:
-            self.epsilon = np.where(self._decay_per_trial, self.epsilon * self._decay,
-                                    self.epsilon)
+            self.epsilon = np.where(self._decay_per_trial & ending[:, None],
+                                    self.epsilon * self._decay, self.epsilon)
         if self._any["accumulate"]:
             reward = np.where(self._accumulate, self.reward_since, reward)
-        acted = self.prev_state >= 0
+        acted = (self.prev_state >= 0) & ending[:, None]
         out = []
         # bootstrap: s_T is the robot's current state, the state its last query saw (a robot is
         # queried whenever its state changes, so no later state goes unseen)
@@ -310,17 +331,19 @@ def _update_kernel(q, mask, prev_state, action, reward, next_state, bootstrap, a
 
 
 @njit(cache=True)
-def _act_kernel(step, state, reward, playing, learning, q, epsilon, prev_state, action,
+def _act_kernel(steps, state, reward, playing, learning, q, epsilon, prev_state, action,
                 last_reward, last_query, reward_since, u, a_random, alpha, gamma, decay,
                 max_steps, every, by_step, accumulate, decay_per_query, changes,
                 changed) -> int:
-    """`QLearners.act` for the whole batch, in place. state, reward: (B, N); playing: (B,);
-    u, a_random: (B, N) this step's exploration draws; per-world settings (B,). Returns the
-    number of policy changes, or -1 when no update ran."""
+    """`QLearners.act` for the whole batch, in place. steps, playing, learning: (B,) each
+    world's cycle, whether it plays and whether it learns; state, reward: (B, N); u, a_random:
+    (T, B, N) the trial's exploration draws; per-world settings (B,). Returns the number of
+    policy changes, or -1 when no update ran."""
     count = 0
     updated = False
     B, N = state.shape
     for b in range(B):
+        step = steps[b]
         for n in range(N):
             s = state[b, n]
             query = s != prev_state[b, n]
@@ -338,15 +361,15 @@ def _act_kernel(step, state, reward, playing, learning, q, epsilon, prev_state, 
                 r = reward_since[b, n]
             if not query:
                 continue
-            if learning and prev_state[b, n] >= 0:
+            if learning[b] and prev_state[b, n] >= 0:
                 updated = True
                 target = r + gamma[b] * q[b, n, s].max()
                 count = _update_one(q, b, n, prev_state[b, n], action[b, n], target, alpha[b],
                                     changes, changed, count)
             chosen = _argmax(q[b, n, s])
-            if learning:
-                if u[b, n] < epsilon[b, n]:
-                    chosen = a_random[b, n]
+            if learning[b]:
+                if u[step, b, n] < epsilon[b, n]:
+                    chosen = a_random[step, b, n]
                 if decay_per_query[b]:
                     epsilon[b, n] = epsilon[b, n] * decay[b]
             action[b, n] = chosen

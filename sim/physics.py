@@ -69,28 +69,43 @@ class SpaceIO:
         self._get_store = np.zeros((B, R * 4 + _SPARE_FLOATS))
         self.rows = self._get_store[:, : R * 4].reshape(B, R, 4)  # a view
         self.out = np.zeros((B, R, 2))
-        self._keep = []  # the pymunk.batch buffers and request blocks the pointers point into
-        addresses = {"space": [], "get": [], "get_array": [], "set": [], "set_array": []}
-        for b, space in enumerate(spaces):
-            space.step(0.0)
-            get, put = pb.Buffer(), pb.Buffer()
-            get.set_float_buf(self._get_store[b])
-            put.set_float_buf(self.out[b].reshape(-1))
-            get_data, put_data = batched_request(get, POS_VEL), batched_request(put, VEL)
-            self._keep += [get, put, get_data, put_data]
-            for key, cdata in (("space", space._space), ("get", get_data),
-                               ("get_array", get._float_arr), ("set", put_data),
-                               ("set_array", put._float_arr)):
-                addresses[key].append(chipmunk.pointer(cdata))
+        self._keep: list[list] = []  # per world: the pymunk.batch buffers and request
+        # blocks its pointers point into
         self._spaces, self._gets, self._get_arrays, self._sets, self._set_arrays = (
-            np.array(addresses[key], dtype=np.int64)
-            for key in ("space", "get", "get_array", "set", "set_array"))
+            np.zeros(B, dtype=np.int64) for _ in range(5))
+        for b, space in enumerate(spaces):
+            self._attach(b, space)
         self._every = np.arange(B)
         self.read()
-        for b, buf in enumerate(self._keep[::4]):
-            moved = chipmunk.pointer(buf._float_arr.arr) != self._get_store[b].ctypes.data
-            if moved or buf._float_arr.num != R * 4:
-                raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
+
+    def _attach(self, b: int, space: pymunk.Space) -> None:
+        """World b's rows are those of `space`: pymunk.batch buffers over row b of the get and
+        set arrays, their request blocks, and the space's pointer for the compiled loops."""
+        R = self.rows.shape[1]
+        space.step(0.0)
+        get, put = pb.Buffer(), pb.Buffer()
+        get.set_float_buf(self._get_store[b])
+        put.set_float_buf(self.out[b].reshape(-1))
+        get_data, put_data = batched_request(get, POS_VEL), batched_request(put, VEL)
+        if b < len(self._keep):
+            self._keep[b] = [get, put, get_data, put_data]
+        else:
+            self._keep.append([get, put, get_data, put_data])
+        for table, cdata in ((self._spaces, space._space), (self._gets, get_data),
+                             (self._get_arrays, get._float_arr), (self._sets, put_data),
+                             (self._set_arrays, put._float_arr)):
+            table[b] = chipmunk.pointer(cdata)
+        self.read(np.array([b]))
+        moved = chipmunk.pointer(get._float_arr.arr) != self._get_store[b].ctypes.data
+        if moved or get._float_arr.num != R * 4:
+            raise RuntimeError("pymunk.batch wrote its rows outside the buffer it was given")
+
+    def replace(self, b: int, space: pymunk.Space) -> None:
+        """World b is now `space` (a world starting its next trial alone): same rows, read."""
+        if self.count_rows(space) != self.rows.shape[1]:
+            raise ValueError("a replacing space must have the rows of the one it replaces")
+        self.spaces[b] = space
+        self._attach(b, space)
 
     @staticmethod
     def count_rows(space: pymunk.Space) -> int:
@@ -193,6 +208,12 @@ class PhysicsBatch:
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
         self.io = SpaceIO(self.spaces)
         self._rows = self.io.rows
+
+    def replace(self, b: int, other: "PhysicsBatch", k: int = 0) -> None:
+        """World b becomes world k of `other` (built from a world's layout alone: a world
+        starting its next trial while the rest of the batch plays on)."""
+        self.spaces[b] = other.spaces[k]
+        self.io.replace(b, other.spaces[k])
 
     def _build(
         self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray

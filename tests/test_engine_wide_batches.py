@@ -159,3 +159,43 @@ def test_hand_coded_trials_side_by_side_match_one_at_a_time(monkeypatch, task, s
         if x.trace is not None:
             assert np.array_equal(x.trace.robot_xy, y.trace.robot_xy)
     assert len({r.performance for r in wide.trials}) > 1  # the trials are different draws
+
+
+SHORT_FIELD = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,
+               "obstacles": 12}
+
+
+@pytest.mark.parametrize("learning, conditions", [
+    (True, ("local", "global")),
+    (False, ("line", "diamond", "no_formation")),
+])
+def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(monkeypatch, learning,
+                                                                       conditions):
+    """A world whose trial ends starts its run's next trial while the others play on (slots);
+    every record, event, visit profile, policy and trace equals that of trials played in
+    lockstep (each trial's worlds built together, the batch waiting for its last world)."""
+    from sim.tasks.movement import MovementWorlds
+
+    specs = tuple(spec("movement", c, learning, 3, w, 7, **SHORT_FIELD)
+                  for c in conditions for w in (0, 1))
+    traced = lambda k: k in (0, 6)  # noqa: E731
+
+    def play() -> Collect:
+        out = Collect()
+        state = run_batch(Batch(specs, 9), out, 0, 4, trace=traced)
+        run_batch(Batch(specs, 9), out, 4, 7, state, trace=traced)
+        return out
+
+    ragged = play()
+    monkeypatch.delattr(MovementWorlds, "restart")
+    lockstep = play()
+    same(ragged, lockstep)
+    assert [r.robot_metrics for r in ragged.trials] == [r.robot_metrics for r in lockstep.trials]
+    assert [(r.run.run_id, r.trial) for r in ragged.trials] == [
+        (r.run.run_id, r.trial) for r in lockstep.trials]
+    for x, y in zip(ragged.trials, lockstep.trials, strict=True):
+        assert (x.trace is None) == (y.trace is None) == (x.trial not in (0, 6))
+        if x.trace is not None:
+            assert np.array_equal(x.trace.robot_xy, y.trace.robot_xy)
+    steps = {r.metrics["steps"] for r in ragged.trials}
+    assert len(steps) > 3  # trials do end at different cycles

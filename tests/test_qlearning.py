@@ -135,7 +135,7 @@ def test_epsilon_decays_per_trial_when_asked():
     assert lrn.epsilon[0, 0] == pytest.approx(0.1)  # four queries, no decay
     lrn.end_trial(np.zeros((1, 1)))
     assert lrn.epsilon[0, 0] == pytest.approx(0.099)
-    lrn.learning = False
+    lrn.learning[:] = False
     lrn.end_trial(np.zeros((1, 1)))  # frozen evaluation trials do not decay it
     assert lrn.epsilon[0, 0] == pytest.approx(0.099)
 

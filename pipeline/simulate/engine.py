@@ -90,13 +90,16 @@ each control cycle (`pipeline bench`: 16 to 64 worlds of 8 foraging robots go fr
 robot-steps/s; wider gains little)."""
 
 
-def trial_groups(start: int, stop: int, trace: Callable[[int], bool],
-                 lanes: int) -> list[list[int]]:
+def trial_groups(start: int, stop: int, trace: Callable[[int], bool], lanes: int,
+                 queued: bool = False) -> list[list[int]]:
     """Trials [start, stop) in the groups `run_batch` plays side by side: consecutive untraced
-    trials, at most `lanes` a group; a traced trial alone (its trace holds one world per run)."""
+    trials, at most `lanes` a group (queued: however many, the task's worlds restarting one by
+    one take them in turn on `lanes` slots per run); a traced trial alone (its trace holds one
+    world per run)."""
     groups: list[list[int]] = []
     for trial in range(start, stop):
-        if trace(trial) or not groups or len(groups[-1]) >= lanes or trace(groups[-1][0]):
+        full = not queued and len(groups[-1]) >= lanes if groups else False
+        if trace(trial) or not groups or full or trace(groups[-1][0]):
             groups.append([trial])
         else:
             groups[-1].append(trial)
@@ -234,23 +237,35 @@ def run_batch(
     eval_start = first.trials - int(engine_p["evaluation_trials"])
     lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
-    for group in trial_groups(start, stop, trace, lanes):
-        L = len(group)  # trials played side by side: world l * B + w is run w's trial group[l]
+    restarts = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
+    for group in trial_groups(start, stop, trace, lanes, queued=restarts):
+        # Slots: slot l * B + w plays run w's trials, first group[l], then (a task whose worlds
+        # restart one by one) the run's next trial not yet started, as soon as its own ends.
+        L = min(lanes, len(group))
         BL = L * B
         lane_of = _Groups(groups * L)
-        streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group for r in runs]
+        run_of = np.tile(np.arange(B), L)  # (BL,) each slot's run
+        waiting = [list(group[L:]) for _ in range(B)]  # per run: trials not yet started
+        played_trials: list[tuple[int, int]] = []  # (trial, run) of each record, by record id
+        record_of = np.zeros(BL, dtype=np.int64)  # each slot's current record id
+        finished: dict[int, dict[str, Any]] = {}  # record id -> what its TrialRecord needs
+        streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group[:L] for r in runs]
         worlds = world.Worlds(p, layouts * L, [s[0] for s in streams],
                               **_world_options(team_module, p, N, team_of * L))
         R = worlds.n_robots
         log = _EventLog()
         rec = _Trace(T, BL, R, worlds.object_xy().shape[1]) if trace(group[0]) else None
         states = np.full((T, BL, N), -1, dtype=np.int64)  # -1: not played (uncounted)
-        played = np.zeros(BL, dtype=np.int64)
+        played = np.zeros(BL, dtype=np.int64)  # each slot's cycles in its current trial
+        idle = np.zeros(BL, dtype=bool)  # slots whose runs have no trial left in this group
         reward = np.zeros((BL, N))
         reward_sum = np.zeros(BL)
-        if learners is not None:  # one trial at a time (L = 1)
-            trial = group[0]
-            learners.learning = trial < eval_start
+        slots = np.arange(BL)
+        for k in slots:
+            record_of[k] = len(played_trials)
+            played_trials.append((group[k // B], int(run_of[k])))
+        if learners is not None:  # one slot per run (L = 1): its trials one after another
+            learners.learning[:] = group[0] < eval_start
             u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
             a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
             learners.begin_trial(u, a)
@@ -259,76 +274,119 @@ def run_batch(
             behaviour = lane_of.initial(teams, N)
         rivals = lane_of.initial(opponents, R - N) if opponents is not None \
             else np.zeros((BL, 0), np.int64)
-        for t in range(T):
-            active = ~worlds.done
+
+        def finish(ks: np.ndarray) -> None:
+            """Slots ks end their trials: learners' last update, visits, the record's numbers;
+            then each starts its run's next waiting trial, or idles."""
+            if learners is not None:
+                changes = learners.end_trial(reward, ks)
+                if changes is not None:  # at each world's last step
+                    log.add(played[changes.b] - 1, "policy_change", record_of[changes.b],
+                            changes.n, changes.state, changes.action)
+            performance = worlds.performance()
+            task_metrics = worlds.trial_metrics()
+            robot_metrics = worlds.robot_metrics()
+            for k in ks:
+                trial, w = played_trials[record_of[k]]
+                if trial >= window_start:  # the visit window
+                    seen = states[: played[k], k]
+                    flat = (np.arange(N) * S + seen)[seen >= 0]
+                    state.visits[w] += np.bincount(flat, minlength=N * S).reshape(N, S)
+                changes_total = int(learners.changes[k].sum()) if learners is not None else 0
+                finished[int(record_of[k])] = {
+                    "slot": int(k), "performance": float(performance[k]),
+                    "metrics": {
+                        "policy_changes": float(changes_total),
+                        "policy_changes_mean": float(changes_total) / N,
+                        "steps": float(played[k]),
+                        **task_metrics[k],
+                        "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
+                    },
+                    "robot_metrics": {key: np.asarray(v).tolist()
+                                      for key, v in robot_metrics[k].items()},
+                    "steps": int(played[k]),
+                }
+                if waiting[run_of[k]]:
+                    begin(int(k), waiting[run_of[k]].pop(0))
+                else:
+                    idle[k] = True
+
+        def begin(k: int, trial: int) -> None:
+            """Slot k starts trial `trial` of its run, with that trial's own draws."""
+            w = int(run_of[k])
+            record_of[k] = len(played_trials)
+            played_trials.append((trial, w))
+            world_rng, learner_rng = seeding.trial_rngs(seed, runs[w], trial, 2)
+            worlds.restart(k, layouts[w], world_rng)
+            if learners is not None:
+                learners.learning[k] = trial < eval_start
+                u = learner_rng.random((T, N))[:, None]
+                a = learner_rng.integers(0, len(actions), (T, N))[:, None]
+                learners.begin_trial(u, a, np.array([k]))
+                behaviour[k] = -1
+            else:
+                behaviour[k] = teams[groups[w]].initial(1)[0]
+            if opponents is not None:
+                rivals[k] = opponents[groups[w]].initial(1)[0]
+            states[:, k] = -1
+            played[k] = 0
+            reward[k] = 0.0
+            reward_sum[k] = 0.0
+
+        for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
+            active = ~(worlds.done | idle)
             count = np.count_nonzero(active)
             if count == 0:
                 break
             playing = None if count == BL else active  # None: no mask to apply this step
+            step = played.copy()  # each slot's cycle in its trial
             observed = worlds.observe()
             s = team_module.learning_state(observed[:, :N])
-            states[t] = _held(playing, s, -1)
+            live = slots if playing is None else slots[playing]
+            states[step[live], live] = s[live]
             if learners is not None:
-                chosen, changes = learners.act(t, s, reward, playing)
+                chosen, changes = learners.act(step, s, reward, playing)
                 if changes is not None:
-                    log.add(t, "policy_change", changes.b, changes.n, changes.state, changes.action)
+                    log.add(step[changes.b], "policy_change", record_of[changes.b], changes.n,
+                            changes.state, changes.action)
                 new = _held(playing, actions[chosen], behaviour)
             else:
                 new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
-            if t > 0:
-                bi, ni = np.nonzero(new != behaviour)
-                log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
+            bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
+            log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
             behaviour = new.copy()
             commands = behaviour
             if opponents is not None:
                 rivals = _held(playing, lane_of.act(opponents, rivals, observed[:, N:]), rivals)
                 commands = np.concatenate((behaviour, rivals), axis=1)
             ev = worlds.step(commands)
-            played += active
             for kind, bi, ni, ai, vi in worlds.step_events(ev):
-                log.add(t, kind, bi, ni, ai, vi)
+                log.add(step[bi], kind, record_of[bi], ni, ai, vi)
             if reward_fns is not None:
                 reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
                 reward_sum += reward.sum(-1) * active
             if rec is not None:
                 rec.record(t, worlds, commands, observed, reward)
-        if learners is not None:
-            changes = learners.end_trial(reward)
-            if changes is not None:  # at each world's last step
-                log.add(played[changes.b] - 1, "policy_change", changes.b, changes.n,
-                        changes.state, changes.action)
-        counted = np.repeat(np.array(group) >= window_start, B)  # (BL,) in the visit window
-        if counted.any():
-            seen = (states >= 0) & counted[None, :, None]
-            flat = ((np.arange(BL * N).reshape(1, BL, N) * S + states)[seen]).ravel()
-            state.visits += np.bincount(flat, minlength=BL * N * S).reshape(L, B, N, S).sum(0)
-        performance = worlds.performance()
-        task_metrics = worlds.trial_metrics()
-        robot_metrics = worlds.robot_metrics()
-        events = log.per_world(BL)
-        changes_total = learners.changes.sum(-1) if learners is not None else np.zeros(BL, np.int64)
-        for lane, trial in enumerate(group):
-            for w, run in enumerate(runs):
-                k = lane * B + w
-                metrics = {
-                    "policy_changes": float(changes_total[k]),
-                    "policy_changes_mean": float(changes_total[k]) / N,
-                    "steps": float(played[k]),
-                    **task_metrics[k],
-                    "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
-                }
-                sink.trial(
-                    TrialRecord(
-                        run,
-                        trial,
-                        float(performance[k]),
-                        metrics,
-                        events[k],
-                        rec.trace(k, p.dt, worlds, scenes[w], world.BEHAVIOURS, int(played[k]))
-                        if rec is not None else None,
-                        {key: np.asarray(v).tolist() for key, v in robot_metrics[k].items()},
-                    )
+            played += active
+            ended = active & (worlds.done | (played == T))
+            if ended.any():
+                finish(np.flatnonzero(ended))
+        events = log.per_world(len(played_trials))
+        for rid in sorted(finished, key=lambda r: played_trials[r]):  # (trial, run) order
+            trial, w = played_trials[rid]
+            done = finished[rid]
+            sink.trial(
+                TrialRecord(
+                    runs[w],
+                    trial,
+                    done["performance"],
+                    done["metrics"],
+                    events[rid],
+                    rec.trace(done["slot"], p.dt, worlds, scenes[w], world.BEHAVIOURS,
+                              done["steps"]) if rec is not None else None,
+                    done["robot_metrics"],
                 )
+            )
         state.next_trial = group[-1] + 1
         if learners is not None:
             state.q, state.epsilon = learners.q, learners.epsilon

@@ -351,6 +351,34 @@ class MovementWorlds:
         self._has = np.zeros((B, N), dtype=bool)
         self._cap_ms = p.cap_s * 1000.0
 
+    _PER_WORLD = ("pos", "heading", "behaviour", "step_index", "crossing_ms", "done",
+                  "timed_out", "collisions", "_vectors", "_targets", "_fine", "_velocity",
+                  "_site", "_has")
+    """Arrays with one row per world (B, ...), all of a world's trial state but its discs,
+    noise and physics."""
+
+    def restart(self, b: int, layout: Layout, noise_rng: np.random.Generator) -> None:
+        """World b starts a new trial in `layout` with the trial's own draws (`noise_rng`), as
+        it would in a fresh batch (the engine's slots: a world that has crossed starts its
+        next trial while the others play on). Builds that world alone and takes its state."""
+        fresh = MovementWorlds(self.p, [layout], [noise_rng])
+        for name in self._PER_WORLD:
+            getattr(self, name)[b] = getattr(fresh, name)[0]
+        self._noise[:, b] = fresh._noise[:, 0]
+        self.discs[b] = fresh.discs[0]
+        k, fresh_k = self._centre.shape[1], fresh._centre.shape[1]
+        if fresh_k > k:  # more discs than any world so far (rerandomize_worlds): pad wider
+            pad = fresh_k - k
+            self._centre = np.pad(self._centre, ((0, 0), (0, pad)), constant_values=np.inf)
+            self._radius = np.pad(self._radius, ((0, 0), (0, pad)))
+            self._touching = np.pad(self._touching, ((0, 0), (0, 0), (0, pad)))
+        self._centre[b] = np.inf + 0j
+        self._radius[b] = 0.0
+        self._touching[b] = False
+        self._centre[b, :fresh_k] = fresh._centre[0]
+        self._radius[b, :fresh_k] = fresh._radius[0]
+        self.physics.replace(b, fresh.physics)
+
     # --- perception -------------------------------------------------------------------------
 
     def observe(self) -> np.ndarray:
