@@ -209,7 +209,7 @@ class PhysicsBatch:
         self.io = SpaceIO(self.spaces)
         self._rows = self.io.rows
 
-    def replace(self, b: int, other: "PhysicsBatch", k: int = 0) -> None:
+    def replace(self, b: int, other: PhysicsBatch, k: int = 0) -> None:
         """World b becomes world k of `other` (built from a world's layout alone: a world
         starting its next trial while the rest of the batch plays on)."""
         self.spaces[b] = other.spaces[k]

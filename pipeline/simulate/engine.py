@@ -237,159 +237,12 @@ def run_batch(
     eval_start = first.trials - int(engine_p["evaluation_trials"])
     lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
-    restarts = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
-    for group in trial_groups(start, stop, trace, lanes, queued=restarts):
-        # Slots: slot l * B + w plays run w's trials, first group[l], then (a task whose worlds
-        # restart one by one) the run's next trial not yet started, as soon as its own ends.
-        L = min(lanes, len(group))
-        BL = L * B
-        lane_of = _Groups(groups * L)
-        run_of = np.tile(np.arange(B), L)  # (BL,) each slot's run
-        waiting = [list(group[L:]) for _ in range(B)]  # per run: trials not yet started
-        played_trials: list[tuple[int, int]] = []  # (trial, run) of each record, by record id
-        record_of = np.zeros(BL, dtype=np.int64)  # each slot's current record id
-        finished: dict[int, dict[str, Any]] = {}  # record id -> what its TrialRecord needs
-        streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group[:L] for r in runs]
-        worlds = world.Worlds(p, layouts * L, [s[0] for s in streams],
-                              **_world_options(team_module, p, N, team_of * L))
-        R = worlds.n_robots
-        log = _EventLog()
-        rec = _Trace(T, BL, R, worlds.object_xy().shape[1]) if trace(group[0]) else None
-        states = np.full((T, BL, N), -1, dtype=np.int64)  # -1: not played (uncounted)
-        played = np.zeros(BL, dtype=np.int64)  # each slot's cycles in its current trial
-        idle = np.zeros(BL, dtype=bool)  # slots whose runs have no trial left in this group
-        reward = np.zeros((BL, N))
-        reward_sum = np.zeros(BL)
-        slots = np.arange(BL)
-        for k in slots:
-            record_of[k] = len(played_trials)
-            played_trials.append((group[k // B], int(run_of[k])))
-        if learners is not None:  # one slot per run (L = 1): its trials one after another
-            learners.learning[:] = group[0] < eval_start
-            u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
-            a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
-            learners.begin_trial(u, a)
-            behaviour = np.full((B, N), -1, dtype=np.int64)
-        else:
-            behaviour = lane_of.initial(teams, N)
-        rivals = lane_of.initial(opponents, R - N) if opponents is not None \
-            else np.zeros((BL, 0), np.int64)
-
-        def finish(ks: np.ndarray) -> None:
-            """Slots ks end their trials: learners' last update, visits, the record's numbers;
-            then each starts its run's next waiting trial, or idles."""
-            if learners is not None:
-                changes = learners.end_trial(reward, ks)
-                if changes is not None:  # at each world's last step
-                    log.add(played[changes.b] - 1, "policy_change", record_of[changes.b],
-                            changes.n, changes.state, changes.action)
-            performance = worlds.performance()
-            task_metrics = worlds.trial_metrics()
-            robot_metrics = worlds.robot_metrics()
-            for k in ks:
-                trial, w = played_trials[record_of[k]]
-                if trial >= window_start:  # the visit window
-                    seen = states[: played[k], k]
-                    flat = (np.arange(N) * S + seen)[seen >= 0]
-                    state.visits[w] += np.bincount(flat, minlength=N * S).reshape(N, S)
-                changes_total = int(learners.changes[k].sum()) if learners is not None else 0
-                finished[int(record_of[k])] = {
-                    "slot": int(k), "performance": float(performance[k]),
-                    "metrics": {
-                        "policy_changes": float(changes_total),
-                        "policy_changes_mean": float(changes_total) / N,
-                        "steps": float(played[k]),
-                        **task_metrics[k],
-                        "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
-                    },
-                    "robot_metrics": {key: np.asarray(v).tolist()
-                                      for key, v in robot_metrics[k].items()},
-                    "steps": int(played[k]),
-                }
-                if waiting[run_of[k]]:
-                    begin(int(k), waiting[run_of[k]].pop(0))
-                else:
-                    idle[k] = True
-
-        def begin(k: int, trial: int) -> None:
-            """Slot k starts trial `trial` of its run, with that trial's own draws."""
-            w = int(run_of[k])
-            record_of[k] = len(played_trials)
-            played_trials.append((trial, w))
-            world_rng, learner_rng = seeding.trial_rngs(seed, runs[w], trial, 2)
-            worlds.restart(k, layouts[w], world_rng)
-            if learners is not None:
-                learners.learning[k] = trial < eval_start
-                u = learner_rng.random((T, N))[:, None]
-                a = learner_rng.integers(0, len(actions), (T, N))[:, None]
-                learners.begin_trial(u, a, np.array([k]))
-                behaviour[k] = -1
-            else:
-                behaviour[k] = teams[groups[w]].initial(1)[0]
-            if opponents is not None:
-                rivals[k] = opponents[groups[w]].initial(1)[0]
-            states[:, k] = -1
-            played[k] = 0
-            reward[k] = 0.0
-            reward_sum[k] = 0.0
-
-        for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
-            active = ~(worlds.done | idle)
-            count = np.count_nonzero(active)
-            if count == 0:
-                break
-            playing = None if count == BL else active  # None: no mask to apply this step
-            step = played.copy()  # each slot's cycle in its trial
-            observed = worlds.observe()
-            s = team_module.learning_state(observed[:, :N])
-            live = slots if playing is None else slots[playing]
-            states[step[live], live] = s[live]
-            if learners is not None:
-                chosen, changes = learners.act(step, s, reward, playing)
-                if changes is not None:
-                    log.add(step[changes.b], "policy_change", record_of[changes.b], changes.n,
-                            changes.state, changes.action)
-                new = _held(playing, actions[chosen], behaviour)
-            else:
-                new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
-            bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
-            log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
-            behaviour = new.copy()
-            commands = behaviour
-            if opponents is not None:
-                rivals = _held(playing, lane_of.act(opponents, rivals, observed[:, N:]), rivals)
-                commands = np.concatenate((behaviour, rivals), axis=1)
-            ev = worlds.step(commands)
-            for kind, bi, ni, ai, vi in worlds.step_events(ev):
-                log.add(step[bi], kind, record_of[bi], ni, ai, vi)
-            if reward_fns is not None:
-                reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
-                reward_sum += reward.sum(-1) * active
-            if rec is not None:
-                rec.record(t, worlds, commands, observed, reward)
-            played += active
-            ended = active & (worlds.done | (played == T))
-            if ended.any():
-                finish(np.flatnonzero(ended))
-        events = log.per_world(len(played_trials))
-        for rid in sorted(finished, key=lambda r: played_trials[r]):  # (trial, run) order
-            trial, w = played_trials[rid]
-            done = finished[rid]
-            sink.trial(
-                TrialRecord(
-                    runs[w],
-                    trial,
-                    done["performance"],
-                    done["metrics"],
-                    events[rid],
-                    rec.trace(done["slot"], p.dt, worlds, scenes[w], world.BEHAVIOURS,
-                              done["steps"]) if rec is not None else None,
-                    done["robot_metrics"],
-                )
-            )
-        state.next_trial = group[-1] + 1
-        if learners is not None:
-            state.q, state.epsilon = learners.q, learners.epsilon
+    context = _Context(runs, seed, world, team_module, p, N, T, S, actions, layouts, scenes,
+                       learners, groups, group_p, teams, opponents, team_of, reward_fns,
+                       window_start, eval_start)
+    queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
+    for group in trial_groups(start, stop, trace, lanes, queued=queued):
+        _play_group(context, group, lanes, trace(group[0]), state, sink)
 
     if stop == first.trials:
         policy = learners.greedy_policy() if learners is not None else None
@@ -406,6 +259,199 @@ def run_batch(
                 )
             )
     return state
+
+
+@dataclass
+class _Context:
+    """What `run_batch` sets up once for a batch and `_play_group` reads: the runs, the task's
+    modules, the parameters all worlds share (p) and sizes (N team robots, T cycles at most, S
+    learner states, the learner actions' behaviours), each run's layout and scene, the
+    learners, each world's group, the groups' parameters, teams, opponents and rewards, and the
+    first trials of the visit window and of the greedy evaluation."""
+
+    runs: tuple[RunSpec, ...]
+    seed: int
+    world: Any
+    team_module: Any
+    p: Any
+    N: int
+    T: int
+    S: int
+    actions: np.ndarray
+    layouts: list[Any]
+    scenes: list[Scene]
+    learners: QLearners | None
+    groups: list[Any]
+    group_p: dict[Any, Any]
+    teams: dict[Any, Any] | None
+    opponents: dict[Any, Any] | None
+    team_of: list[Any]
+    reward_fns: dict[Any, Callable] | None
+    window_start: int
+    eval_start: int
+
+
+def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state: BatchState,
+                sink: Sink) -> None:
+    """Play the trials of `group` of every run (`trial_groups`) on `lanes` slots per run, feed
+    their records to the sink in (trial, run) order and advance `state`."""
+    runs, seed, world, team_module, p = ctx.runs, ctx.seed, ctx.world, ctx.team_module, ctx.p
+    B, N, T, S, actions = len(runs), ctx.N, ctx.T, ctx.S, ctx.actions
+    layouts, scenes, learners, groups = ctx.layouts, ctx.scenes, ctx.learners, ctx.groups
+    teams, opponents, team_of = ctx.teams, ctx.opponents, ctx.team_of
+    reward_fns, group_p = ctx.reward_fns, ctx.group_p
+    window_start, eval_start = ctx.window_start, ctx.eval_start
+    # Slots: slot l * B + w plays run w's trials, first group[l], then (a task whose worlds
+    # restart one by one) the run's next trial not yet started, as soon as its own ends.
+    L = min(lanes, len(group))
+    BL = L * B
+    lane_of = _Groups(groups * L)
+    run_of = np.tile(np.arange(B), L)  # (BL,) each slot's run
+    waiting = [list(group[L:]) for _ in range(B)]  # per run: trials not yet started
+    played_trials: list[tuple[int, int]] = []  # (trial, run) of each record, by record id
+    record_of = np.zeros(BL, dtype=np.int64)  # each slot's current record id
+    finished: dict[int, dict[str, Any]] = {}  # record id -> what its TrialRecord needs
+    streams = [seeding.trial_rngs(seed, r, trial, 2) for trial in group[:L] for r in runs]
+    worlds = world.Worlds(p, layouts * L, [s[0] for s in streams],
+                          **_world_options(team_module, p, N, team_of * L))
+    R = worlds.n_robots
+    log = _EventLog()
+    rec = _Trace(T, BL, R, worlds.object_xy().shape[1]) if traced else None
+    states = np.full((T, BL, N), -1, dtype=np.int64)  # -1: not played (uncounted)
+    played = np.zeros(BL, dtype=np.int64)  # each slot's cycles in its current trial
+    idle = np.zeros(BL, dtype=bool)  # slots whose runs have no trial left in this group
+    reward = np.zeros((BL, N))
+    reward_sum = np.zeros(BL)
+    slots = np.arange(BL)
+    for k in slots:
+        record_of[k] = len(played_trials)
+        played_trials.append((group[k // B], int(run_of[k])))
+    if learners is not None:  # one slot per run (L = 1): its trials one after another
+        learners.learning[:] = group[0] < eval_start
+        u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
+        a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
+        learners.begin_trial(u, a)
+        behaviour = np.full((B, N), -1, dtype=np.int64)
+    else:
+        behaviour = lane_of.initial(teams, N)
+    rivals = lane_of.initial(opponents, R - N) if opponents is not None \
+        else np.zeros((BL, 0), np.int64)
+
+    def finish(ks: np.ndarray) -> None:
+        """Slots ks end their trials: learners' last update, visits, the record's numbers;
+        then each starts its run's next waiting trial, or idles."""
+        if learners is not None:
+            changes = learners.end_trial(reward, ks)
+            if changes is not None:  # at each world's last step
+                log.add(played[changes.b] - 1, "policy_change", record_of[changes.b],
+                        changes.n, changes.state, changes.action)
+        performance = worlds.performance()
+        task_metrics = worlds.trial_metrics()
+        robot_metrics = worlds.robot_metrics()
+        for k in ks:
+            trial, w = played_trials[record_of[k]]
+            if trial >= window_start:  # the visit window
+                seen = states[: played[k], k]
+                flat = (np.arange(N) * S + seen)[seen >= 0]
+                state.visits[w] += np.bincount(flat, minlength=N * S).reshape(N, S)
+            changes_total = int(learners.changes[k].sum()) if learners is not None else 0
+            finished[int(record_of[k])] = {
+                "slot": int(k), "performance": float(performance[k]),
+                "metrics": {
+                    "policy_changes": float(changes_total),
+                    "policy_changes_mean": float(changes_total) / N,
+                    "steps": float(played[k]),
+                    **task_metrics[k],
+                    "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
+                },
+                "robot_metrics": {key: np.asarray(v).tolist()
+                                  for key, v in robot_metrics[k].items()},
+                "steps": int(played[k]),
+            }
+            if waiting[run_of[k]]:
+                begin(int(k), waiting[run_of[k]].pop(0))
+            else:
+                idle[k] = True
+
+    def begin(k: int, trial: int) -> None:
+        """Slot k starts trial `trial` of its run, with that trial's own draws."""
+        w = int(run_of[k])
+        record_of[k] = len(played_trials)
+        played_trials.append((trial, w))
+        world_rng, learner_rng = seeding.trial_rngs(seed, runs[w], trial, 2)
+        worlds.restart(k, layouts[w], world_rng)
+        if learners is not None:
+            learners.learning[k] = trial < eval_start
+            u = learner_rng.random((T, N))[:, None]
+            a = learner_rng.integers(0, len(actions), (T, N))[:, None]
+            learners.begin_trial(u, a, np.array([k]))
+            behaviour[k] = -1
+        else:
+            behaviour[k] = teams[groups[w]].initial(1)[0]
+        if opponents is not None:
+            rivals[k] = opponents[groups[w]].initial(1)[0]
+        states[:, k] = -1
+        played[k] = 0
+        reward[k] = 0.0
+        reward_sum[k] = 0.0
+
+    for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
+        active = ~(worlds.done | idle)
+        count = np.count_nonzero(active)
+        if count == 0:
+            break
+        playing = None if count == BL else active  # None: no mask to apply this step
+        step = played.copy()  # each slot's cycle in its trial
+        observed = worlds.observe()
+        s = team_module.learning_state(observed[:, :N])
+        live = slots if playing is None else slots[playing]
+        states[step[live], live] = s[live]
+        if learners is not None:
+            chosen, changes = learners.act(step, s, reward, playing)
+            if changes is not None:
+                log.add(step[changes.b], "policy_change", record_of[changes.b], changes.n,
+                        changes.state, changes.action)
+            new = _held(playing, actions[chosen], behaviour)
+        else:
+            new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
+        bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
+        log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
+        behaviour = new.copy()
+        commands = behaviour
+        if opponents is not None:
+            rivals = _held(playing, lane_of.act(opponents, rivals, observed[:, N:]), rivals)
+            commands = np.concatenate((behaviour, rivals), axis=1)
+        ev = worlds.step(commands)
+        for kind, bi, ni, ai, vi in worlds.step_events(ev):
+            log.add(step[bi], kind, record_of[bi], ni, ai, vi)
+        if reward_fns is not None:
+            reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
+            reward_sum += reward.sum(-1) * active
+        if rec is not None:
+            rec.record(t, worlds, commands, observed, reward)
+        played += active
+        ended = active & (worlds.done | (played == T))
+        if ended.any():
+            finish(np.flatnonzero(ended))
+    events = log.per_world(len(played_trials))
+    for rid in sorted(finished, key=lambda r: played_trials[r]):  # (trial, run) order
+        trial, w = played_trials[rid]
+        done = finished[rid]
+        sink.trial(
+            TrialRecord(
+                runs[w],
+                trial,
+                done["performance"],
+                done["metrics"],
+                events[rid],
+                rec.trace(done["slot"], p.dt, worlds, scenes[w], world.BEHAVIOURS,
+                          done["steps"]) if rec is not None else None,
+                done["robot_metrics"],
+            )
+        )
+    state.next_trial = group[-1] + 1
+    if learners is not None:
+        state.q, state.epsilon = learners.q, learners.epsilon
 
 
 class _Groups:
