@@ -159,6 +159,7 @@ class QLearners:
             self._decay, self._max_steps, self._every, self._step, self._accumulate,
             self._decay_per_query))
         self._everyone = np.ones(B, dtype=bool)  # every world playing
+        self._steps = np.zeros(B, dtype=np.int64)  # act's steps when one step for all
         self.learning = np.ones(B, dtype=bool)  # (B,) False: acting greedily, not updating
         self.begin_trial(np.zeros((1, B, N)), np.zeros((1, B, N), dtype=np.int64))
 
@@ -234,7 +235,11 @@ class QLearners:
         (None if no update ran).
         """
         playing = self._everyone if active is None else np.asarray(active, dtype=bool)
-        steps = np.broadcast_to(np.asarray(step, dtype=np.int64), playing.shape)
+        if isinstance(step, np.ndarray):
+            steps = step
+        else:
+            steps = self._steps
+            steps[:] = step
         count = _act_kernel(
             steps, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
             playing, self.learning, self.q, self.epsilon, self.prev_state, self.action,

@@ -375,6 +375,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
 
     def begin(k: int, trial: int) -> None:
         """Slot k starts trial `trial` of its run, with that trial's own draws."""
+        nonlocal aligned
+        aligned = False
         w = int(run_of[k])
         record_of[k] = len(played_trials)
         played_trials.append((trial, w))
@@ -395,27 +397,43 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         reward[k] = 0.0
         reward_sum[k] = 0.0
 
+    cap_at = T  # the group's cycle at which the next running slot reaches T cycles
+    aligned = True  # every slot at the group's cycle t, record id = slot (none has restarted)
+    done = worlds.done
     for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
-        active = ~(worlds.done | idle)
+        active = ~(done | idle)
         count = np.count_nonzero(active)
         if count == 0:
             break
         playing = None if count == BL else active  # None: no mask to apply this step
-        step = played.copy()  # each slot's cycle in its trial
+        # each slot's cycle in its trial: t for all while no slot has restarted (aligned)
+        step = t if aligned else played.copy()
         observed = worlds.observe()
         s = team_module.learning_state(observed[:, :N])
-        live = slots if playing is None else slots[playing]
-        states[step[live], live] = s[live]
+        if aligned:
+            states[t] = _held(playing, s, -1)
+        else:
+            live = slots if playing is None else slots[playing]
+            states[step[live], live] = s[live]
         if learners is not None:
             chosen, changes = learners.act(step, s, reward, playing)
             if changes is not None:
-                log.add(step[changes.b], "policy_change", record_of[changes.b], changes.n,
-                        changes.state, changes.action)
+                if aligned:
+                    log.add(t, "policy_change", changes.b, changes.n, changes.state,
+                            changes.action)
+                else:
+                    log.add(step[changes.b], "policy_change", record_of[changes.b], changes.n,
+                            changes.state, changes.action)
             new = _held(playing, actions[chosen], behaviour)
         else:
             new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
-        bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
-        log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
+        if aligned:
+            if t > 0:
+                bi, ni = np.nonzero(new != behaviour)
+                log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
+        else:
+            bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
+            log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
         behaviour = new.copy()
         commands = behaviour
         if opponents is not None:
@@ -423,16 +441,25 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
             commands = np.concatenate((behaviour, rivals), axis=1)
         ev = worlds.step(commands)
         for kind, bi, ni, ai, vi in worlds.step_events(ev):
-            log.add(step[bi], kind, record_of[bi], ni, ai, vi)
+            if aligned:
+                log.add(t, kind, bi, ni, ai, vi)
+            else:
+                log.add(step[bi], kind, record_of[bi], ni, ai, vi)
         if reward_fns is not None:
             reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
             reward_sum += reward.sum(-1) * active
         if rec is not None:
             rec.record(t, worlds, commands, observed, reward)
         played += active
-        ended = active & (worlds.done | (played == T))
-        if ended.any():
-            finish(np.flatnonzero(ended))
+        done = worlds.done
+        if t + 1 >= cap_at or done.any():
+            ended = active & (done | (played == T))
+            if ended.any():
+                finish(np.flatnonzero(ended))
+                done = worlds.done  # restarted slots play on
+            running = ~(done | idle)
+            if running.any():
+                cap_at = t + 1 + T - int(played[running].max())
     events = log.per_world(len(played_trials))
     for rid in sorted(finished, key=lambda r: played_trials[r]):  # (trial, run) order
         trial, w = played_trials[rid]

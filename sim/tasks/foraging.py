@@ -449,6 +449,7 @@ class ForagingWorlds:
         self._no_behaviour = np.zeros((B, N), dtype=np.int64)
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
         self._outside = np.zeros((B, self.M), dtype=bool)  # attractors outside the home zone
+        self._never_done = np.zeros(B, dtype=bool)
 
     # --- perception -------------------------------------------------------------------------
 
@@ -538,8 +539,9 @@ class ForagingWorlds:
 
     @property
     def done(self) -> np.ndarray:
-        """(B,) bool: worlds whose trial has ended early; a foraging trial never does."""
-        return np.zeros(self.B, dtype=bool)
+        """(B,) bool: worlds whose trial has ended early; a foraging trial never does (one
+        all-False array, not to be written)."""
+        return self._never_done
 
     def performance(self) -> np.ndarray:
         """(B,) float: attractors delivered (thesis 6.1.2)."""
