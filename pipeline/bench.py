@@ -112,24 +112,25 @@ def _bench_batch(task: str, condition: str, learning: bool, robots: int, batch: 
 
 
 @contextmanager
-def _fine_masks() -> Iterator[list[np.ndarray | None]]:
-    """Records the `fine` mask of every `sim.physics.PhysicsBatch.drive` call made inside the
-    block (which worlds the task stepped in `substeps` physics steps that cycle), so the bare
-    physics replays the task's own stepping. A task driving its spaces itself (soccer) records
-    nothing: it steps every world finely."""
+def _fine_masks(worlds_class: type) -> Iterator[list[np.ndarray | None]]:
+    """Records, after every `step` of the task's worlds inside the block, which worlds it stepped
+    in `substeps` physics steps that cycle (the worlds' `stepped_finely`, (B,) bool), so the
+    bare physics replays the task's own stepping. A task without it (soccer) records nothing:
+    it steps every world finely."""
     log: list[np.ndarray | None] = []
-    original = sim.physics.PhysicsBatch.drive
+    original = worlds_class.step
 
-    def drive(self, *args, **kwargs):  # drive(velocity, dt, fine=None)
-        fine = kwargs.get("fine", args[2] if len(args) > 2 else None)
+    def step(self, *args, **kwargs):
+        out = original(self, *args, **kwargs)
+        fine = getattr(self, "stepped_finely", None)
         log.append(None if fine is None else np.array(fine, dtype=bool))
-        return original(self, *args, **kwargs)
+        return out
 
-    sim.physics.PhysicsBatch.drive = drive
+    worlds_class.step = step
     try:
         yield log
     finally:
-        sim.physics.PhysicsBatch.drive = original
+        worlds_class.step = original
 
 
 def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,
@@ -137,7 +138,7 @@ def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,
     """(wall, CPU) seconds of trials [0, trials) of `batch` through the engine, world-cycles
     played (from `sink` when it counts them, else from the runs' trial lengths), the physics'
     fine masks."""
-    with _fine_masks() as masks:
+    with _fine_masks(tasks.get(batch.runs[0].task).sim.Worlds) as masks:
         start = _clock()
         engine.run_batch(batch, sink, 0, trials, trace=lambda trial: trace)
         took = _since(start)
@@ -197,8 +198,7 @@ def physics_drive(worlds: Any) -> Drive:
         dt = worlds.p.dt
 
         def drive(velocity: np.ndarray, fine: np.ndarray | None) -> None:
-            physics.drive(velocity, dt, fine)
-            physics.read()
+            physics.drive_read(velocity, dt, fine)
 
         return drive
     return _spaces_drive(worlds)

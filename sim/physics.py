@@ -114,6 +114,14 @@ class SpaceIO:
         pb.get_space_bodies(space, POS_VEL, buf)
         return len(np.frombuffer(buf.float_buf(), dtype=np.float64)) // 4
 
+    def addresses(self) -> tuple:
+        """What `drive_read_kernel` takes after its arrays, for a task's compiled step: every
+        world's indices, then the spaces', set and get blocks' and arrays' addresses, and
+        Chipmunk's cpSpaceEachBody, cpSpaceStep and pymunk.batch's set and get iterators (passed,
+        not baked into cached code: they differ from process to process)."""
+        return (self._every, self._spaces, self._sets, self._set_arrays, self._gets,
+                self._get_arrays, _EACH_BODY, _STEP, _SET_ITERATOR, _GET_ITERATOR)
+
     def read(self, worlds: np.ndarray | None = None) -> None:
         """The worlds' (indices, None: all) rows into `rows`."""
         _read_kernel(self._every if worlds is None else worlds, self._spaces, self._gets,
@@ -161,6 +169,31 @@ def _step_kernel(worlds, spaces, sets, set_arrays, all_fine, fine, dt, substeps,
                 chipmunk.step_space(step, spaces[b], dt / substeps)
         else:
             chipmunk.step_space(step, spaces[b], dt)
+
+
+@njit(cache=True)
+def drive_read_kernel(rows, out, velocity, pos, all_fine, fine, dt, substeps, worlds, spaces,
+                      sets, set_arrays, gets, get_arrays, each_body, step, set_iterator,
+                      get_iterator):
+    """`PhysicsBatch.drive` then `read`, compiled (for tasks' step kernels too): every row's
+    velocity as the last read left it, the N control rows' the commands velocity (B, N)
+    complex; the step (`_step_kernel`: `substeps` steps where all_fine or fine[b]); the read;
+    the N robots' positions into pos (B, N) complex. rows (B, R, 4), out (B, R, 2)."""
+    B, R = rows.shape[0], rows.shape[1]
+    N = velocity.shape[1]
+    for b in range(B):
+        for r in range(R):
+            out[b, r, 0] = rows[b, r, 2]
+            out[b, r, 1] = rows[b, r, 3]
+        for i in range(N):
+            out[b, N + i, 0] = velocity[b, i].real
+            out[b, N + i, 1] = velocity[b, i].imag
+    _step_kernel(worlds, spaces, sets, set_arrays, all_fine, fine, dt, substeps, each_body, step,
+                 set_iterator)
+    _read_kernel(worlds, spaces, gets, get_arrays, each_body, get_iterator)
+    for b in range(B):
+        for i in range(N):
+            pos[b, i] = complex(rows[b, i, 0], rows[b, i, 1])
 
 
 @dataclass(frozen=True)
@@ -260,20 +293,26 @@ class PhysicsBatch:
         xy = np.ascontiguousarray(self._rows[:, : self.n_robots, :2])  # x, y pairs: one copy
         return xy.view(np.complex128)[..., 0]
 
+    def drive_read(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None,
+                   pos: np.ndarray | None = None) -> np.ndarray:
+        """`drive` then `read` in one compiled call (`drive_read_kernel`): the robots' new
+        positions (B, N) complex, written into `pos` where given."""
+        pos = np.empty((self.n_worlds, self.n_robots), np.complex128) if pos is None else pos
+        drive_read_kernel(self._rows, self.io.out, np.ascontiguousarray(velocity, np.complex128),
+                          pos, fine is None, fine if fine is not None else _NO_MASK, dt,
+                          self.params.substeps, *self.io.addresses())
+        return pos
+
     def drive(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None) -> None:
         """Command each robot's velocity (B, N) complex through its control body; step dt seconds.
 
         Robot rows keep the velocity the solver left them with; control rows get the command.
         fine: (B,) bool, the worlds to step in `substeps` physics steps (the others take one);
         None steps every world finely. Callers pass the worlds where a contact may begin this
-        cycle: away from any contact one step and several give the same free motion.
+        cycle: away from any contact one step and several give the same free motion. (The
+        rows are read back too: `drive_read`.)
         """
-        n = self.n_robots
-        out = self.io.out
-        out[...] = self._rows[:, :, 2:4]
-        out[:, n : 2 * n, 0] = velocity.real
-        out[:, n : 2 * n, 1] = velocity.imag
-        self.io.step(dt, self.params.substeps, fine)
+        self.drive_read(velocity, dt, fine)
 
 
 @njit(cache=True)

@@ -41,7 +41,7 @@ from numba import njit
 from analysis.taxonomy import TASKS
 from sim import schemas
 from sim.params import bound_problems, choice_problems
-from sim.physics import PhysicsBatch, PhysicsParams, boundary_away_one
+from sim.physics import PhysicsBatch, PhysicsParams, boundary_away_one, drive_read_kernel
 
 NAME = "foraging"
 CLASSIFICATION = TASKS[NAME]
@@ -361,7 +361,7 @@ class StepEvents:
 
     picked, dropped (outside its bin), delivered: bool; attractor: (B, N) index of the attractor
     concerned (-1 if none); progress: +1 / -1 / 0 when holding and moving towards / away from the
-    matching bin (for R_shaped).
+    matching bin (for R_shaped); count: the cycle's pickups, drops and deliveries.
     """
 
     picked: np.ndarray
@@ -369,6 +369,7 @@ class StepEvents:
     delivered: np.ndarray
     attractor: np.ndarray
     progress: np.ndarray
+    count: int = -1  # pickups, drops and deliveries in all (-1: not counted)
 
 
 class ForagingWorlds:
@@ -514,20 +515,21 @@ class ForagingWorlds:
         behaviour = np.ascontiguousarray(behaviour, dtype=np.int64)
         ev = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N), bool),
                         np.full((B, N), -1, dtype=np.int64), np.zeros((B, N), dtype=np.int8))
-        _open_grippers_kernel(behaviour, self.holding, self.held_colour, self.attractors,
-                              self.colours, self.status, self._bins, p.bin_side / 2,
-                              ev.dropped, ev.delivered, ev.attractor, self._counts)
-        self._schemas(behaviour)
-        self.physics.drive(self._velocity, p.dt, self._fine)
-        self.pos = self.physics.read()
+        ev.count = _step_kernel(
+            behaviour, self.holding, self.held_colour, self.attractors, self.colours,
+            self.status, self._bins, p.bin_side / 2, ev.dropped, ev.delivered, ev.attractor,
+            self._counts, self.pos, self._noise[self.step_index // self._noise_period],
+            self._to_red, self._to_blue, self._disc_centre, self._disc_radius, GAINS,
+            p.arena_width, p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
+            p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
+            p.home_dead, p.avoid_delivered_sphere, p.attractor_controlled, p.attractor_dead,
+            p.bin_controlled, p.bin_dead, p.speed, schemas.VECTOR_SUMS.index(p.vector_sum),
+            self.vectors, self.static_gap, self._fine, self._velocity, self.heading,
+            self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
+            *self.physics.io.addresses(), self._last_bin_dist, self.outside_only,
+            self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
+            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
         self.step_index += 1
-        _carry_and_grasp_kernel(behaviour, self.pos, self.heading, self.holding,
-                                self.held_colour, self.attractors, self.colours, self.status,
-                                self._bins, self._last_bin_dist, self.outside_only,
-                                self.inside_only, self._home, p.home_zone_radius,
-                                p.robot_radius + p.attractor_radius,
-                                p.robot_radius + p.grip_reach, ev.picked, ev.attractor,
-                                ev.progress, self._grasp, self._counts)
         return ev
 
     # --- the uniform task surface (pipeline.tasks) -----------------------------------------
@@ -536,6 +538,12 @@ class ForagingWorlds:
     def n_robots(self) -> int:
         """Robots per world (every robot belongs to the team)."""
         return self.N
+
+    @property
+    def stepped_finely(self) -> np.ndarray:
+        """(B,) bool: the worlds the last step drove in `physics_substeps` physics steps (a
+        robot near a wall, an obstacle or another robot); the others took one (bench)."""
+        return self._fine
 
     @property
     def done(self) -> np.ndarray:
@@ -560,6 +568,8 @@ class ForagingWorlds:
                                                         np.ndarray, np.ndarray]]:
         """The cycle's discrete events as (kind, world, robot, attractor, its colour) arrays."""
         out = []
+        if ev.count == 0:  # the step kernel counted none
+            return out
         for kind, mask in (("pickup", ev.picked), ("drop", ev.dropped),
                            ("delivery", ev.delivered)):
             if mask.any():
@@ -739,6 +749,42 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
                 moving = schemas.length_one(v)
                 if moving > 0.0:
                     heading[b, n] = schemas.unit_one(v, moving)
+
+
+@njit(cache=True)
+def _step_kernel(behaviour, holding, held_colour, attractors, colours, status, bins, half_side,
+                 dropped, delivered, attractor, counts, pos, noise, to_red, to_blue,
+                 disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
+                 avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
+                 delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
+                 bin_dead, speed, vector_sum, vectors, static_gap, fine, velocity, heading, rows,
+                 out, dt, substeps, worlds, spaces, sets, set_arrays, gets, get_arrays,
+                 each_body, step, set_iterator, get_iterator, last_bin_dist, outside_only,
+                 inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim):
+    """`ForagingWorlds.step` in one compiled call: grippers open (`_open_grippers_kernel`),
+    schemas and commands (`_cycle_kernel`), the physics (`sim.physics.drive_read_kernel`, the
+    new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`). Returns the
+    cycle's pickups, drops and deliveries in all."""
+    before = 0
+    for b in range(counts.shape[0]):
+        before += counts[b, 0] + counts[b, 1] + counts[b, 2]
+    _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, status, bins,
+                          half_side, dropped, delivered, attractor, counts)
+    _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, True, gains,
+                  width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin, home,
+                  home_sphere, home_controlled, home_dead, bins, delivered_sphere,
+                  attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed,
+                  vector_sum, vectors, static_gap, fine, velocity, heading)
+    drive_read_kernel(rows, out, velocity, pos, False, fine, dt, substeps, worlds, spaces, sets,
+                      set_arrays, gets, get_arrays, each_body, step, set_iterator, get_iterator)
+    _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attractors, colours,
+                            status, bins, last_bin_dist, outside_only, inside_only, home,
+                            home_zone_radius, reach, grasp_range, picked, attractor, progress,
+                            claim, counts)
+    after = 0
+    for b in range(counts.shape[0]):
+        after += counts[b, 0] + counts[b, 1] + counts[b, 2]
+    return after - before
 
 
 @njit(cache=True)

@@ -346,6 +346,7 @@ class MovementWorlds:
         self._vectors = np.zeros((B, N, len(SCHEMAS)), dtype=np.complex128)
         self._targets = np.full((B, N), np.nan + 1j * np.nan)
         self._fine = np.ones(B, dtype=bool)
+        self.stepped_finely = np.ones(B, dtype=bool)  # the worlds the last step drove finely
         self._velocity = np.zeros((B, N), dtype=np.complex128)
         self._site = np.zeros((B, N), dtype=np.complex128)  # the cycle kernel's scratch
         self._has = np.zeros((B, N), dtype=bool)
@@ -447,8 +448,8 @@ class MovementWorlds:
         self.behaviour = behaviour.copy()
         self._cycle(np.maximum(behaviour, 0), live)
         before = self.pos
-        self.physics.drive(self._velocity, p.dt, self._fine & live)
-        after = self.physics.read()
+        self.stepped_finely = self._fine & live
+        after = self.physics.drive_read(self._velocity, p.dt, self.stepped_finely)
         self.pos = np.where(live[:, None], after, before)
         t0 = self.step_index * p.dt
         self.step_index += live
