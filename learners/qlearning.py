@@ -196,6 +196,10 @@ class QLearners:
             self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": last query's cycle
             self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
             self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action
+            self._act_args = (  # `_act_kernel`'s arguments after the step's own
+                self.learning, self.q, self.epsilon, self.prev_state, self.action,
+                self.last_reward, self.last_query, self.reward_since, self._u, self._a,
+                self._alpha, self._gamma, *self._settings, self.changes, self._changed)
             return
         self._u[:, worlds] = explore_u
         self._a[:, worlds] = explore_a
@@ -232,7 +236,7 @@ class QLearners:
         perceptual states; reward: (B, N) reward of this step; active: (B,) bool, the worlds
         still playing (the learners of a world whose trial has ended are not queried; default:
         all). Returns the active actions (B, N) and the policy changes of this step's updates
-        (None if no update ran).
+        (None if no greedy action changed).
         """
         playing = self._everyone if active is None else np.asarray(active, dtype=bool)
         if isinstance(step, np.ndarray):
@@ -240,12 +244,9 @@ class QLearners:
         else:
             steps = self._steps
             steps[:] = step
-        count = _act_kernel(
-            steps, np.asarray(state, dtype=np.int64), np.asarray(reward, dtype=np.float64),
-            playing, self.learning, self.q, self.epsilon, self.prev_state, self.action,
-            self.last_reward, self.last_query, self.reward_since, self._u, self._a,
-            self._alpha, self._gamma, *self._settings, self.changes, self._changed)
-        return self.action, (self._policy_changes(count) if count >= 0 else None)
+        count = _act_kernel(steps, np.asarray(state, dtype=np.int64),
+                            np.asarray(reward, dtype=np.float64), playing, *self._act_args)
+        return self.action, (self._policy_changes(count) if count > 0 else None)
 
     def end_trial(self, reward: np.ndarray,
                   worlds: np.ndarray | None = None) -> PolicyChanges | None:
@@ -260,8 +261,8 @@ class QLearners:
         if not ending.any():
             return None
         if self._any["decay_per_trial"]:
-            self.epsilon = np.where(self._decay_per_trial & ending[:, None],
-                                    self.epsilon * self._decay, self.epsilon)
+            self.epsilon[...] = np.where(self._decay_per_trial & ending[:, None],
+                                         self.epsilon * self._decay, self.epsilon)
         if self._any["accumulate"]:
             reward = np.where(self._accumulate, self.reward_since, reward)
         acted = (self.prev_state >= 0) & ending[:, None]

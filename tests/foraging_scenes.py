@@ -33,7 +33,8 @@ def scene(
         p, [layout], [np.random.default_rng(0)], outside_only, inside_only
     )
     if headings is not None:
-        worlds.heading = np.exp(1j * np.array(headings, dtype=float))[None, :]
+        worlds.heading[:] = np.exp(1j * np.array(headings, dtype=float))[None, :]  # in place:
+        # the compiled step and observe hold the arrays
     return worlds
 
 

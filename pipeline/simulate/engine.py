@@ -428,8 +428,9 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         else:
             new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
         if aligned:
-            if t > 0:
-                bi, ni = np.nonzero(new != behaviour)
+            switched = new != behaviour
+            if t > 0 and switched.any():
+                bi, ni = np.nonzero(switched)
                 log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
         else:
             bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
@@ -447,7 +448,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                 log.add(step[bi], kind, record_of[bi], ni, ai, vi)
         if reward_fns is not None:
             reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
-            reward_sum += reward.sum(-1) * active
+            reward_sum += reward.sum(-1) if playing is None else reward.sum(-1) * active
         if rec is not None:
             rec.record(t, worlds, commands, observed, reward)
         played += active

@@ -361,7 +361,8 @@ class StepEvents:
 
     picked, dropped (outside its bin), delivered: bool; attractor: (B, N) index of the attractor
     concerned (-1 if none); progress: +1 / -1 / 0 when holding and moving towards / away from the
-    matching bin (for R_shaped); count: the cycle's pickups, drops and deliveries.
+    matching bin (for R_shaped); count: the cycle's pickups, drops and deliveries. A world's
+    step rewrites the same arrays every cycle.
     """
 
     picked: np.ndarray
@@ -384,6 +385,7 @@ class ForagingWorlds:
     when the worlds of a batch hold different teams), the robots that steer to and capture only
     attractors outside (territorial roamers) or inside (the sorter) the home zone, thesis 6.2.2;
     None: none of them.
+    The compiled step and observe hold the state arrays: they change in place, never rebound.
     """
 
     def __init__(
@@ -451,6 +453,30 @@ class ForagingWorlds:
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
         self._outside = np.zeros((B, self.M), dtype=bool)  # attractors outside the home zone
         self._never_done = np.zeros(B, dtype=bool)
+        # the step's events, (B, N) arrays rewritten by every step (`_step_kernel`)
+        self._events = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool),
+                                  np.zeros((B, N), bool), np.full((B, N), -1, dtype=np.int64),
+                                  np.zeros((B, N), dtype=np.int8))
+        ev = self._events
+        # `_step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
+        # the parameters
+        self._step_args = (
+            self.holding, self.held_colour, self.attractors, self.colours, self.status,
+            self._bins, p.bin_side / 2, ev.dropped, ev.delivered, ev.attractor, self._counts,
+            self.pos, self._to_red, self._to_blue, self._disc_centre, self._disc_radius, GAINS,
+            p.arena_width, p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
+            p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
+            p.home_dead, p.avoid_delivered_sphere, p.attractor_controlled, p.attractor_dead,
+            p.bin_controlled, p.bin_dead, p.speed, schemas.VECTOR_SUMS.index(p.vector_sum),
+            self.vectors, self.static_gap, self._fine, self._velocity, self.heading,
+            self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
+            *self.physics.io.addresses(), self._last_bin_dist, self.outside_only,
+            self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
+            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
+        self._observe_args = (
+            self.pos, self.heading, self.attractors, self.status, self._is_red, self._outside,
+            self.outside_only, self.inside_only, self.held_colour, self._home, self._bins,
+            p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
 
     # --- perception -------------------------------------------------------------------------
 
@@ -462,12 +488,8 @@ class ForagingWorlds:
         the move_to schemas of this cycle (territorial robots steer only to attractors on their
         side of the zone's boundary). One compiled pass over the batch (`_observe_kernel`).
         """
-        p = self.p
         state = np.empty((self.B, self.N), dtype=np.int64)
-        _observe_kernel(self.pos, self.heading, self.attractors, self.status, self._is_red,
-                        self._outside, self.outside_only, self.inside_only, self.held_colour,
-                        self._home, self._bins, p.vision_range, self._cos_half_fov,
-                        p.home_zone_radius, p.close_to_bin, state, self._to_red, self._to_blue)
+        _observe_kernel(*self._observe_args, state, self._to_red, self._to_blue)
         return state
 
     def _schemas(self, behaviour: np.ndarray | None) -> None:
@@ -510,25 +532,10 @@ class ForagingWorlds:
         nearest one outside / inside the home zone). Two robots reaching one attractor in the
         same cycle: the lower-numbered robot gets it.
         """
-        p = self.p
-        B, N = self.B, self.N
         behaviour = np.ascontiguousarray(behaviour, dtype=np.int64)
-        ev = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N), bool),
-                        np.full((B, N), -1, dtype=np.int64), np.zeros((B, N), dtype=np.int8))
-        ev.count = _step_kernel(
-            behaviour, self.holding, self.held_colour, self.attractors, self.colours,
-            self.status, self._bins, p.bin_side / 2, ev.dropped, ev.delivered, ev.attractor,
-            self._counts, self.pos, self._noise[self.step_index // self._noise_period],
-            self._to_red, self._to_blue, self._disc_centre, self._disc_radius, GAINS,
-            p.arena_width, p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
-            p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
-            p.home_dead, p.avoid_delivered_sphere, p.attractor_controlled, p.attractor_dead,
-            p.bin_controlled, p.bin_dead, p.speed, schemas.VECTOR_SUMS.index(p.vector_sum),
-            self.vectors, self.static_gap, self._fine, self._velocity, self.heading,
-            self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
-            *self.physics.io.addresses(), self._last_bin_dist, self.outside_only,
-            self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
-            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
+        ev = self._events
+        ev.count = _step_kernel(behaviour, self._noise[self.step_index // self._noise_period],
+                                *self._step_args)
         self.step_index += 1
         return ev
 
@@ -752,8 +759,8 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
 
 
 @njit(cache=True)
-def _step_kernel(behaviour, holding, held_colour, attractors, colours, status, bins, half_side,
-                 dropped, delivered, attractor, counts, pos, noise, to_red, to_blue,
+def _step_kernel(behaviour, noise, holding, held_colour, attractors, colours, status, bins,
+                 half_side, dropped, delivered, attractor, counts, pos, to_red, to_blue,
                  disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
                  avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
                  delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
@@ -763,8 +770,14 @@ def _step_kernel(behaviour, holding, held_colour, attractors, colours, status, b
                  inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim):
     """`ForagingWorlds.step` in one compiled call: grippers open (`_open_grippers_kernel`),
     schemas and commands (`_cycle_kernel`), the physics (`sim.physics.drive_read_kernel`, the
-    new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`). Returns the
-    cycle's pickups, drops and deliveries in all."""
+    new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`), with the
+    cycle's events (dropped, delivered, picked, attractor, progress (B, N)) reset first.
+    Returns the cycle's pickups, drops and deliveries in all."""
+    dropped[:] = False
+    delivered[:] = False
+    picked[:] = False
+    attractor[:] = -1
+    progress[:] = 0
     before = 0
     for b in range(counts.shape[0]):
         before += counts[b, 0] + counts[b, 1] + counts[b, 2]
