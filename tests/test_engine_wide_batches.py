@@ -165,18 +165,25 @@ SHORT_FIELD = {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone
                "obstacles": 12}
 
 
-@pytest.mark.parametrize("learning, conditions", [
-    (True, ("local", "global")),
-    (False, ("line", "diamond", "no_formation")),
+SIMPLIFIED = {"domain": "simplified", "goals_to_end": 2, "step_cap": 400}
+
+
+@pytest.mark.parametrize("task, size, learning, conditions, params", [
+    ("movement", 3, True, ("local", "global"), SHORT_FIELD),
+    ("movement", 3, False, ("line", "diamond", "no_formation"), SHORT_FIELD),
+    ("soccer", 2, True, ("local", "global"), SIMPLIFIED),
+    ("soccer", 2, False, ("control", "kechze"), SIMPLIFIED),
+    ("soccer", 2, True, ("touch",), {"trial_seconds": 8.0}),
 ])
-def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(monkeypatch, learning,
-                                                                       conditions):
+def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(
+        monkeypatch, task, size, learning, conditions, params):
     """A world whose trial ends starts its run's next trial while the others play on (slots);
     every record, event, visit profile, policy and trace equals that of trials played in
     lockstep (each trial's worlds built together, the batch waiting for its last world)."""
-    from sim.tasks.movement import MovementWorlds
+    from pipeline import tasks as registry
 
-    specs = tuple(spec("movement", c, learning, 3, w, 7, **SHORT_FIELD)
+    worlds_class = registry.get(task).sim.Worlds
+    specs = tuple(spec(task, c, learning, size, w, 7, **params)
                   for c in conditions for w in (0, 1))
     traced = lambda k: k in (0, 6)  # noqa: E731
 
@@ -187,7 +194,7 @@ def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(monkeypat
         return out
 
     ragged = play()
-    monkeypatch.delattr(MovementWorlds, "restart")
+    monkeypatch.delattr(worlds_class, "restart")
     lockstep = play()
     same(ragged, lockstep)
     assert [r.robot_metrics for r in ragged.trials] == [r.robot_metrics for r in lockstep.trials]
@@ -198,4 +205,5 @@ def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(monkeypat
         if x.trace is not None:
             assert np.array_equal(x.trace.robot_xy, y.trace.robot_xy)
     steps = {r.metrics["steps"] for r in ragged.trials}
-    assert len(steps) > 3  # trials do end at different cycles
+    assert len(steps) > 3 or "trial_seconds" in params  # trials end at different cycles
+    assert len({tuple(sorted(r.metrics.items())) for r in ragged.trials}) > 3  # real games

@@ -582,6 +582,14 @@ class _Deflections:
             self.filled[b] = len(left) + self.BLOCK
             cursor[b] = 0
 
+    def restart(self, b: int, rng: np.random.Generator) -> None:
+        """World b's stream starts again from `rng` (a new trial), as a fresh one would."""
+        self.rngs[b] = rng
+        self.buf[b] = 0.0
+        self.filled[b] = 0
+        self.rows[b, _ROW_CURSOR] = 0
+        self.rows[b, _ROW_DEFLECTIONS] = self.buf[b].ctypes.data
+
     def next(self, b: int) -> float:
         """World b's next angle (after `top_up`)."""
         i = self.rows[b, _ROW_CURSOR]
@@ -802,9 +810,36 @@ class SoccerWorlds:
         chipmunk.set_pre_solve(space, _ROBOT, _BALL, _bump_pre_solve, row)
         space.on_collision(_BALL, _GOAL_EAST, begin=self._goal, data=(b, 1))
         space.on_collision(_BALL, _GOAL_WEST, begin=self._goal, data=(b, -1))
-        self.spaces.append(space)
-        self._robots.append(robots)
-        self._balls.append(ball)
+        if b < len(self.spaces):  # a world starting its next trial (`restart`)
+            self.spaces[b], self._robots[b], self._balls[b] = space, robots, ball
+        else:
+            self.spaces.append(space)
+            self._robots.append(robots)
+            self._balls.append(ball)
+
+    def restart(self, b: int, layout: Layout, rng: np.random.Generator) -> None:
+        """World b starts a new game in `layout` with the trial's own draws (`rng`: its
+        deflections), as it would in a fresh batch (the engine's slots: a simplified game that
+        reached its last goal gives way to the run's next while the others play on)."""
+        N = self.n_robots
+        self._kick_off[b] = layout.kick_off[:, 0] + 1j * layout.kick_off[:, 1]
+        self._receive[b] = layout.receive[:, 0] + 1j * layout.receive[:, 1]
+        self._cb_rows[b] = 0
+        self._cb_rows[b, _ROW_N] = N
+        self.last_toucher[b] = -1
+        self._cb_goal[b] = 0
+        self._defl.restart(b, rng)
+        self._build(b, np.asarray(layout.starts))
+        self.io.replace(b, self.spaces[b])
+        self.pos[b] = self._rows[b, :N, 0] + 1j * self._rows[b, :N, 1]
+        for name in ("vel", "ball", "ball_vel", "steps", "goals_for", "goals_against",
+                     "own_goals_for", "own_goals_against", "shot_clock_resets", "stall_resets",
+                     "shot_clock", "_stall_sum", "_touches", "_command", "_drive", "_gap"):
+            getattr(self, name)[b] = 0
+        self._can[b] = False
+        self.done[b] = False
+        self.heading[b] = np.where(self.team == 0, 0.0, np.pi)
+        self.since_touch[b] = np.inf
 
     def _goal(self, arb: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         b, side = data
