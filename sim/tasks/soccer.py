@@ -552,11 +552,11 @@ class SoccerEvents:
 
 class _Deflections:
     """Every world's stream of deflection angles (radians), drawn in blocks of BLOCK from its
-    Generator and consumed in event order (kicks here, bumps in `_bump_pre_solve`): the same
-    draws whatever the batch.
+    Generator and consumed in event order (kicks in `_kick_kernel`, bumps in
+    `_bump_pre_solve`): the same draws whatever the batch.
 
     buf: (B, 2 * BLOCK) angles; world b's unread ones are buf[b, cursor:filled], its cursor in
-    its callback row (`_ROW_CURSOR`), so that the compiled pre-solve consumes them too. `top_up`
+    its callback row (`_ROW_CURSOR`), so that compiled code consumes them. `top_up`
     draws a world's next block before a cycle in which it could run out (a block is drawn
     earlier than a draw-on-demand stream would, never differently)."""
 
@@ -589,12 +589,6 @@ class _Deflections:
         self.filled[b] = 0
         self.rows[b, _ROW_CURSOR] = 0
         self.rows[b, _ROW_DEFLECTIONS] = self.buf[b].ctypes.data
-
-    def next(self, b: int) -> float:
-        """World b's next angle (after `top_up`)."""
-        i = self.rows[b, _ROW_CURSOR]
-        self.rows[b, _ROW_CURSOR] = i + 1
-        return float(self.buf[b, i])
 
 
 _ROW_BALL, _ROW_DEFLECTIONS, _ROW_CURSOR, _ROW_LAST, _ROW_N, _ROW_ROBOTS = range(6)
@@ -955,21 +949,14 @@ class SoccerWorlds:
         drive, gap, can = self._drive, self._gap, self._can
         _steer_kernel(active, beh, command, given, self.pos, self.ball, self.heading, self.team,
                       self._att, self._gains, KICKS, self._geometry, drive, gap, can)
-        head = self.heading[a]
-        drive, gap, can = drive[a], gap[a], can[a]
+        drive = drive[a]
 
         # kicks
         start_ball = self.ball.copy()
-        kick_w = np.nonzero(can.any(axis=1))[0]
         ball_v = self.ball_vel.copy()
         self._defl.top_up(self._most_draws)
-        for w in kick_w:
-            b = active[w]
-            i = int(np.where(can[w], gap[w], np.inf).argmin())
-            ang = head[w, i] + self._defl.next(b)
-            ball_v[b] = p.kick_speed * np.exp(1j * ang)
-            kicked[b, i] = True
-            self.last_toucher[b] = i
+        _kick_kernel(active, can, gap, self.heading, self._cb_rows, self._defl.buf,
+                     p.kick_speed, ball_v, kicked)
 
         # physics
         n = N
@@ -1272,6 +1259,30 @@ def _steer_kernel(active, beh, command, given, pos, ball, heading, team, att, ga
                                        g.robot_radius * math.sin(head))
             gap[b, i] = math.hypot(ball[b].real - spot.real, ball[b].imag - spot.imag)
             can[b, i] = kicks[beh[b, i]] and gap[b, i] <= g.kick_reach
+
+
+@njit(cache=True)
+def _kick_kernel(active, can, gap, heading, cb_rows, deflections, kick_speed, ball_v, kicked):
+    """The kicks of the active worlds (indices): where robots can kick (can (B, N), from
+    `_steer_kernel`), the one nearest the ball (gap (B, N); ties to the lower index) kicks it at
+    kick_speed along its heading (B, N) radians turned by the world's next deflection
+    (deflections (B, 2 * BLOCK) at its callback row's cursor, as `_Deflections.next`); sets
+    ball_v (B,), kicked (B, N) and the world's last toucher."""
+    for b in active:
+        best = -1
+        low = np.inf
+        for i in range(can.shape[1]):
+            if can[b, i] and (best < 0 or gap[b, i] < low):
+                best = i
+                low = gap[b, i]
+        if best < 0:
+            continue
+        cursor = cb_rows[b, _ROW_CURSOR]
+        cb_rows[b, _ROW_CURSOR] = cursor + 1
+        angle = heading[b, best] + deflections[b, cursor]
+        ball_v[b] = complex(kick_speed * np.cos(angle), kick_speed * np.sin(angle))
+        kicked[b, best] = True
+        cb_rows[b, _ROW_LAST] = best
 
 
 @njit(cache=True)
