@@ -199,11 +199,14 @@ REWARD_FUNCTIONS: dict[str, RewardFn] = {
 
 REWARD_CLASSIFICATION = {name: REWARDS[("soccer", name)] for name in REWARD_FUNCTIONS}
 
-PER_WORLD_PARAMS = ("touch_gamma", "opponent")
-"""Task parameters that only the rewards (R_touch's gamma, 7.3.1) and the opposing team (7.6)
-read, never the simulated world: runs that differ in them may share a batch, each world with
-its own values (`pipeline.tasks.batch_key`), so a gamma sweep or the human-designed opponents
-play in one wide batch."""
+REWARD_PARAMS = ("touch_gamma",)
+"""Task parameters the rewards alone read (R_touch's gamma, 7.3.1)."""
+
+OPPONENT_PARAMS = ("opponent",)
+"""Task parameters the opposing team alone reads (7.6)."""
+# Neither is read by the simulated world: runs that differ in them may share a batch, each
+# world with its own values (`pipeline.tasks.batch_key`), so a gamma sweep or the human-designed
+# opponents play in one wide batch.
 """Table 4.2 classification of each reward function (7.3.1, Table 9.1)."""
 
 

@@ -36,9 +36,9 @@ and a team module provides:
     LEARNING_ACTIONS                            behaviour names a learner chooses among
     learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
     REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
-    PER_WORLD_PARAMS                            optional: task parameters only its teams,
-                                                rewards and opponent read (never the world), so
-                                                worlds of one batch may differ in them
+    REWARD_PARAMS, OPPONENT_PARAMS              optional: task parameters only its rewards /
+                                                its opponent read (never the world), so worlds
+                                                of one batch may differ in them
     policy_name(actions (S,)) -> str            optional: a learned policy's name (Table 7.2)
 
 and, where the task has tables of its own (soccer's Table 7.3), a results module under
@@ -99,10 +99,20 @@ class Task:
         return self.team.N_LEARNING_STATES
 
     @property
+    def reward_params(self) -> tuple[str, ...]:
+        """Task parameters only the rewards read (the team module's REWARD_PARAMS)."""
+        return tuple(getattr(self.team, "REWARD_PARAMS", ()))
+
+    @property
+    def opponent_params(self) -> tuple[str, ...]:
+        """Task parameters only the opposing team reads (the team module's OPPONENT_PARAMS)."""
+        return tuple(getattr(self.team, "OPPONENT_PARAMS", ()))
+
+    @property
     def per_world_params(self) -> tuple[str, ...]:
-        """Task parameters the worlds of one batch may differ in (the team module's
-        PER_WORLD_PARAMS; none by default)."""
-        return tuple(getattr(self.team, "PER_WORLD_PARAMS", ()))
+        """Task parameters the worlds of one batch may differ in: those only the rewards or
+        the opponent read (none by default)."""
+        return self.reward_params + self.opponent_params
 
 
 TASKS: dict[str, Task] = {

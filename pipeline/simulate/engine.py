@@ -221,25 +221,34 @@ def run_batch(
     scenes = [Scene(**world.scene(own_p[w], layout)) for w, layout in enumerate(layouts)]
     names = (world.BEHAVIOURS, world.FEATURES)
     learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
-    # worlds in groups of the same condition and per-world parameters, in batch order
-    groups = [(r.condition, tuple(getattr(own_p[w], k) for k in task.per_world_params))
-              for w, r in enumerate(runs)]
-    group_p = {g: own_p[groups.index(g)] for g in dict.fromkeys(groups)}
+    # each world's hand-coded team (its condition), reward (condition and the parameters the
+    # reward reads) and opponent (the parameters it reads): keys in batch order
+    def values(w: int, names: tuple[str, ...]) -> tuple:
+        return tuple(getattr(own_p[w], k) for k in names)
+
+    team_key = [r.condition for r in runs]
+    reward_key = [(r.condition, values(w, task.reward_params)) for w, r in enumerate(runs)]
+    opponent_key = [values(w, task.opponent_params) for w in range(B)]
+
+    def first_p(keys: list) -> dict:
+        return {g: own_p[keys.index(g)] for g in dict.fromkeys(keys)}
+
     teams = None if first.learning else {
-        g: team_module.make_team(g[0], N, q, *names) for g, q in group_p.items()}
-    opponents = {g: team_module.opponent(q, N, *names) for g, q in group_p.items()}
+        c: team_module.make_team(c, N, q, *names) for c, q in first_p(team_key).items()}
+    opponents = {g: team_module.opponent(q, N, *names) for g, q in first_p(opponent_key).items()}
     if all(o is None for o in opponents.values()):
         opponents = None
-    team_of = [None if teams is None else teams[g] for g in groups]
-    reward_fns = {g: team_module.REWARD_FUNCTIONS[g[0]] for g in group_p} \
+    team_of = [None if teams is None else teams[c] for c in team_key]
+    reward_p = first_p(reward_key)
+    reward_fns = {g: team_module.REWARD_FUNCTIONS[g[0]] for g in reward_p} \
         if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
     lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
     context = _Context(runs, seed, world, team_module, p, N, T, S, actions, layouts, scenes,
-                       learners, groups, group_p, teams, opponents, team_of, reward_fns,
-                       window_start, eval_start)
+                       learners, team_key, reward_key, opponent_key, teams, opponents, team_of,
+                       reward_fns, reward_p, window_start, eval_start)
     queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
     for group in trial_groups(start, stop, trace, lanes, queued=queued):
         _play_group(context, group, lanes, trace(group[0]), state, sink)
@@ -252,7 +261,7 @@ def run_batch(
                     run,
                     final_policy=policy[w].copy() if policy is not None else None,
                     visits=state.visits[w].copy(),
-                    roles=None if teams is None else teams[groups[w]].roles.copy(),
+                    roles=None if teams is None else teams[team_key[w]].roles.copy(),
                     behaviour_names=list(team_module.LEARNING_ACTIONS if first.learning
                                          else world.BEHAVIOURS),
                     scene=scenes[w],
@@ -266,7 +275,8 @@ class _Context:
     """What `run_batch` sets up once for a batch and `_play_group` reads: the runs, the task's
     modules, the parameters all worlds share (p) and sizes (N team robots, T cycles at most, S
     learner states, the learner actions' behaviours), each run's layout and scene, the
-    learners, each world's group, the groups' parameters, teams, opponents and rewards, and the
+    learners, each world's team, reward and opponent key, the teams, opponents, rewards and
+    the rewards' parameters by key, and the
     first trials of the visit window and of the greedy evaluation."""
 
     runs: tuple[RunSpec, ...]
@@ -281,12 +291,14 @@ class _Context:
     layouts: list[Any]
     scenes: list[Scene]
     learners: QLearners | None
-    groups: list[Any]
-    group_p: dict[Any, Any]
+    team_key: list[Any]
+    reward_key: list[Any]
+    opponent_key: list[Any]
     teams: dict[Any, Any] | None
     opponents: dict[Any, Any] | None
     team_of: list[Any]
     reward_fns: dict[Any, Callable] | None
+    reward_p: dict[Any, Any]
     window_start: int
     eval_start: int
 
@@ -297,15 +309,16 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     their records to the sink in (trial, run) order and advance `state`."""
     runs, seed, world, team_module, p = ctx.runs, ctx.seed, ctx.world, ctx.team_module, ctx.p
     B, N, T, S, actions = len(runs), ctx.N, ctx.T, ctx.S, ctx.actions
-    layouts, scenes, learners, groups = ctx.layouts, ctx.scenes, ctx.learners, ctx.groups
+    layouts, scenes, learners = ctx.layouts, ctx.scenes, ctx.learners
     teams, opponents, team_of = ctx.teams, ctx.opponents, ctx.team_of
-    reward_fns, group_p = ctx.reward_fns, ctx.group_p
+    reward_fns, reward_p = ctx.reward_fns, ctx.reward_p
     window_start, eval_start = ctx.window_start, ctx.eval_start
     # Slots: slot l * B + w plays run w's trials, first group[l], then (a task whose worlds
     # restart one by one) the run's next trial not yet started, as soon as its own ends.
     L = min(lanes, len(group))
     BL = L * B
-    lane_of = _Groups(groups * L)
+    by_team, by_reward, by_opponent = (_Groups(keys * L) for keys in (
+        ctx.team_key, ctx.reward_key, ctx.opponent_key))
     run_of = np.tile(np.arange(B), L)  # (BL,) each slot's run
     waiting = [list(group[L:]) for _ in range(B)]  # per run: trials not yet started
     played_trials: list[tuple[int, int]] = []  # (trial, run) of each record, by record id
@@ -333,8 +346,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         learners.begin_trial(u, a)
         behaviour = np.full((B, N), -1, dtype=np.int64)
     else:
-        behaviour = lane_of.initial(teams, N)
-    rivals = lane_of.initial(opponents, R - N) if opponents is not None \
+        behaviour = by_team.initial(teams, N)
+    rivals = by_opponent.initial(opponents, R - N) if opponents is not None \
         else np.zeros((BL, 0), np.int64)
 
     def finish(ks: np.ndarray) -> None:
@@ -389,9 +402,9 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
             learners.begin_trial(u, a, np.array([k]))
             behaviour[k] = -1
         else:
-            behaviour[k] = teams[groups[w]].initial(1)[0]
+            behaviour[k] = teams[ctx.team_key[w]].initial(1)[0]
         if opponents is not None:
-            rivals[k] = opponents[groups[w]].initial(1)[0]
+            rivals[k] = opponents[ctx.opponent_key[w]].initial(1)[0]
         states[:, k] = -1
         played[k] = 0
         reward[k] = 0.0
@@ -426,7 +439,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                             changes.state, changes.action)
             new = _held(playing, actions[chosen], behaviour)
         else:
-            new = _held(playing, lane_of.act(teams, behaviour, observed[:, :N]), behaviour)
+            new = _held(playing, by_team.act(teams, behaviour, observed[:, :N]), behaviour)
         if aligned:
             switched = new != behaviour
             if t > 0 and switched.any():
@@ -438,7 +451,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         behaviour = new.copy()
         commands = behaviour
         if opponents is not None:
-            rivals = _held(playing, lane_of.act(opponents, rivals, observed[:, N:]), rivals)
+            rivals = _held(playing, by_opponent.act(opponents, rivals, observed[:, N:]), rivals)
             commands = np.concatenate((behaviour, rivals), axis=1)
         ev = worlds.step(commands)
         for kind, bi, ni, ai, vi in worlds.step_events(ev):
@@ -447,7 +460,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
             else:
                 log.add(step[bi], kind, record_of[bi], ni, ai, vi)
         if reward_fns is not None:
-            reward = _held(playing, lane_of.reward(reward_fns, ev, N, group_p), reward)
+            reward = _held(playing, by_reward.reward(reward_fns, ev, N, reward_p), reward)
             reward_sum += reward.sum(-1) if playing is None else reward.sum(-1) * active
         if rec is not None:
             rec.record(t, worlds, commands, observed, reward)
@@ -483,8 +496,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
 
 
 class _Groups:
-    """The worlds of a batch by group (condition, i.e. hand-coded team or reward, and the
-    task's per-world parameters), in batch order."""
+    """The worlds of a batch by group (their hand-coded team, reward or opponent key), in batch
+    order."""
 
     def __init__(self, groups: list[Any]) -> None:
         self.names = list(dict.fromkeys(groups))
