@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from analysis.taxonomy import REWARDS
+from learners import fsa
 
 
 def features(state: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -125,6 +126,8 @@ class HandCodedTeam:
         territorial = name == "territorial"
         self.outside_only = territorial & (self.roles == 1)
         self.inside_only = territorial & (self.roles == 0)
+        self._table = fsa.transition_table(self._rules, len(behaviour_names),
+                                           1 << len(feature_names), n)
 
     def initial(self, n_worlds: int) -> np.ndarray:
         """Starting behaviours (B, N): every robot searches (the sorter near home)."""
@@ -135,7 +138,12 @@ class HandCodedTeam:
         return np.broadcast_to(start, (n_worlds, len(self.roles))).copy()
 
     def act(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Next behaviours (B, N) from the current ones and the perceptual states (B, N)."""
+        """Next behaviours (B, N) from the current ones and the perceptual states (B, N): the
+        rules' table (`learners.fsa`)."""
+        return fsa.look_up(self._table, cur, state)
+
+    def _rules(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The team's FSAs: next behaviours (K, N) from the current ones and the states."""
         f = features(state, self.feature_names)
         b = self.b
         rv, bv = f["red_visible"], f["blue_visible"]

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from analysis.taxonomy import REWARDS
+from learners import fsa
 
 HAND_CODED = ("control", "brispec", "dteam", "kechze")
 
@@ -110,6 +111,8 @@ class SoccerTeam:
         self.castes = _CASTES[name]
         self.roles = np.array([self.castes.index(r) for r in self.role_names], dtype=np.int64)
         self._is = {r: np.array([x == r for x in self.role_names]) for r in set(_ROLES[name])}
+        self._table = fsa.transition_table(self._rules, len(behaviour_names),
+                                           1 << len(feature_names), n_robots)
 
     def initial(self, n_worlds: int) -> np.ndarray:
         """Starting behaviours (B, N): get_behind_ball, or the role's fixed assemblage."""
@@ -123,7 +126,12 @@ class SoccerTeam:
         return np.broadcast_to(row, (n_worlds, self.n_robots)).copy()
 
     def act(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Next behaviours (B, N) from the perceptual states (B, N) (lookup tables)."""
+        """Next behaviours (B, N) from the perceptual states (B, N): the rules' table
+        (`learners.fsa`)."""
+        return fsa.look_up(self._table, cur, state)
+
+    def _rules(self, cur: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The team's lookup rules: next behaviours (K, N) from the states (K, N)."""
         f = features(np.asarray(state), self.feature_names)
         b = self.b
         behind = f["behind_ball"]
