@@ -450,29 +450,14 @@ class MovementWorlds:
         before = self.pos
         self.stepped_finely = self._fine & live
         after = self.physics.drive_read(self._velocity, p.dt, self.stepped_finely)
-        self.pos = np.where(live[:, None], after, before)
-        t0 = self.step_index * p.dt
-        self.step_index += live
-
-        # Collisions: contact onsets with obstacles (not walls).
-        if self._touching.shape[-1]:
-            touching = self.static_gaps()[..., 4:] <= p.contact_gap
-            onset = touching & ~self._touching & live[:, None, None]
-            self.collisions += onset.sum(axis=(1, 2))
-            self._touching = np.where(live[:, None, None], touching, self._touching)
-
-        fx = p.finish_x
-        crossed = live[:, None] & ~np.isfinite(self.crossing_ms) & (self.pos.real >= fx)
-        x0, x1 = before.real, self.pos.real
-        frac = np.clip((fx - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0, 1.0)
-        when = (t0[:, None] + frac * p.dt) * 1000.0
-        self.crossing_ms = np.where(crossed, when, self.crossing_ms)
-        all_in = np.isfinite(self.crossing_ms).all(-1)
-        capped = live & ~all_in & (self.step_index >= self._max_steps)
-        ended = live & (all_in | capped)
-        self.timed_out |= capped
-        self.done |= ended
-        team = np.where(ended, self.team_ms(), np.inf)
+        crossed = np.zeros((self.B, self.N), dtype=bool)
+        ended = np.zeros(self.B, dtype=bool)
+        team = np.full(self.B, np.inf)
+        _rules_kernel(live, before, after, self.step_index, p.dt, self._centre, self._radius,
+                      *p.arena, p.robot_radius, p.contact_gap, self._touching, self.collisions,
+                      p.finish_x, self.crossing_ms, self._max_steps, self._cap_ms,
+                      self.timed_out, self.done, crossed, ended, team)
+        self.pos = after  # the worlds that played moved; the others kept `before`
         own = np.minimum(self.crossing_ms, self._cap_ms)
         return StepEvents(crossed, self.crossing_ms.copy(), ended, team, own)
 
@@ -557,6 +542,54 @@ def _static_gaps_kernel(pos, centre, radius, width, height, robot_radius, gap):
             for k in range(gap.shape[2]):
                 away = boundary_away_one(pos[b, n], k, centre[b], radius[b], width, height)
                 gap[b, n, k] = schemas.length_one(away) - robot_radius
+
+
+@njit(cache=True)
+def _rules_kernel(live, before, pos, step_index, dt, centre, radius, width, height,
+                  robot_radius, contact_gap, touching, collisions, finish_x, crossing_ms,
+                  max_steps, cap_ms, timed_out, done, crossed, ended, team):
+    """The rules after a cycle's physics, for the worlds that played (live (B,)): positions
+    (pos (B, N) complex, the new ones; `before` kept where not live), the cycle counted
+    (step_index (B,)), obstacle contact onsets (a robot's surface within contact_gap of a disc;
+    touching (B, N, K), collisions (B,)), finish-line crossings at the interpolated time
+    (crossing_ms (B, N), np.inf before; crossed (B, N) this cycle), and the trial's end when
+    every robot has crossed or at max_steps (a timeout): ended, done, timed_out (B,), and the
+    team time of the ended worlds (team (B,): the last crossing, or the cap)."""
+    B, N = pos.shape
+    K = touching.shape[2]
+    for b in range(B):
+        if not live[b]:
+            for n in range(N):
+                pos[b, n] = before[b, n]
+            continue
+        t0 = step_index[b] * dt
+        step_index[b] += 1
+        for n in range(N):
+            for k in range(K):
+                away = boundary_away_one(pos[b, n], 4 + k, centre[b], radius[b], width, height)
+                now = schemas.length_one(away) - robot_radius <= contact_gap
+                if now and not touching[b, n, k]:
+                    collisions[b] += 1
+                touching[b, n, k] = now
+        all_in = True
+        last = -np.inf
+        for n in range(N):
+            x0, x1 = before[b, n].real, pos[b, n].real
+            if not np.isfinite(crossing_ms[b, n]) and x1 >= finish_x:
+                crossed[b, n] = True
+                frac = (finish_x - x0) / (x1 - x0 if x1 > x0 else 1.0)
+                frac = min(max(frac, 0.0), 1.0)
+                crossing_ms[b, n] = (t0 + frac * dt) * 1000.0
+            if np.isfinite(crossing_ms[b, n]):
+                last = max(last, crossing_ms[b, n])
+            else:
+                all_in = False
+        capped = not all_in and step_index[b] >= max_steps
+        if all_in or capped:
+            ended[b] = True
+            done[b] = True
+            timed_out[b] |= capped
+            team[b] = last if all_in else cap_ms
 
 
 @njit(cache=True)
