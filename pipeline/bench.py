@@ -271,7 +271,9 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
     def full_trial(runs: engine.Batch) -> tuple[tuple, int, list]:
         return _traced_full(runs) if trace else _time_full(runs, _NullSink())
 
-    full_trial(_bench_batch(task, condition, learning, robots, batch, min(steps, 100), seed))
+    warm = _bench_batch(task, condition, learning, robots, batch, min(steps, 100), seed)
+    full_trial(warm)  # compiles (or loads) every kernel both timings call, outside them
+    time_physics(warm, 2, [])
     timed = _bench_batch(task, condition, learning, robots, batch, steps, seed)
     fulls, physics = [], []
     for _ in range(repeat):  # interleaved, so that a change of load hits both figures

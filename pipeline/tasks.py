@@ -24,7 +24,10 @@ A simulation module provides:
         step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
         trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
         robot_xy(), heading_angle(), object_xy(), object_active(), object_kinds(), and
-        optionally robot_targets() -> (B, R, 2) the point each robot steers to (replays)
+        optionally robot_targets() -> (B, R, 2) the point each robot steers to (replays),
+        restart(b, layout, rng): world b starts a new trial as a fresh world would (the
+        engine's slots then start a run's next trial as soon as its world's ends), and
+        stepped_finely (B,) bool: the worlds the last step drove in substeps (bench)
 
 and a team module provides:
 

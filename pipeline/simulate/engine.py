@@ -25,12 +25,17 @@ One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner q
 opponent's FSA where the task has one) -> motor schemas, physics and task rules (the task's
 `step`) -> rewards for the next cycle -> events. A world whose trial has ended (a simplified
 soccer game at its tenth goal) is no longer stepped by its task, and its learners neither query
-nor update; the batch's trial ends when every world's has.
+nor update.
 
-Hand-coded runs carry nothing from trial to trial, so a hand-coded batch plays several trials of
-every run side by side (lanes, `trial_groups`, up to LANE_WORLDS worlds a cycle): world
-l * B + w of the cycle is run w's trial group[l], with that trial's own draws, so its numbers
-are those it has played alone. Learning runs play one trial at a time.
+The worlds of a cycle are *slots* (`_play_group`). Hand-coded runs carry nothing from trial to
+trial, so a hand-coded batch plays several trials of every run side by side (lanes,
+`trial_groups`, up to LANE_WORLDS worlds a cycle): slot l * B + w is run w's trial group[l],
+with that trial's own draws, so its numbers are those it has played alone. Learning runs play
+one trial after another on one slot each. Where the task's worlds restart one by one
+(`Worlds.restart(b, layout, rng)`), a slot whose trial ends starts its run's next trial of the
+group at once (a movement team that has crossed, a simplified game at its last goal) while the
+others play on; elsewhere the group's trials end together. Records go to the sink in (trial,
+run) order either way.
 """
 
 from __future__ import annotations
