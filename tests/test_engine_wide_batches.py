@@ -170,6 +170,9 @@ SIMPLIFIED = {"domain": "simplified", "goals_to_end": 2, "step_cap": 400}
 
 @pytest.mark.parametrize("task, size, learning, conditions, params", [
     ("movement", 3, True, ("local", "global"), SHORT_FIELD),
+    ("movement", 3, True, ("local", "global"),  # learners that read their own cycle count
+     {**SHORT_FIELD, "query": "step", "query_max_steps": 7, "epsilon_decay_per": "trial",
+      "query_reward": "accumulated", "terminal": "bootstrap", "evaluation_trials": 2}),
     ("movement", 3, False, ("line", "diamond", "no_formation"), SHORT_FIELD),
     ("soccer", 2, True, ("local", "global"), SIMPLIFIED),
     ("soccer", 2, False, ("control", "kechze"), SIMPLIFIED),
