@@ -257,7 +257,7 @@ class QLearners:
         evaluation trials) are left alone."""
         ending = self.learning.copy()
         if worlds is not None:
-            ending &= np.isin(np.arange(len(ending)), worlds)
+            ending[np.setdiff1d(np.arange(len(ending)), worlds)] = False
         if not ending.any():
             return None
         if self._any["decay_per_trial"]:

@@ -206,16 +206,16 @@ REWARD_FUNCTIONS: dict[str, RewardFn] = {
 """Reward name -> function (events, n_team, params) giving (B, n_team) rewards."""
 
 REWARD_CLASSIFICATION = {name: REWARDS[("soccer", name)] for name in REWARD_FUNCTIONS}
+"""Table 4.2 classification of each reward function (7.3.1, Table 9.1)."""
 
+# Neither of the next two is read by the simulated world: runs that differ in them may share a
+# batch, each world with its own values (`pipeline.tasks.batch_key`), so a gamma sweep or the
+# human-designed opponents play in one wide batch.
 REWARD_PARAMS = ("touch_gamma",)
 """Task parameters the rewards alone read (R_touch's gamma, 7.3.1)."""
 
 OPPONENT_PARAMS = ("opponent",)
 """Task parameters the opposing team alone reads (7.6)."""
-# Neither is read by the simulated world: runs that differ in them may share a batch, each
-# world with its own values (`pipeline.tasks.batch_key`), so a gamma sweep or the human-designed
-# opponents play in one wide batch.
-"""Table 4.2 classification of each reward function (7.3.1, Table 9.1)."""
 
 
 # --- policy names (Table 7.2) -----------------------------------------------------------------

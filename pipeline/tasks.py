@@ -178,7 +178,7 @@ def batch_key(run: Any) -> tuple:
     """What runs stepped in one batch must share (`pipeline.simulate.engine.Batch`): task,
     experiment, learning or not, team size, trials, the task's parameters and the engine's.
     Conditions (teams, rewards), learner parameters and the task's `per_world_params` (read by
-    its teams, rewards and opponent only) may differ within a batch."""
+    its rewards and opponent only) may differ within a batch."""
     task_p, _, engine_p = split_params(run)
     task = get(run.task)
     defaults = task.defaults()

@@ -74,9 +74,8 @@ class SpaceIO:
         self._spaces, self._gets, self._get_arrays, self._sets, self._set_arrays = (
             np.zeros(B, dtype=np.int64) for _ in range(5))
         for b, space in enumerate(spaces):
-            self._attach(b, space)
+            self._attach(b, space)  # reads the world's rows too
         self._every = np.arange(B)
-        self.read()
 
     def _attach(self, b: int, space: pymunk.Space) -> None:
         """World b's rows are those of `space`: pymunk.batch buffers over row b of the get and
@@ -245,8 +244,7 @@ class PhysicsBatch:
     def replace(self, b: int, other: PhysicsBatch, k: int = 0) -> None:
         """World b becomes world k of `other` (built from a world's layout alone: a world
         starting its next trial while the rest of the batch plays on)."""
-        self.spaces[b] = other.spaces[k]
-        self.io.replace(b, other.spaces[k])
+        self.io.replace(b, other.spaces[k])  # self.spaces is the io's list
 
     def _build(
         self, arena: tuple[float, float], rects: np.ndarray, starts: np.ndarray

@@ -243,7 +243,6 @@ def run_batch(
     opponents = {g: team_module.opponent(q, N, *names) for g, q in first_p(opponent_key).items()}
     if all(o is None for o in opponents.values()):
         opponents = None
-    team_of = [None if teams is None else teams[c] for c in team_key]
     reward_p = first_p(reward_key)
     reward_fns = {g: team_module.REWARD_FUNCTIONS[g[0]] for g in reward_p} \
         if first.learning else None
@@ -252,7 +251,7 @@ def run_batch(
     lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
     context = _Context(runs, seed, world, team_module, p, N, T, S, actions, layouts, scenes,
-                       learners, team_key, reward_key, opponent_key, teams, opponents, team_of,
+                       learners, team_key, reward_key, opponent_key, teams, opponents,
                        reward_fns, reward_p, window_start, eval_start)
     queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
     for group in trial_groups(start, stop, trace, lanes, queued=queued):
@@ -301,7 +300,6 @@ class _Context:
     opponent_key: list[Any]
     teams: dict[Any, Any] | None
     opponents: dict[Any, Any] | None
-    team_of: list[Any]
     reward_fns: dict[Any, Callable] | None
     reward_p: dict[Any, Any]
     window_start: int
@@ -315,7 +313,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     runs, seed, world, team_module, p = ctx.runs, ctx.seed, ctx.world, ctx.team_module, ctx.p
     B, N, T, S, actions = len(runs), ctx.N, ctx.T, ctx.S, ctx.actions
     layouts, scenes, learners = ctx.layouts, ctx.scenes, ctx.learners
-    teams, opponents, team_of = ctx.teams, ctx.opponents, ctx.team_of
+    teams, opponents = ctx.teams, ctx.opponents
+    team_of = [None if teams is None else teams[c] for c in ctx.team_key]
     reward_fns, reward_p = ctx.reward_fns, ctx.reward_p
     window_start, eval_start = ctx.window_start, ctx.eval_start
     # Slots: slot l * B + w plays run w's trials, first group[l], then (a task whose worlds
