@@ -120,7 +120,7 @@ class _EventLog:
     """Collects a trial's events for the whole batch as flat arrays, then splits per world.
 
     parts: per `add`, its step (an int, or (K,) steps), kind code and (K,) world, robot and two
-    value arrays; the step and kind columns are expanded once, in `per_world`."""
+    value arrays; the columns are joined once, in `per_world`."""
 
     def __init__(self) -> None:
         self.parts: list[tuple[Any, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
@@ -134,35 +134,33 @@ class _EventLog:
             self.parts.append((step, _KIND[kind], b, n, a, v))
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
+        """Each world's events in the order they were added: step (int32), robot (int16), kind
+        (int8), a and b (int32), (K_w,) each."""
         if self.parts:
-            sizes = np.array([len(part[2]) for part in self.parts])
-            scalar = [np.ndim(part[0]) == 0 for part in self.parts]
-            step = np.repeat(np.array([part[0] if one else -1 for part, one in
-                                       zip(self.parts, scalar, strict=True)], np.int32), sizes)
+            steps, kinds, *columns = zip(*self.parts, strict=True)
+            sizes = np.fromiter(map(len, columns[0]), np.int64, len(kinds))
+            stepwise = [k for k, s in enumerate(steps) if isinstance(s, np.ndarray)]
+            if stepwise:
+                steps = [-1 if isinstance(s, np.ndarray) else s for s in steps]
+            step = np.repeat(np.array(steps, np.int32), sizes)
             ends = np.cumsum(sizes)
-            for part, one, end, size in zip(self.parts, scalar, ends, sizes, strict=True):
-                if not one:
-                    step[end - size : end] = part[0]
-            kind = np.repeat(np.array([part[1] for part in self.parts], np.int8), sizes)
-            b, n, a, v = (np.concatenate([part[k] for part in self.parts]) for k in range(2, 6))
+            for k in stepwise:
+                step[ends[k] - sizes[k]: ends[k]] = self.parts[k][0]
+            kind = np.repeat(np.array(kinds, np.int8), sizes)
+            b, n, a, v = (np.concatenate(column) for column in columns)
         else:
             step, kind, b, n, a, v = (
                 np.zeros(0, dt)
                 for dt in (np.int32, np.int8, np.int64, np.int64, np.int64, np.int64)
             )
-        out = []
-        for w in range(n_worlds):
-            sel = b == w
-            out.append(
-                {
-                    "step": step[sel],
-                    "robot": n[sel].astype(np.int16),
-                    "kind": kind[sel],
-                    "a": a[sel].astype(np.int32),
-                    "b": v[sel].astype(np.int32),
-                }
-            )
-        return out
+        order = np.argsort(b, kind="stable")  # by world, each world's events in order
+        bounds = np.searchsorted(b[order], np.arange(n_worlds + 1)).tolist()
+        step, kind = step[order], kind[order]
+        robot, first, second = (n[order].astype(np.int16), a[order].astype(np.int32),
+                                v[order].astype(np.int32))
+        return [{"step": step[lo:hi], "robot": robot[lo:hi], "kind": kind[lo:hi],
+                 "a": first[lo:hi], "b": second[lo:hi]}
+                for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
 def _fresh_state(batch: Batch, n_states: int, n_actions: int,
