@@ -212,9 +212,8 @@ def reward_local(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
 
 def reward_global(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_global (thesis 6.4): +1 to every robot when any robot of its team delivered, else -1."""
-    return np.broadcast_to(
-        np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0), ev.delivered.shape
-    )
+    team = np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0)  # (B, 1)
+    return np.repeat(team, ev.delivered.shape[1], axis=1)
 
 
 def reward_shaped(ev, team_size: int = 0, p: Any = None) -> np.ndarray:

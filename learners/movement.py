@@ -79,7 +79,7 @@ def reward_local(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
 def reward_global(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_global = -t_team (eq. 8.3) in ms to every robot at the cycle the trial ends; 0 before."""
     team = np.where(ev.ended, -ev.team_ms, 0.0)
-    return np.broadcast_to(team[:, None], ev.own_ms.shape).copy()
+    return np.repeat(team[:, None], ev.own_ms.shape[1], axis=1)
 
 
 RewardFn = Callable[..., np.ndarray]

@@ -169,8 +169,7 @@ class SoccerTeam:
 
 def reward_global(ev, n_team: int, params=None) -> np.ndarray:
     """R_global: +1 / -1 / 0 to every robot of the team when it scored / conceded / neither."""
-    r = np.asarray(ev.scored, dtype=np.float64)[:, None]
-    return np.broadcast_to(r, (len(r), n_team)).copy()
+    return np.repeat(np.asarray(ev.scored, dtype=np.float64)[:, None], n_team, axis=1)
 
 
 def reward_local(ev, n_team: int, params=None) -> np.ndarray:

@@ -503,13 +503,14 @@ class _Groups:
 
     def __init__(self, groups: list[Any]) -> None:
         self.names = list(dict.fromkeys(groups))
-        self.index = {g: np.array([k for k, h in enumerate(groups) if h == g], dtype=np.int64)
-                      for g in self.names}  # (K,) each
+        self.index = {g: _rows_of([k for k, h in enumerate(groups) if h == g])
+                      for g in self.names}  # (K,) each, or a slice where consecutive
+        self.sizes = {g: groups.count(g) for g in self.names}
         self.B = len(groups)
 
     def initial(self, teams: dict[Any, Any], N: int) -> np.ndarray:
         """Starting behaviours (B, N), each world's from its group's team."""
-        return self._rows(lambda g, idx: teams[g].initial(len(idx)), N)
+        return self._rows(lambda g, idx: teams[g].initial(self.sizes[g]), N)
 
     def act(self, teams: dict[Any, Any], behaviour: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Next behaviours (B, N) from behaviours and perceptual states (B, N), each world's
@@ -535,9 +536,17 @@ class _Groups:
         for g, idx in self.index.items():
             rows = part(g, idx)
             if out is None:
-                out = np.zeros((self.B, N), dtype=rows.dtype)
+                out = np.empty((self.B, N), dtype=rows.dtype)  # every row is some group's
             out[idx] = rows
         return out
+
+
+def _rows_of(worlds: list[int]) -> np.ndarray | slice:
+    """Rows `worlds` (ascending) as an index: a slice where they are consecutive (as a batch's
+    worlds of one condition are: indexing by it copies nothing), else a (K,) int array."""
+    if worlds == list(range(worlds[0], worlds[-1] + 1)):
+        return slice(worlds[0], worlds[-1] + 1)
+    return np.array(worlds, dtype=np.int64)
 
 
 def _world_options(team_module: Any, p: Any, N: int, teams: list[Any]) -> dict[str, Any]:
