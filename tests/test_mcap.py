@@ -42,16 +42,17 @@ def traced():
 
 def test_channels_schemas_and_counts(traced):
     record, counts, messages, reader = traced
-    assert counts == {"/scene": 3000, "/robots": 3000, "/events": 50}
+    assert counts == {"/layout": 1, "/scene": 3000, "/robots": 3000, "/events": 50}
     assert {topic: len(m) for topic, m in messages.items()} == counts
     names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
              for topic, m in messages.items()}
-    assert names == {"/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
+    assert names == {"/layout": ("foxglove.SceneUpdate", "jsonschema", "json"),
+                     "/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
                      "/robots": ("balch.RobotStates", "jsonschema", "json"),
                      "/events": ("foxglove.Log", "jsonschema", "json")}
     assert json.loads(messages["/scene"][0][0].data)["title"] == "foxglove.SceneUpdate"
     summary = reader.get_summary()
-    assert summary.statistics.message_count == 6050
+    assert summary.statistics.message_count == 6051
     metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert metadata["trial"]["run_id"] == "foraging.learning.local.n4.w0"
     assert metadata["trial"]["performance"] == "12.0"
@@ -62,23 +63,29 @@ def test_timestamps_are_step_plus_one_times_dt(traced):
     times = [m.log_time for _, _, m in messages["/scene"]]
     assert times == [(k + 1) * 200_000_000 for k in range(3000)]
     assert [m.log_time for _, _, m in messages["/robots"]] == times
+    assert [m.log_time for _, _, m in messages["/layout"]] == times[:1]
     record = traced[0]
     expected = sorted((int(s) + 1) * 200_000_000 for s in record.events["step"])
     assert [m.log_time for _, _, m in messages["/events"]] == expected
 
 
 def test_scene_draws_layout_robots_and_active_objects(traced):
+    """The layout once on `/layout` (entities that live until replaced), what moves on `/scene`
+    every step."""
     record, _, messages, _ = traced
     tr = record.trace
+    layout = {e["id"]: e for e in json.loads(messages["/layout"][0][2].data)["entities"]}
+    assert sorted(layout) == ["obstacles", "walls", "zones"]
+    assert all(e["lifetime"] == {"sec": 0, "nsec": 0} for e in layout.values())
+    assert len(layout["walls"]["cubes"]) == 4 and len(layout["obstacles"]["cubes"]) == 5
+    assert layout["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
+    assert [c["size"]["x"] for c in layout["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
     k = 150
     update = json.loads(messages["/scene"][k][2].data)
     entities = {e["id"]: e for e in update["entities"]}
-    assert sorted(entities) == ["objects/blue", "objects/red", "obstacles", "robot/0", "robot/1",
-                                "robot/2", "robot/3", "walls", "zones"]
+    assert sorted(entities) == ["objects/blue", "objects/red", "robot/0", "robot/1",
+                                "robot/2", "robot/3"]
     assert all(e["frame_id"] == "world" for e in entities.values())
-    assert len(entities["walls"]["cubes"]) == 4 and len(entities["obstacles"]["cubes"]) == 5
-    assert entities["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
-    assert [c["size"]["x"] for c in entities["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
     robot = entities["robot/2"]["cylinders"][0]
     assert robot["pose"]["position"]["x"] == pytest.approx(tr.robot_xy[k, 2, 0], abs=1e-4)
     assert robot["size"]["x"] == pytest.approx(0.494)
@@ -118,7 +125,7 @@ def test_robot_states_and_events(traced):
 def test_messages_validate_against_their_schemas(traced):
     jsonschema = pytest.importorskip("jsonschema")
     _, _, messages, _ = traced
-    for topic in ("/scene", "/robots", "/events"):
+    for topic in ("/layout", "/scene", "/robots", "/events"):
         schema = json.loads(messages[topic][0][0].data)
         for _, _, message in messages[topic][:3]:
             jsonschema.validate(json.loads(message.data), schema)
@@ -157,6 +164,8 @@ def test_without_scene_draws_robots_with_fallback_radius():
     first = next(make_reader(buffer).iter_messages(topics=["/scene"]))[2]
     entities = {e["id"]: e for e in json.loads(first.data)["entities"]}
     assert "walls" not in entities and "objects/0" in entities
+    buffer.seek(0)
+    assert "/layout" not in {c.topic for c in make_reader(buffer).get_summary().channels.values()}
     assert entities["robot/0"]["cylinders"][0]["size"]["x"] == 0.5
     assert entities["robot/0"]["texts"][0]["text"].startswith("0: ")
 
@@ -166,8 +175,9 @@ def test_untraced_trial_is_refused():
         mcap_writer.write_trial(io.BytesIO(), f.trial(f.spec(), 0, 1.0))
 
 
-def _engine_replay(run) -> list[dict]:
-    """The `/scene` messages of one traced trial of `run` (a RunSpec) through the engine."""
+def _engine_replay(run) -> dict[str, list[dict]]:
+    """The `/layout` and `/scene` messages of one traced trial of `run` (a RunSpec) through the
+    engine, by topic."""
     from test_engine import Collect
 
     from pipeline.simulate.engine import Batch, run_batch
@@ -178,8 +188,10 @@ def _engine_replay(run) -> list[dict]:
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
     buffer.seek(0)
-    return [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
-        topics=["/scene"])]
+    out: dict[str, list[dict]] = {"/layout": [], "/scene": []}
+    for _, channel, m in make_reader(buffer).iter_messages(topics=list(out)):
+        out[channel.topic].append(json.loads(m.data))
+    return out
 
 
 def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
@@ -188,8 +200,9 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
     from pipeline.contract import RunSpec
 
     run = RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),))
-    scene = _engine_replay(run)[0]
-    entities = {e["id"]: e for e in scene["entities"]}
+    replay = _engine_replay(run)
+    (layout,) = replay["/layout"]
+    entities = {e["id"]: e for e in layout["entities"] + replay["/scene"][0]["entities"]}
     walls = [c["pose"]["position"] for c in entities["walls"]["cubes"]]
     assert [round(w["x"], 3) for w in walls[2:]] == [-1.395, 1.395]  # west and east walls
     assert [round(w["y"], 4) for w in walls[:2]] == [-0.7875, 0.7875]
@@ -209,7 +222,7 @@ def test_a_movement_replay_marks_each_robots_attachment_site():
 
     def last_scene(condition: str, size: int) -> dict:
         run = RunSpec("movement", "t", condition, False, size, 0, 1, (("cap_s", 4.0),))
-        return {e["id"]: e for e in _engine_replay(run)[-1]["entities"]}
+        return {e["id"]: e for e in _engine_replay(run)["/scene"][-1]["entities"]}
 
     column = last_scene("column", 3)
     assert len(column["targets"]["spheres"]) == 3
@@ -325,7 +338,7 @@ def _messages_of(traced) -> list[tuple[str, int, bytes]]:
              for _, channel, m in messages[topic]]
     data = {(t, topic, seq): m.data for topic in messages
             for _, _, m in messages[topic] for t, seq in [(m.log_time, m.sequence)]}
-    rank = {"/scene": 0, "/robots": 1, "/events": 2}
+    rank = {"/layout": -1, "/scene": 0, "/robots": 1, "/events": 2}
     order.sort(key=lambda k: (k[0], rank[k[1]], k[2]))
     return [(topic, t, data[(t, topic, seq)]) for t, topic, seq in order]
 
@@ -338,7 +351,8 @@ def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
     it; times that go back (the last 50 messages repeat earlier ones) included."""
     messages = _messages_of(traced)[:1500]
     messages += messages[100:150]
-    schemas = {"/scene": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
+    schemas = {"/layout": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
+               "/scene": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
                "/robots": ("balch.RobotStates", b"{}"),
                "/events": ("foxglove.Log", mcap_writer._packaged_schema("Log"))}
     metadata = {"run_id": "r", "trial": "3"}

@@ -190,8 +190,8 @@ def test_a_real_engine_batch_streams_into_the_store(tmp_path):
         counts = make_reader(stream).get_summary().statistics.channel_message_counts
     assert sorted(counts.values())[-2:] == [60, 60]
     with open(tmp_path / f"mcap/{runs[0].run_id}/trial-1.mcap", "rb") as stream:
-        _, channel, message = next(iter(make_reader(stream).iter_messages(topics=["/scene"])))
-    scene = json.loads(message.data)
-    ids = " ".join(entity["id"] for entity in scene["entities"])
-    assert "obstacles" in ids and "zones" in ids  # the world's layout travels with the trace
-    assert "objects/red" in ids
+        first = {c.topic: json.loads(m.data) for _, c, m in make_reader(stream).iter_messages(
+            topics=["/layout", "/scene"]) if m.log_time == 200_000_000}
+    ids = {topic: " ".join(e["id"] for e in scene["entities"]) for topic, scene in first.items()}
+    assert "obstacles" in ids["/layout"] and "zones" in ids["/layout"]  # the world's layout
+    assert "objects/red" in ids["/scene"]

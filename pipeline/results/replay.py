@@ -8,12 +8,13 @@ objects in play (attractors, the ball), each robot a disc of its radius coloured
 behaviour with a heading line in its team's colour (white for the first team, black for the
 second, as in Foxglove), and movement's attachment sites as small markers.
 
-Everything is read from the `/scene` channel (`foxglove.SceneUpdate`, one complete picture per
-step), so the drawing is the Foxglove scene flattened onto the floor: a cube becomes a rectangle,
-a cylinder or sphere a disc, an arrow a line along its heading; labels become the legend. Long
-trials are subsampled: an animation draws every `every`-th step (by default as many as keep it
-within `MAX_FRAMES` frames), always ending on the last step; a strip draws `frames` steps evenly
-spaced from the first to the last.
+Everything is read from the `/layout` and `/scene` channels (`foxglove.SceneUpdate`: what
+never moves, once; what moves, one complete picture per step), so the drawing is the Foxglove
+scene flattened onto the floor: a cube becomes a rectangle, a cylinder or sphere a disc, an
+arrow a line along its heading; labels become the legend. Long trials are subsampled: an
+animation draws every `every`-th step (by default as many as keep it within `MAX_FRAMES`
+frames), always ending on the last step; a strip draws `frames` steps evenly spaced from the
+first to the last.
 """
 
 from __future__ import annotations
@@ -66,8 +67,12 @@ BACKGROUND = "0.85"
 
 SCENE_TOPIC = "/scene"
 
+LAYOUT_TOPIC = "/layout"
+"""What never moves, one message a trial (`mcap_writer.LAYOUT_TOPIC`)."""
+
 STATIC_IDS = ("walls", "obstacles", "zones")
-"""Scene entities that never change within a trial (`mcap_writer.static_entities`)."""
+"""Scene entities that never change within a trial (`mcap_writer.static_entities`): on
+`/layout`, or in every `/scene` message of a file written before `/layout` existed."""
 
 
 class ReplayError(ValueError):
@@ -305,6 +310,15 @@ def _scene_messages(path: Path) -> Iterable[tuple[int, int, bytes]]:
             yield step, message.log_time, message.data
 
 
+def _layout(path: Path) -> list[Patch]:
+    """The shapes of the file's `/layout` message (none in a file without one)."""
+    with open(path, "rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages(topics=[LAYOUT_TOPIC]):
+            return [p for entity in json.loads(message.data)["entities"]
+                    for p in entity_shapes(entity)[0]]
+    return []
+
+
 def _legend_entries(replay: Replay, entity: dict[str, Any]) -> None:
     """Note a robot entity's behaviour colour and, from its label `<team> <i>: <behaviour>`, its
     team's heading colour."""
@@ -329,14 +343,14 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
     if total is None:
         total = sum(1 for _ in _scene_messages(path))
     wanted = set(steps_to_draw(total, kind, every, frames))
-    replay = Replay(path, dict(metadata), total, [], [])
+    replay = Replay(path, dict(metadata), total, _layout(path), [])
     for step, log_time, data in _scene_messages(path):
         if step not in wanted:
             continue
         frame = Frame(step, log_time / 1e9, {}, {})
         for entity in json.loads(data)["entities"]:
             patches, segments = entity_shapes(entity)
-            if entity["id"] in STATIC_IDS:
+            if entity["id"] in STATIC_IDS:  # a file written before `/layout`
                 if not replay.frames:
                     replay.static += patches
                 continue
@@ -611,6 +625,6 @@ def summary(done: Rendered) -> str:
         f"{done.steps} steps, in {done.seconds:.1f} s.",
         f"MCAP replay: {done.mcap.resolve()}",
         "To explore it in Foxglove (app.foxglove.dev or the desktop app): Open local file, add "
-        "a 3D panel and show topic /scene; /robots (poses, behaviours, perceptual states, "
-        "rewards) suits plot panels and /events a log panel.",
+        "a 3D panel and show topics /layout and /scene; /robots (poses, behaviours, perceptual "
+        "states, rewards) suits plot panels and /events a log panel.",
     ])

@@ -2,15 +2,19 @@
 
 Channels (all JSON messages; schemas with encoding `jsonschema`):
 
-- `/scene`, `foxglove.SceneUpdate`, one message per step: the arena walls (cubes) and obstacles
-  (cylinders for disc obstacles, as foraging's gray circles of Figure 6.1; cubes for rectangles),
-  the zones and bins (flat, translucent cylinders, or flat cubes for square zones such as
-  foraging's delivery areas), every robot (a cylinder of its radius coloured
-  by its active behaviour, an arrow along its heading, a label "robot: behaviour") and every
-  object still in play (spheres coloured by kind; objects out of play are not drawn), and where
-  the trace has them each robot's target point (movement's attachment sites) as a small marker
-  in the robot's colour. Each message
-  is a complete picture, so seeking in Foxglove shows the right scene at once.
+- `/layout`, `foxglove.SceneUpdate`, one message, at the first step (written only with a
+  scene): what never moves, the arena walls (cubes) and obstacles (cylinders for disc
+  obstacles, as foraging's gray circles of Figure 6.1; cubes for rectangles), the zones and bins
+  (flat, translucent cylinders, or flat cubes for square zones such as foraging's delivery
+  areas). Its entities live until replaced (lifetime 0), and Foxglove, seeking, shows each
+  topic's latest message before the time sought: the one layout message.
+- `/scene`, `foxglove.SceneUpdate`, one message per step: every robot (a cylinder of its radius
+  coloured by its active behaviour, an arrow along its heading, a label "robot: behaviour") and
+  every object still in play (spheres coloured by kind; objects out of play are not drawn), and
+  where the trace has them each robot's target point (movement's attachment sites) as a small
+  marker in the robot's colour. Each message is a complete picture of what moves, so seeking in
+  Foxglove shows the right scene at once. (The layout was in every `/scene` message before: a
+  quarter of foraging's, two thirds of movement's bytes, written 3000 times a trial.)
 - `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose,
   behaviour (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
 - `/events`, `foxglove.Log`, one message per event (pickups, drops, deliveries, behaviour
@@ -29,11 +33,13 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: 10,874 messages, 60 MB of JSON,
-2.6 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): a
+What writing costs (a 3000-step trial of 8 learning foragers: 10,875 messages, 51 MB of JSON,
+2.55 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): a
 quarter to a third is zstd's pass over the JSON, a fifth joining each message's text, the rest
 turning the numbers into text, the objects' sphere lists and the records; all of it grows with
-the JSON's bytes and pieces, not with per-message Python. Each message's fixed text is dumped
+the number of values and pieces more than with the bytes (the layout's move out of `/scene`
+took two thirds of a movement trial's bytes away, and a fifth of its writing time), not with
+per-message Python. Each message's fixed text is dumped
 once per trial into a template, and the values that change fill it from whole-trace numpy
 columns, BLOCK_STEPS steps at a time, turned into text by one orjson call per block and dtype
 (no per-robot dicts or json.dumps per step); the text is byte for byte what json.dumps writes
@@ -154,6 +160,9 @@ _LOG_INFO = 2
 BLOCK_STEPS = 256
 """Steps whose `/scene` and `/robots` messages are rendered together; the writer holds at most
 these besides the trace."""
+
+LAYOUT_TOPIC = "/layout"
+"""The channel of what never moves (one message a trial)."""
 
 LIBRARY = "balch-teams pipeline.store.mcap_writer"
 """The Header record's `library`."""
@@ -586,8 +595,10 @@ class _Messages:
         """Each kind's objects in play and their JSON list, as of the last rendered step."""
 
         stamp = {"sec": _slot("sec"), "nsec": _slot("nsec")}
-        entities = static_entities(scene, dt_ns) if scene is not None else []
-        entities += [_robot_entity(i, stamp, teams[i], robot_r) for i in range(robots)]
+        self.layout = None if scene is None else _json(
+            {"deletions": [], "entities": static_entities(scene, dt_ns)})
+        """The `/layout` message (JSON), None without a scene."""
+        entities = [_robot_entity(i, stamp, teams[i], robot_r) for i in range(robots)]
         for kind in self.kinds:
             label = kind_names[kind] if kind < len(kind_names) else str(kind)
             entities.append(_entity(f"objects/{label}", stamp, spheres=_slot(f"spheres_{kind}")))
@@ -1008,9 +1019,15 @@ def write_trial(
         "/robots": ("balch.RobotStates", json.dumps(ROBOT_STATES_SCHEMA).encode()),
         "/events": ("foxglove.Log", _packaged_schema("Log")),
     }
+    scene_schema, robots_schema, events_schema = (
+        mcap.register_schema(name, "jsonschema", data) for name, data in channels.values())
+    if messages.layout is not None:  # first, at step 0's time
+        layout_id = mcap.register_channel(LAYOUT_TOPIC, "json", scene_schema)
+        mcap.add_messages(np.array([layout_id]), np.array([dt_ns]), [messages.layout])
     scene_id, robots_id, events_id = (
-        mcap.register_channel(topic, "json", mcap.register_schema(name, "jsonschema", data))
-        for topic, (name, data) in channels.items())
+        mcap.register_channel(topic, "json", schema)
+        for topic, schema in zip(channels, (scene_schema, robots_schema, events_schema),
+                                 strict=True))
     for start in range(0, steps, BLOCK_STEPS):
         stop = min(start + BLOCK_STEPS, steps)
         scenes, states = messages.block(start, stop)
@@ -1027,4 +1044,5 @@ def write_trial(
         step = np.repeat(np.arange(start, stop), held)
         mcap.add_messages(channel, (step + 1) * dt_ns, order.tolist())
     mcap.finish()
-    return {"/scene": steps, "/robots": steps, "/events": len(event_steps)}
+    layout = {} if messages.layout is None else {LAYOUT_TOPIC: 1}
+    return {**layout, "/scene": steps, "/robots": steps, "/events": len(event_steps)}
