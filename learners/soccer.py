@@ -186,12 +186,13 @@ def reward_touch(ev, n_team: int, params) -> np.ndarray:
 
     A robot that has not touched the ball this trial has t_touch = inf: gamma ** inf is 0 for
     gamma < 1 and 1 at gamma = 1, so that R_touch equals R_global at gamma = 1 exactly, as the
-    thesis states.
+    thesis states. params.touch_gamma: a number, or a (B, 1) column of each world's own (the
+    engine's per-world reward parameters).
     """
     scale = 1000.0 if params.touch_time_unit == "ms" else 1.0
     t = np.asarray(ev.since_touch_s, dtype=np.float64)[:, :n_team] * scale
     with np.errstate(over="ignore", under="ignore"):
-        decay = np.power(float(params.touch_gamma), t)
+        decay = np.power(np.asarray(params.touch_gamma, dtype=np.float64), t)
     return reward_global(ev, n_team) * decay
 
 

@@ -86,20 +86,26 @@ def test_soccer_gammas_and_opponents_share_a_batch():
 
 
 def test_each_world_gets_its_own_reward_parameters():
-    """The engine's groups give each world the reward of its own parameters: R_touch with
-    gamma 0.5 and 1.0 side by side, the same goal and touch times."""
+    """The engine's reward groups give each world the reward of its own parameters: R_touch
+    with gamma 0.5 and 1.0 side by side (one group, gamma a column), the same goal and touch
+    times; a parameter all worlds share stays a number."""
     from types import SimpleNamespace
 
     from learners.soccer import reward_touch
-    from pipeline.simulate.engine import _Groups
+    from pipeline.simulate.engine import _Groups, _reward_params
     from pipeline.tasks import get
 
-    groups = [("touch", (0.5,)), ("touch", (1.0,)), ("touch", (0.5,))]
-    params = {g: get("soccer").make_params({"touch_gamma": g[1][0]}) for g in groups}
+    own = [get("soccer").make_params({"touch_gamma": g}) for g in (0.5, 1.0, 0.5)]
+    keys = ["touch"] * 3
+    params = _reward_params(own, keys, ("touch_gamma",))
+    assert params["touch"].touch_gamma.tolist() == [[0.5], [1.0], [0.5]]
+    assert _reward_params(own[::2], keys[:2], ("touch_gamma",))["touch"].touch_gamma == 0.5
     ev = SimpleNamespace(scored=np.array([1, 1, -1]), closest=np.array([0, 0, 0]),
                          since_touch_s=np.full((3, 2), 0.002))  # 2 ms since each robot's touch
-    reward = _Groups(groups).reward({g: reward_touch for g in groups}, ev, 2, params)
+    reward = _Groups(keys).reward({"touch": reward_touch}, ev, 2, params)
     assert reward == pytest.approx(np.array([[0.25, 0.25], [1.0, 1.0], [-0.25, -0.25]]))
+    alone = [reward_touch(ev, 2, q)[w] for w, q in enumerate(own)]
+    assert np.array_equal(reward, np.stack(alone))  # bit for bit
 
 
 def test_movement_formations_share_a_batch():

@@ -40,6 +40,7 @@ run) order either way.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -224,13 +225,13 @@ def run_batch(
     scenes = [Scene(**world.scene(own_p[w], layout)) for w, layout in enumerate(layouts)]
     names = (world.BEHAVIOURS, world.FEATURES)
     learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
-    # each world's hand-coded team (its condition), reward (condition and the parameters the
-    # reward reads) and opponent (the parameters it reads): keys in batch order
+    # each world's hand-coded team and reward (its condition) and opponent (the parameters it
+    # reads): keys in batch order; the rewards' own parameters travel as per-world columns
     def values(w: int, names: tuple[str, ...]) -> tuple:
         return tuple(getattr(own_p[w], k) for k in names)
 
     team_key = [r.condition for r in runs]
-    reward_key = [(r.condition, values(w, task.reward_params)) for w, r in enumerate(runs)]
+    reward_key = list(team_key)
     opponent_key = [values(w, task.opponent_params) for w in range(B)]
 
     def first_p(keys: list) -> dict:
@@ -241,8 +242,8 @@ def run_batch(
     opponents = {g: team_module.opponent(q, N, *names) for g, q in first_p(opponent_key).items()}
     if all(o is None for o in opponents.values()):
         opponents = None
-    reward_p = first_p(reward_key)
-    reward_fns = {g: team_module.REWARD_FUNCTIONS[g[0]] for g in reward_p} \
+    reward_p = _reward_params(own_p, reward_key, task.reward_params)
+    reward_fns = {g: team_module.REWARD_FUNCTIONS[g] for g in reward_p} \
         if first.learning else None
     window_start = first.trials - visit_window(first.trials)
     eval_start = first.trials - int(engine_p["evaluation_trials"])
@@ -547,6 +548,21 @@ def _rows_of(worlds: list[int]) -> np.ndarray | slice:
     if worlds == list(range(worlds[0], worlds[-1] + 1)):
         return slice(worlds[0], worlds[-1] + 1)
     return np.array(worlds, dtype=np.int64)
+
+
+def _reward_params(own_p: list[Any], keys: list[Any], names: tuple[str, ...]) -> dict[Any, Any]:
+    """Each reward group's parameters (keys: each world's group): its first world's, except
+    that a reward parameter (`names`, the task's reward_params) the batch's worlds do not all
+    share is a (B, 1) column of each world's own value (row = run: learning runs play one slot
+    each), so that one reward call serves every world of the group, each with its own value
+    (soccer's gamma sweep: one R_touch a cycle for its ten gammas, not ten)."""
+    columns = {}
+    for name in names:
+        values = [getattr(q, name) for q in own_p]
+        if any(v != values[0] for v in values[1:]):
+            columns[name] = np.array(values)[:, None]
+    return {g: dataclasses.replace(own_p[keys.index(g)], **columns) if columns
+            else own_p[keys.index(g)] for g in dict.fromkeys(keys)}
 
 
 def _world_options(team_module: Any, p: Any, N: int, teams: list[Any]) -> dict[str, Any]:
