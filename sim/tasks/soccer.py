@@ -942,14 +942,12 @@ class SoccerWorlds:
                 stall_reset,
                 np.zeros((B, N), bool),
             )
-        a = slice(None) if len(active) == B else active
         beh = np.asarray(behaviour, dtype=np.int64)
         given = command is not None
         command = np.array(command, dtype=np.complex128) if given else self._command
         drive, gap, can = self._drive, self._gap, self._can
         _steer_kernel(active, beh, command, given, self.pos, self.ball, self.heading, self.team,
                       self._att, self._gains, KICKS, self._geometry, drive, gap, can)
-        drive = drive[a]
 
         # kicks
         start_ball = self.ball.copy()
@@ -959,79 +957,57 @@ class SoccerWorlds:
                      p.kick_speed, ball_v, kicked)
 
         # physics
-        n = N
-        self._cb_touch[a] = 0
-        self._cb_bumps[a] = 0
-        self._cb_goal[a] = 0
         rows = self._rows
-        out = self._out
-        out[a] = rows[a, :, 2:4]
-        out[a, n + 1 : 2 * n + 1, 0] = drive.real
-        out[a, n + 1 : 2 * n + 1, 1] = drive.imag
-        out[a, n, 0] = ball_v[a].real
-        out[a, n, 1] = ball_v[a].imag
+        _before_physics_kernel(active, rows, self._out, drive, ball_v, self._cb_touch,
+                               self._cb_bumps, self._cb_goal)
         self.io.step(p.dt, p.physics_substeps, None, active)
         self.io.read(active)
-        xy = rows[a]
-        self.pos[a] = xy[:, :n, 0] + 1j * xy[:, :n, 1]
-        self.vel[a] = xy[:, :n, 2] + 1j * xy[:, :n, 3]
-        self.ball[a] = xy[:, n, 0] + 1j * xy[:, n, 1]
-        self.ball_vel[a] = xy[:, n, 2] + 1j * xy[:, n, 3]
+        touched = np.zeros((B, N), dtype=bool)
+        bumped = np.zeros((B, N), dtype=bool)
+        goal = np.zeros(B, dtype=np.int8)
+        expired = np.zeros(B, dtype=bool)
+        restarts = _after_physics_kernel(
+            active, rows, self.pos, self.vel, self.ball, self.ball_vel, self._cb_touch,
+            self._cb_bumps, self._cb_goal, kicked, self._touches, self.shot_clock, p.dt,
+            p.shot_clock_s - 1e-9, touched, bumped, goal, expired)
 
-        live = ~self.done
-        touched = ((self._cb_touch != 0) | kicked) & live[:, None]
-        bumped = (self._cb_bumps > 0) & live[:, None]
-        self._touches += (self._cb_bumps + kicked) * live[:, None]
-        self.shot_clock[live] += p.dt
+        if restarts:  # goals, and shot clocks run out (players stay)
+            for b in np.nonzero(goal)[0]:
+                west_scored = goal[b] == 1  # the ball reached the east goal
+                scored[b] = 1 if west_scored else -1
+                lt = self.last_toucher[b]
+                conceding_team = 1 if west_scored else 0
+                own[b] = lt >= 0 and self.team[lt] == conceding_team
+                team_d = np.abs(self.ball[b] - self.pos[b, : self.n_team])
+                closest[b] = int(team_d.argmin())
+                if west_scored:
+                    self.goals_for[b] += 1
+                    self.own_goals_for[b] += own[b]
+                else:
+                    self.goals_against[b] += 1
+                    self.own_goals_against[b] += own[b]
+                self._place_ball(b)
+                self.shot_clock[b] = 0.0
+                if not p.simplified:
+                    self._kick_off_positions(b, east_kicks=west_scored)
+            for b in np.nonzero(expired)[0]:
+                self._place_ball(b)
+                self.shot_clock[b] = 0.0
+                clock_reset[b] = True
+                self.shot_clock_resets[b] += 1
 
-        # goals
-        goal = np.where(live, self._cb_goal, 0)
-        for b in np.nonzero(goal)[0]:
-            west_scored = goal[b] == 1  # the ball reached the east goal
-            scored[b] = 1 if west_scored else -1
-            lt = self.last_toucher[b]
-            conceding_team = 1 if west_scored else 0
-            own[b] = lt >= 0 and self.team[lt] == conceding_team
-            team_d = np.abs(self.ball[b] - self.pos[b, : self.n_team])
-            closest[b] = int(team_d.argmin())
-            if west_scored:
-                self.goals_for[b] += 1
-                self.own_goals_for[b] += own[b]
-            else:
-                self.goals_against[b] += 1
-                self.own_goals_against[b] += own[b]
-            self._place_ball(b)
-            self.shot_clock[b] = 0.0
-            if not p.simplified:
-                self._kick_off_positions(b, east_kicks=west_scored)
-
-        # shot clock (players stay)
-        expired = live & (goal == 0) & (self.shot_clock >= p.shot_clock_s - 1e-9)
-        for b in np.nonzero(expired)[0]:
-            self._place_ball(b)
-            self.shot_clock[b] = 0.0
-            clock_reset[b] = True
-            self.shot_clock_resets[b] += 1
-
-        # stall (GolfBallSim): decayed sum of the ball's movement
-        moved = np.abs(self.ball - start_ball)
-        self._stall_sum[live] = self._stall_sum[live] * p.stall_decay + moved[live]
-        if p.stall_reset:
-            stalled = live & (self._stall_sum < p.stall_threshold)
-            self.shot_clock[stalled] = 0.0
+        # stall (GolfBallSim): decayed sum of the ball's movement; touch clocks; cycle count
+        stalled = np.zeros(B, dtype=bool)
+        moved = np.abs(self.ball - start_ball)  # numpy's |z| (a compiled one differs in bits)
+        if _end_of_cycle_kernel(
+                active, moved, self.ball, self._stall_sum, p.stall_decay,
+                p.stall_threshold, p.stall_reset, self.shot_clock, stalled, self.since_touch,
+                touched, p.dt, self.steps, self._max_steps, p.simplified, self.goals_for,
+                self.goals_against, p.goals_to_end, self.done):
             for b in np.nonzero(stalled & (np.abs(self.ball) > p.ball_radius))[0]:
                 self._place_ball(b)
                 stall_reset[b] = True
                 self.stall_resets[b] += 1
-
-        self.since_touch[live] += p.dt
-        self.since_touch[touched] = 0.0
-        self.steps[live] += 1
-        total = self.goals_for + self.goals_against
-        if p.simplified:
-            self.done |= (total >= p.goals_to_end) | (self.steps >= self._max_steps)
-        else:
-            self.done |= self.steps >= self._max_steps
         return SoccerEvents(
             scored, own, closest, touched, self.since_touch.copy(), kicked, clock_reset,
             stall_reset, bumped,
@@ -1218,6 +1194,93 @@ def _schema_one(k, b, i, pos, ball, team, att, g):
     # S_CENTRE
     spot = complex(-att[i] * g.centre_wait_offset, 0.0)
     return schemas.attract_one(spot - here, 0.05, 0.0)
+
+
+@njit(cache=True)
+def _complex_of(x: float, y: float) -> complex:
+    """x + 1j * y as numpy computes it for float arrays x, y: 1j * y is the complex product
+    (0, 1) * (y, 0) = (0 * y - 0, 0 + y), then added to (x, 0), so that the signs of zeros
+    come out as numpy's do."""
+    return complex(x + (0.0 * y - 0.0), 0.0 + (0.0 + y))
+
+
+@njit(cache=True)
+def _before_physics_kernel(active, rows, out, drive, ball_v, cb_touch, cb_bumps, cb_goal):
+    """The physics input of the worlds `active` (A,): out (B, K, 2) the velocities of rows
+    (B, K, 4) as they are, then the robots' drives (rows N + 1 ... 2N: drive (B, N) complex)
+    and the ball's velocity after the kicks (row N: ball_v (B,) complex); the callbacks' touch,
+    bump and goal counts back to 0."""
+    n = drive.shape[1]
+    for b in active:
+        for j in range(rows.shape[1]):
+            out[b, j, 0] = rows[b, j, 2]
+            out[b, j, 1] = rows[b, j, 3]
+        for i in range(n):
+            out[b, n + 1 + i, 0] = drive[b, i].real
+            out[b, n + 1 + i, 1] = drive[b, i].imag
+            cb_touch[b, i] = 0
+            cb_bumps[b, i] = 0
+        out[b, n, 0] = ball_v[b].real
+        out[b, n, 1] = ball_v[b].imag
+        cb_goal[b] = 0
+
+
+@njit(cache=True)
+def _after_physics_kernel(active, rows, pos, vel, ball, ball_vel, cb_touch, cb_bumps, cb_goal,
+                          kicked, touches, shot_clock, dt, shot_clock_limit, touched, bumped,
+                          goal, expired):
+    """The worlds `active` (A,) after their physics step: the robots' and ball's state read back
+    from the physics rows (B, N + 1, 4: x, y, vx, vy), the cycle's touches (bumps and kicks)
+    and bumps, the shot clock one cycle on, the goal the callbacks flagged and the shot clocks
+    run out (>= shot_clock_limit) without one. pos, vel (B, N), ball, ball_vel (B,) complex;
+    cb_touch, cb_bumps, kicked, touches (B, N); writes touched, bumped (B, N) bool, goal (B,)
+    int8 and expired (B,) bool of the active worlds. Returns the worlds with a goal or an
+    expired clock (their restarts are the caller's)."""
+    n = pos.shape[1]
+    restarts = 0
+    for b in active:
+        for i in range(n):
+            pos[b, i] = _complex_of(rows[b, i, 0], rows[b, i, 1])
+            vel[b, i] = _complex_of(rows[b, i, 2], rows[b, i, 3])
+            touched[b, i] = cb_touch[b, i] != 0 or kicked[b, i]
+            bumped[b, i] = cb_bumps[b, i] > 0
+            touches[b, i] += cb_bumps[b, i] + (1 if kicked[b, i] else 0)
+        ball[b] = _complex_of(rows[b, n, 0], rows[b, n, 1])
+        ball_vel[b] = _complex_of(rows[b, n, 2], rows[b, n, 3])
+        shot_clock[b] += dt
+        goal[b] = cb_goal[b]
+        expired[b] = goal[b] == 0 and shot_clock[b] >= shot_clock_limit
+        if goal[b] != 0 or expired[b]:
+            restarts += 1
+    return restarts
+
+
+@njit(cache=True)
+def _end_of_cycle_kernel(active, moved, ball, stall_sum, stall_decay, stall_threshold,
+                         stall_reset, shot_clock, stalled, since_touch, touched, dt, steps,
+                         max_steps, simplified, goals_for, goals_against, goals_to_end, done):
+    """The end of the worlds' `active` (A,) cycle: the stall sum (decayed, plus how far the ball
+    moved, `moved` (B,): from where it was to where the goals and clocks left it), with
+    stall_reset the stalled worlds (sum below stall_threshold: shot clock back to 0, `stalled`
+    (B,) set), each robot's time since its last touch (0 where it touched the ball this
+    cycle), the cycle count, and `done` (max_steps cycles; simplified: goals_to_end goals).
+    Returns the stalled worlds whose ball (B,) complex is off the centre spot (their ball's
+    return, where it lies beyond its radius, is the caller's)."""
+    count = 0
+    for b in active:
+        stall_sum[b] = stall_sum[b] * stall_decay + moved[b]
+        if stall_reset and stall_sum[b] < stall_threshold:
+            shot_clock[b] = 0.0
+            stalled[b] = True
+            if ball[b] != 0:
+                count += 1
+        for i in range(since_touch.shape[1]):
+            since_touch[b, i] = 0.0 if touched[b, i] else since_touch[b, i] + dt
+        steps[b] += 1
+        if steps[b] >= max_steps or (simplified and
+                                     goals_for[b] + goals_against[b] >= goals_to_end):
+            done[b] = True
+    return count
 
 
 @njit(cache=True)
