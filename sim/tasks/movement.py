@@ -650,6 +650,9 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
     B, N = pos.shape
     _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
                       sensor_range, site_occupied, site, has)
+    # a disc whose edge lies farther than `reach` (with a margin for rounding) neither repels
+    # (its term is exactly +0: skipping it changes no bit) nor asks for fine steps
+    reach = max(obstacle_sphere, horizon + robot_radius) * (1.0 + 1e-9) + 1e-9
     for b in range(B):
         fine[b] = False
         for n in range(N):
@@ -657,6 +660,11 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
             total = 0j
             largest = 0.0
             for k in range(4 + centre.shape[1]):
+                if k >= 4:  # the disc's edge is at least max(|dx|, |dy|) - radius away
+                    c = centre[b, k - 4]
+                    if max(abs(here.real - c.real), abs(here.imag - c.imag)) \
+                            - radius[b, k - 4] > reach:
+                        continue
                 away = boundary_away_one(here, k, centre[b], radius[b], width, height)
                 length = schemas.length_one(away)
                 if length - robot_radius < horizon:
