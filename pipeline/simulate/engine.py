@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from learners.qlearning import QLearners, QParams
 from pipeline import tasks
@@ -444,10 +445,11 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         else:
             new = _held(playing, by_team.act(teams, behaviour, observed[:, :N]), behaviour)
         if aligned:
-            switched = new != behaviour
-            if t > 0 and switched.any():
-                bi, ni = np.nonzero(switched)
-                log.add(t, "switch", bi, ni, behaviour[bi, ni], new[bi, ni])
+            if t > 0:
+                found = np.empty((4, new.size), dtype=np.int64)
+                k = _switches(new, behaviour, found)
+                if k:
+                    log.add(t, "switch", *found[:, :k])
         else:
             bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
             log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
@@ -575,6 +577,23 @@ def _world_options(team_module: Any, p: Any, N: int, teams: list[Any]) -> dict[s
         same = all(np.array_equal(v, first) for v in values[1:])
         merged[key] = first if same else np.stack([np.asarray(v) for v in values])
     return merged
+
+
+@njit(cache=True)
+def _switches(new: np.ndarray, old: np.ndarray, found: np.ndarray) -> int:
+    """The robots whose behaviour changed, old (B, N) -> new (B, N), in row-major order: their
+    world, robot, old and new behaviour into the columns of found (4, >= B * N); returns how
+    many (one compiled pass instead of a comparison, a test, nonzero and two gathers)."""
+    k = 0
+    for b in range(new.shape[0]):
+        for n in range(new.shape[1]):
+            if new[b, n] != old[b, n]:
+                found[0, k] = b
+                found[1, k] = n
+                found[2, k] = old[b, n]
+                found[3, k] = new[b, n]
+                k += 1
+    return k
 
 
 def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) -> np.ndarray:
