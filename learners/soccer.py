@@ -212,7 +212,8 @@ REWARD_CLASSIFICATION = {name: REWARDS[("soccer", name)] for name in REWARD_FUNC
 # batch, each world with its own values (`pipeline.tasks.batch_key`), so a gamma sweep or the
 # human-designed opponents play in one wide batch.
 REWARD_PARAMS = ("touch_gamma",)
-"""Task parameters the rewards alone read (R_touch's gamma, 7.3.1)."""
+"""Task parameters the rewards alone read (R_touch's gamma, 7.3.1): a number, or a (B, 1)
+column of each world's own where a batch's worlds differ in it."""
 
 OPPONENT_PARAMS = ("opponent",)
 """Task parameters the opposing team alone reads (7.6)."""

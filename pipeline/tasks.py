@@ -41,7 +41,9 @@ and a team module provides:
     REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
     REWARD_PARAMS, OPPONENT_PARAMS              optional: task parameters only its rewards /
                                                 its opponent read (never the world), so worlds
-                                                of one batch may differ in them
+                                                of one batch may differ in them; a reward reads
+                                                each as a number or a (B, 1) column (the
+                                                engine's one call for all worlds of a reward)
     policy_name(actions (S,)) -> str            optional: a learned policy's name (Table 7.2)
 
 and, where the task has tables of its own (soccer's Table 7.3), a results module under
