@@ -448,8 +448,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
             if t > 0:
                 found = np.empty((4, new.size), dtype=np.int64)
                 k = _switches(new, behaviour, found)
-                if k:
-                    log.add(t, "switch", *found[:, :k])
+                if k:  # a copy of the k found: a view would keep all of `found` alive
+                    log.add(t, "switch", *found[:, :k].copy())
         else:
             bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
             log.add(step[bi], "switch", record_of[bi], ni, behaviour[bi, ni], new[bi, ni])
