@@ -235,12 +235,11 @@ def run_batch(
     reward_key = list(team_key)
     opponent_key = [values(w, task.opponent_params) for w in range(B)]
 
-    def first_p(keys: list) -> dict:
-        return {g: own_p[keys.index(g)] for g in dict.fromkeys(keys)}
-
     teams = None if first.learning else {
-        c: team_module.make_team(c, N, q, *names) for c, q in first_p(team_key).items()}
-    opponents = {g: team_module.opponent(q, N, *names) for g, q in first_p(opponent_key).items()}
+        c: team_module.make_team(c, N, q, *names)
+        for c, q in _first_params(own_p, team_key).items()}
+    opponents = {g: team_module.opponent(q, N, *names)
+                 for g, q in _first_params(own_p, opponent_key).items()}
     if all(o is None for o in opponents.values()):
         opponents = None
     reward_p = _reward_params(own_p, reward_key, task.reward_params)
@@ -339,6 +338,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     idle = np.zeros(BL, dtype=bool)  # slots whose runs have no trial left in this group
     reward = np.zeros((BL, N))
     reward_sum = np.zeros(BL)
+    found = np.empty((4, BL * N), dtype=np.int64)  # a cycle's switches (`_switches`)
     slots = np.arange(BL)
     for k in slots:
         record_of[k] = len(played_trials)
@@ -446,7 +446,6 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
             new = _held(playing, by_team.act(teams, behaviour, observed[:, :N]), behaviour)
         if aligned:
             if t > 0:
-                found = np.empty((4, new.size), dtype=np.int64)
                 k = _switches(new, behaviour, found)
                 if k:  # a copy of the k found: a view would keep all of `found` alive
                     log.add(t, "switch", *found[:, :k].copy())
@@ -563,8 +562,14 @@ def _reward_params(own_p: list[Any], keys: list[Any], names: tuple[str, ...]) ->
         values = [getattr(q, name) for q in own_p]
         if any(v != values[0] for v in values[1:]):
             columns[name] = np.array(values)[:, None]
-    return {g: dataclasses.replace(own_p[keys.index(g)], **columns) if columns
-            else own_p[keys.index(g)] for g in dict.fromkeys(keys)}
+    return {g: dataclasses.replace(q, **columns) if columns else q
+            for g, q in _first_params(own_p, keys).items()}
+
+
+def _first_params(own_p: list[Any], keys: list[Any]) -> dict[Any, Any]:
+    """Each group's (keys: each world's group, in batch order) task parameters: its first
+    world's."""
+    return {g: own_p[keys.index(g)] for g in dict.fromkeys(keys)}
 
 
 def _world_options(team_module: Any, p: Any, N: int, teams: list[Any]) -> dict[str, Any]:
