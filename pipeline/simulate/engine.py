@@ -447,7 +447,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         if aligned:
             if t > 0:
                 k = _switches(new, behaviour, found)
-                if k:  # a copy of the k found: a view would keep all of `found` alive
+                if k:  # a copy of the k found: `found` is written again next cycle
                     log.add(t, "switch", *found[:, :k].copy())
         else:
             bi, ni = np.nonzero((new != behaviour) & (step > 0)[:, None])
