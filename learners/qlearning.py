@@ -125,13 +125,17 @@ class QLearners:
     params: one QParams for every world, or one per world (B,): the worlds of a batch may run
     different learner variants side by side (the `sensitivity` study); each world's numbers are
     those it would have alone.
+    robots: (B,) each world's robots, for worlds of different team sizes in one batch: world b's
+    learners are its first robots[b] (N is the largest team); the others are never queried nor
+    updated. None: N in every world.
     """
 
     def __init__(self, q: np.ndarray, epsilon: np.ndarray,
-                 params: QParams | Sequence[QParams]) -> None:
+                 params: QParams | Sequence[QParams], robots: np.ndarray | None = None) -> None:
         self.q = np.ascontiguousarray(q, dtype=np.float64)  # updated in place by the kernels
         self.epsilon = np.ascontiguousarray(epsilon, dtype=np.float64)
         B, N = epsilon.shape
+        self.robots = np.full(B, N, np.int64) if robots is None else np.asarray(robots, np.int64)
         per_world = [params] * B if isinstance(params, QParams) else list(params)
         if len(per_world) != B:
             raise ValueError(f"{len(per_world)} QParams for {B} worlds")
@@ -165,20 +169,21 @@ class QLearners:
 
     @staticmethod
     def initial_tables(
-        rngs: list[np.random.Generator], n: int, s: int, a: int, q_init: str | Sequence[str]
+        rngs: list[np.random.Generator], n: int | Sequence[int], s: int, a: int,
+        q_init: str | Sequence[str]
     ) -> np.ndarray:
         """Fresh Q-tables for B runs: (B, N, S, A), one Generator per run for uniform init;
-        q_init for every run or one per run."""
+        n robots in every run or one count per run (N the largest; a run's tables past its own
+        robots are zero); q_init for every run or one per run."""
         inits = [q_init] * len(rngs) if isinstance(q_init, str) else list(q_init)
-        tables = []
-        for rng, init in zip(rngs, inits, strict=True):
-            if init == "zero":
-                tables.append(np.zeros((n, s, a)))
-            elif init == "uniform":
-                tables.append(rng.uniform(-1.0, 1.0, size=(n, s, a)))
-            else:
+        counts = [n] * len(rngs) if isinstance(n, int | np.integer) else [int(k) for k in n]
+        tables = np.zeros((len(rngs), max(counts), s, a))
+        for b, (rng, init, k) in enumerate(zip(rngs, inits, counts, strict=True)):
+            if init == "uniform":
+                tables[b, :k] = rng.uniform(-1.0, 1.0, size=(k, s, a))
+            elif init != "zero":
                 raise ValueError(f"q_init must be 'zero' or 'uniform', not {init!r}")
-        return np.stack(tables)
+        return tables
 
     def begin_trial(self, explore_u: np.ndarray, explore_a: np.ndarray,
                     worlds: np.ndarray | None = None) -> None:
@@ -197,7 +202,7 @@ class QLearners:
             self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
             self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action
             self._act_args = (  # `_act_kernel`'s arguments after the step's own
-                self.learning, self.q, self.epsilon, self.prev_state, self.action,
+                self.robots, self.learning, self.q, self.epsilon, self.prev_state, self.action,
                 self.last_reward, self.last_query, self.reward_since, self._u, self._a,
                 self._alpha, self._gamma, *self._settings, self.changes, self._changed)
             return
@@ -337,20 +342,20 @@ def _update_kernel(q, mask, prev_state, action, reward, next_state, bootstrap, a
 
 
 @njit(cache=True)
-def _act_kernel(steps, state, reward, playing, learning, q, epsilon, prev_state, action,
+def _act_kernel(steps, state, reward, playing, robots, learning, q, epsilon, prev_state, action,
                 last_reward, last_query, reward_since, u, a_random, alpha, gamma, decay,
                 max_steps, every, by_step, accumulate, decay_per_query, changes,
                 changed) -> int:
     """`QLearners.act` for the whole batch, in place. steps, playing, learning: (B,) each
     world's cycle, whether it plays and whether it learns; state, reward: (B, N); u, a_random:
     (T, B, N) the trial's exploration draws; per-world settings (B,). Returns the number of
-    policy changes, or -1 when no update ran."""
+    policy changes, or -1 when no update ran. robots (B,): each world's learners (its first)."""
     count = 0
     updated = False
-    B, N = state.shape
+    B = state.shape[0]
     for b in range(B):
         step = steps[b]
-        for n in range(N):
+        for n in range(robots[b]):
             s = state[b, n]
             query = s != prev_state[b, n]
             if by_step[b]:  # Clay's i_StepLearner_id

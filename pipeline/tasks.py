@@ -17,6 +17,13 @@ A simulation module provides:
                                                 last K trials (movement), else of all trials
     steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
     robots_per_world(team_size) -> int          every robot of a world, opponents included
+    BATCH_WORLDS                                optional: the most worlds worth a batch
+    MIXED_TEAM_SIZES                            optional, True: learning runs of different
+                                                team sizes may share a batch (Worlds take
+                                                layouts of different robot counts; robot
+                                                arrays are (B, N) for the largest team N, a
+                                                world's own robots its first columns, the rest
+                                                never stepped, seen or rewarded)
     make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
     scene(p, layout) -> dict                    the fields of `pipeline.contract.Scene`
     Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
@@ -114,6 +121,19 @@ class Task:
         return tuple(getattr(self.team, "OPPONENT_PARAMS", ()))
 
     @property
+    def batch_worlds(self) -> int | None:
+        """The most worlds the planner puts in one of the task's batches (the simulation
+        module's BATCH_WORLDS), None for no limit."""
+        return getattr(self.sim, "BATCH_WORLDS", None)
+
+    @property
+    def mixes_team_sizes(self) -> bool:
+        """Whether learning runs of different team sizes may share a batch (the simulation
+        module's MIXED_TEAM_SIZES): one wide batch then pays a control cycle's fixed cost once
+        for every size."""
+        return bool(getattr(self.sim, "MIXED_TEAM_SIZES", False))
+
+    @property
     def per_world_params(self) -> tuple[str, ...]:
         """Task parameters the worlds of one batch may differ in: those only the rewards or
         the opponent read (none by default)."""
@@ -180,10 +200,12 @@ def batch_key(run: Any) -> tuple:
     """What runs stepped in one batch must share (`pipeline.simulate.engine.Batch`): task,
     experiment, learning or not, team size, trials, the task's parameters and the engine's.
     Conditions (teams, rewards), learner parameters and the task's `per_world_params` (read by
-    its rewards and opponent only) may differ within a batch."""
+    its rewards and opponent only) may differ within a batch, and so may the team size of
+    learning runs where the task mixes team sizes (`Task.mixes_team_sizes`)."""
     task_p, _, engine_p = split_params(run)
     task = get(run.task)
     defaults = task.defaults()
     task_p = replace(task_p, **{name: defaults[name] for name in task.per_world_params})
-    return (run.task, run.experiment, run.learning, run.team_size, run.trials, task_p,
+    size = None if run.learning and task.mixes_team_sizes else run.team_size
+    return (run.task, run.experiment, run.learning, size, run.trials, task_p,
             tuple(sorted(engine_p.items())))

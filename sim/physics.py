@@ -49,7 +49,9 @@ class SpaceIO:
     """Body state in and out of B pymunk Spaces, and their physics steps, in compiled loops.
 
     rows: (B, R, 4) float64, each world's rows of a get (x, y, vx, vy, in pymunk.batch's row
-    order) as the last `read` left them. Each world's pymunk.batch get buffer is its row of
+    order) as the last `read` left them; R is the most rows a world has (`row_counts` (B,):
+    each world's own, worlds of different team sizes sharing a batch), rows past a world's
+    own are unused. Each world's pymunk.batch get buffer is its row of
     this array (with room to spare, so that pymunk's array never grows into new memory; checked
     once), so a read writes in place. out: (B, R, 2) the velocities `step` sets first, row for
     row (a set needs a row for every row a get returns).
@@ -65,7 +67,8 @@ class SpaceIO:
 
     def __init__(self, spaces: list[pymunk.Space]) -> None:
         self.spaces = spaces
-        B, R = len(spaces), self.count_rows(spaces[0])
+        self.row_counts = np.array([self.count_rows(space) for space in spaces], np.int64)
+        B, R = len(spaces), int(self.row_counts.max())
         self._get_store = np.zeros((B, R * 4 + _SPARE_FLOATS))
         self.rows = self._get_store[:, : R * 4].reshape(B, R, 4)  # a view
         self.out = np.zeros((B, R, 2))
@@ -80,7 +83,7 @@ class SpaceIO:
     def _attach(self, b: int, space: pymunk.Space) -> None:
         """World b's rows are those of `space`: pymunk.batch buffers over row b of the get and
         set arrays, their request blocks, and the space's pointer for the compiled loops."""
-        R = self.rows.shape[1]
+        R = int(self.row_counts[b])
         space.step(0.0)
         get, put = pb.Buffer(), pb.Buffer()
         get.set_float_buf(self._get_store[b])
@@ -101,7 +104,7 @@ class SpaceIO:
 
     def replace(self, b: int, space: pymunk.Space) -> None:
         """World b is now `space` (a world starting its next trial alone): same rows, read."""
-        if self.count_rows(space) != self.rows.shape[1]:
+        if self.count_rows(space) != self.row_counts[b]:
             raise ValueError("a replacing space must have the rows of the one it replaces")
         self.spaces[b] = space
         self._attach(b, space)
@@ -171,27 +174,28 @@ def _step_kernel(worlds, spaces, sets, set_arrays, all_fine, fine, dt, substeps,
 
 
 @njit(cache=True)
-def drive_read_kernel(rows, out, velocity, pos, all_fine, fine, dt, substeps, worlds, spaces,
-                      sets, set_arrays, gets, get_arrays, each_body, step, set_iterator,
+def drive_read_kernel(rows, out, velocity, pos, robots, all_fine, fine, dt, substeps, worlds,
+                      spaces, sets, set_arrays, gets, get_arrays, each_body, step, set_iterator,
                       get_iterator):
     """`PhysicsBatch.drive` then `read`, compiled (for tasks' step kernels too): every row's
-    velocity as the last read left it, the N control rows' the commands velocity (B, N)
-    complex; the step (`_step_kernel`: `substeps` steps where all_fine or fine[b]); the read;
-    the N robots' positions into pos (B, N) complex. rows (B, R, 4), out (B, R, 2)."""
+    velocity as the last read left it, world b's robots[b] control rows' the commands velocity
+    (B, N) complex; the step (`_step_kernel`: `substeps` steps where all_fine or fine[b]); the
+    read; the robots' positions into pos (B, N) complex (a world's first robots[b] columns).
+    rows (B, R, 4), out (B, R, 2), robots (B,) int."""
     B, R = rows.shape[0], rows.shape[1]
-    N = velocity.shape[1]
     for b in range(B):
+        n = robots[b]
         for r in range(R):
             out[b, r, 0] = rows[b, r, 2]
             out[b, r, 1] = rows[b, r, 3]
-        for i in range(N):
-            out[b, N + i, 0] = velocity[b, i].real
-            out[b, N + i, 1] = velocity[b, i].imag
+        for i in range(n):
+            out[b, n + i, 0] = velocity[b, i].real
+            out[b, n + i, 1] = velocity[b, i].imag
     _step_kernel(worlds, spaces, sets, set_arrays, all_fine, fine, dt, substeps, each_body, step,
                  set_iterator)
     _read_kernel(worlds, spaces, gets, get_arrays, each_body, get_iterator)
     for b in range(B):
-        for i in range(N):
+        for i in range(robots[b]):
             pos[b, i] = complex(rows[b, i, 0], rows[b, i, 1])
 
 
@@ -220,23 +224,27 @@ class PhysicsParams:
 
 
 class PhysicsBatch:
-    """B independent worlds with N robots each.
+    """B independent worlds of up to N robots each.
 
     arena: (width, height) of the walled arena (same for all worlds);
     obstacles: per world a (K, 3) array of discs (centre x, y, radius), as foraging's obstacles
     are (thesis Figure 6.1), or a (K, 4) array of axis-aligned rectangles x0, y0, x1, y1;
-    starts: (B, N, 2) robot start positions.
+    starts: (B, N, 2) robot start positions, or per world an (N_b, 2) array (worlds of
+    different team sizes: N is the largest, `robots` (B,) each world's own; a world's robot
+    arrays are its first N_b columns, the rest unused).
     """
 
     def __init__(
         self,
         arena: tuple[float, float],
         obstacles: list[np.ndarray],
-        starts: np.ndarray,
+        starts: np.ndarray | list[np.ndarray],
         params: PhysicsParams,
     ) -> None:
         self.params = params
-        self.n_worlds, self.n_robots = starts.shape[:2]
+        self.n_worlds = len(starts)
+        self.robots = np.array([len(s) for s in starts], dtype=np.int64)  # (B,)
+        self.n_robots = int(self.robots.max())
         self.spaces = [self._build(arena, obstacles[b], starts[b]) for b in range(self.n_worlds)]
         self.io = SpaceIO(self.spaces)
         self._rows = self.io.rows
@@ -289,7 +297,9 @@ class PhysicsBatch:
         """Positions of every robot as complex x + iy: (B, N). Keeps the rows for `drive`."""
         self.io.read()
         xy = np.ascontiguousarray(self._rows[:, : self.n_robots, :2])  # x, y pairs: one copy
-        return xy.view(np.complex128)[..., 0]
+        pos = xy.view(np.complex128)[..., 0]
+        pos[np.arange(self.n_robots) >= self.robots[:, None]] = 0j  # no robot there
+        return pos
 
     def drive_read(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None,
                    pos: np.ndarray | None = None) -> np.ndarray:
@@ -297,8 +307,9 @@ class PhysicsBatch:
         positions (B, N) complex, written into `pos` where given."""
         pos = np.empty((self.n_worlds, self.n_robots), np.complex128) if pos is None else pos
         drive_read_kernel(self._rows, self.io.out, np.ascontiguousarray(velocity, np.complex128),
-                          pos, fine is None, fine if fine is not None else _NO_MASK, dt,
-                          self.params.substeps, *self.io.addresses())
+                          pos, self.robots, fine is None,
+                          fine if fine is not None else _NO_MASK, dt, self.params.substeps,
+                          *self.io.addresses())
         return pos
 
     def drive(self, velocity: np.ndarray, dt: float, fine: np.ndarray | None = None) -> None:

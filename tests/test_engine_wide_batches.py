@@ -56,6 +56,64 @@ def test_foraging_rewards_and_learner_variants_share_a_batch():
     assert len(set(changes.values())) > 3
 
 
+def test_foraging_learners_of_every_team_size_share_a_batch():
+    """Learning teams of 1 to 9 robots (`MIXED_TEAM_SIZES`: robot arrays padded to the largest
+    team, kernels looping over each world's own robots) in one batch, with a learner variant
+    beside, traced trial included: each run's records, events, visits, final policy and trace
+    are bit for bit those of the run alone, and shaped to its own team."""
+    from pipeline import tasks
+
+    sizes = (1, 9, 4, 8, 2, 5)
+    specs = tuple(spec("foraging", reward, True, n, w, 3, **FORAGE, **variant)
+                  for (reward, variant) in (("shaped", {}), ("local", {"query": "every"}))
+                  for w, n in enumerate(sizes))
+    assert len({tasks.batch_key(r) for r in specs}) == 1
+    traced = lambda k: k == 1  # noqa: E731
+    together = Collect()
+    state = run_batch(Batch(specs, 7), together, 0, 2, trace=traced)
+    run_batch(Batch(specs, 7), together, 2, 3, state, trace=traced)
+    for run in specs:
+        alone = Collect()
+        run_batch(Batch((run,), 7), alone, 0, 3, trace=traced)
+        mine = Collect()
+        mine.trials = [r for r in together.trials if r.run == run]
+        mine.runs = [r for r in together.runs if r.run == run]
+        same(mine, alone)
+        n = run.team_size
+        assert mine.runs[0].final_policy.shape[0] == mine.runs[0].visits.shape[0] == n
+        for x, y in zip(mine.trials, alone.trials, strict=True):
+            assert (x.trace is None) == (y.trace is None) == (x.trial != 1)
+            assert x.events["robot"].max(initial=0) < n
+            if x.trace is not None:
+                assert x.trace.robot_xy.shape[1] == n
+                for field in ("robot_xy", "robot_heading", "behaviour", "state", "reward",
+                              "object_xy"):
+                    assert np.array_equal(getattr(x.trace, field), getattr(y.trace, field))
+    # the worlds did different things: deliveries and reward means differ from run to run
+    assert len({r.metrics["reward_mean"] for r in together.trials}) > 6
+
+
+def test_row_sums_are_numpys_for_every_team_size():
+    """`_add_row_sums` (a world's reward sum over its own robots) has numpy's bits: rows of
+    1 to 20 values summed as numpy sums a (K, n) array, signed zeros included."""
+    from pipeline.simulate.engine import _add_row_sums
+
+    rng = np.random.default_rng(3)
+    for n in range(1, 21):
+        x = rng.standard_normal((500, n)) * 10.0 ** rng.uniform(-6, 6, (500, n))
+        x[rng.random(x.shape) < 0.1] = -0.0
+        x[:5] = -0.0
+        padded = np.full((500, 24), np.nan)
+        padded[:, :n] = x
+        active = rng.random(500) < 0.8
+        start = rng.standard_normal(500)
+        start[:3] = -0.0
+        got = start.copy()
+        _add_row_sums(padded, np.full(500, n), active, got)
+        want = start + x.sum(-1) * active
+        assert np.array_equal(got.view(np.int64), want.view(np.int64)), n
+
+
 def test_a_world_parameter_cannot_vary_within_a_batch():
     specs = (spec("foraging", "local", True, 2, 0, 1, **FORAGE),
              spec("foraging", "local", True, 2, 1, 1, speed=0.2, **FORAGE))

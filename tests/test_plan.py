@@ -9,6 +9,7 @@ from pipeline.study import spec as studies
 from pipeline.study.plan import (
     TASKS_PER_CPU,
     batch_size_for,
+    group_names,
     make_plan,
     next_batches,
     run_groups,
@@ -35,10 +36,16 @@ def test_runs_expand_every_condition_size_and_world() -> None:
     assert sum(r.trials for r in runs) == s.total_trials() == 101_500
     for g in groups:  # one experiment, size, kind and world parameters; all its conditions
         assert len({tasks.batch_key(r) for r in g}) == 1
-        assert len({(r.variant, r.world) for r in g}) == len(g)
-    learning8 = next(g for g in groups if g[0].experiment == "learning" and g[0].team_size == 8)
-    assert [(r.condition, r.world) for r in learning8] == [
-        (c, w) for c in ("local", "global", "shaped") for w in range(5)]
+        assert len({(r.variant, r.team_size, r.world) for r in g}) == len(g)
+        mixed = g[0].learning and tasks.get(g[0].task).mixes_team_sizes
+        assert mixed or len({r.team_size for r in g}) == 1
+    # foraging's learning runs of every team size share one group (`MIXED_TEAM_SIZES`), in
+    # (reward, team size, world) order; its hand-coded runs keep one group per size
+    learning = next(g for g in groups if g[0].experiment == "learning" and g[0].learning)
+    assert [(r.condition, r.team_size, r.world) for r in learning] == [
+        (c, n, w) for c in ("local", "global", "shaped") for n in range(1, 9) for w in range(5)]
+    assert [len(g) for g in groups if g[0].experiment == "hand-coded"] == [15] * 8
+    assert "foraging.learning.n1-8" in group_names(groups)
     # gamma (a reward parameter) and the opponent are per-world parameters of soccer's: each
     # sweep is one group, every value in it; a swept world parameter still splits groups
     gamma = [g for g in groups if g[0].experiment == "soccer-robocup-gamma"]
@@ -73,30 +80,52 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     assert len({b.batch_id for b in plan.batches}) == len(plan.batches)
     assert plan.trials() == s.total_trials()
     whole = make_plan(s, 20)
-    # foraging: hand-coded and learning 8 sizes each, the lab's 2 kinds x 2 sizes; soccer:
-    # simplified, 10 gamma values x 10 worlds in 5 batches of 20 and 3 human-designed opponents
-    # x 10 in 2 of 15 (per-world parameters share a group), 2 control rows; movement: fixed and
-    # learning x 8 sizes; a batch per group of at most 20
-    assert len(whole.batches) == 8 + 8 + 4 + (1 + 5 + 2 + 2) + 2 * 8
+    # foraging: hand-coded 8 sizes, learning 3 rewards x 8 sizes x 5 worlds in one group (team
+    # sizes mix) cut into 6 batches of 20, the lab's hand-coded 2 sizes and its learners of
+    # both sizes; soccer: simplified, 10 gamma values x 10 worlds in 5 batches of 20 and 3
+    # human-designed opponents x 10 in 2 of 15 (per-world parameters share a group), 2 control
+    # rows; movement: fixed and learning x 8 sizes; a batch per group of at most 20
+    assert len(whole.batches) == 8 + 6 + 3 + (1 + 5 + 2 + 2) + 2 * 8
     gamma = [b for b in whole.batches if b.experiment == "soccer-robocup-gamma"]
     assert [len(b.runs) for b in gamma] == [20] * 5
-    assert {len(b.runs) for b in whole.batches if b.experiment == "learning"} == {15}
+    learning = [b for b in whole.batches if b.experiment == "learning"]
+    assert [len(b.runs) for b in learning] == [20] * 6
+    assert [r.team_size for r in learning[0].runs] == [n for n in (1, 2, 3, 4) for _ in range(5)]
     lab = [b.batch_id for b in whole.batches if b.experiment == "lab"]
-    assert lab == ["foraging.lab.n1.g0.r0-4", "foraging.lab.n1.g1.r0-4",
-                   "foraging.lab.n2.g0.r0-4", "foraging.lab.n2.g1.r0-4"]
+    assert lab == ["foraging.lab.n1.r0-4", "foraging.lab.n1-2.r0-9", "foraging.lab.n2.r0-4"]
 
 
 def test_batch_size_leaves_several_tasks_per_cpu() -> None:
     s = studies.load("full-study")
     runs = sum(len(g) for g in run_groups(s))
-    assert batch_size_for(s, 1) == 100  # the largest group: 10 soccer gammas x 10 worlds
+    assert batch_size_for(s, 1) == 120  # the largest group: foraging's learners, 8 sizes
     for cpus in (1, 2, 16, 64, 1000):
         size = batch_size_for(s, cpus)
         batches = len(make_plan(s, size).batches)
         assert batches >= min(TASKS_PER_CPU * cpus, runs)
-        if size < 100:
+        if size < 120:
             assert len(make_plan(s, size + 1).batches) < TASKS_PER_CPU * cpus
     assert batch_size_for(s, 1000) == 1
+
+
+def test_foraging_learners_batch_at_most_batch_worlds_of_every_team_size() -> None:
+    """On two CPUs the batch size is 120, but foraging's learners (3 rewards x 8 team sizes x 5
+    worlds, one group) are cut at BATCH_WORLDS: 3 batches of 40, one reward each, every team
+    size in each; soccer's gamma sweep keeps its one batch of 100."""
+    from sim.tasks import foraging
+
+    s = studies.load("full-study")
+    plan = make_plan(s, batch_size_for(s, 2))
+    learning = [b for b in plan.batches if b.experiment == "learning"]
+    assert foraging.BATCH_WORLDS == 40
+    assert [b.batch_id for b in learning] == [
+        "foraging.learning.n1-8.r0-39", "foraging.learning.n1-8.r40-79",
+        "foraging.learning.n1-8.r80-119"]
+    for b, reward in zip(learning, ("local", "global", "shaped"), strict=True):
+        assert {r.condition for r in b.runs} == {reward}
+        assert [r.team_size for r in b.runs] == [n for n in range(1, 9) for _ in range(5)]
+    gamma = [b for b in plan.batches if b.experiment == "soccer-robocup-gamma"]
+    assert [len(b.runs) for b in gamma] == [100]
 
 
 def test_segments_follow_segment_trials_and_training() -> None:
@@ -106,17 +135,19 @@ def test_segments_follow_segment_trials_and_training() -> None:
     hand = by_id["foraging.hand-coded.n3.r10-14"]
     assert {r.condition for r in hand.runs} == {"colour"}
     assert hand.segments == ((0, 25), (25, 50), (50, 75), (75, 100))
-    lab = by_id["foraging.lab.n2.g1.r0-4"]
-    assert {r.condition for r in lab.runs} == {"local"}
+    lab = by_id["foraging.lab.n1-2.r5-9"]  # the lab's learners, both team sizes in one group
+    assert {(r.condition, r.team_size) for r in lab.runs} == {("local", 2)}
     assert lab.segments[-1] == (300, 305) and len(lab.segments) == 13
     assert dict(lab.runs[0].params)["evaluation_trials"] == 5
-    assert by_id["foraging.lab.n1.g0.r0-4"].segments == ((0, 5),)
+    assert by_id["foraging.lab.n1.r0-4"].segments == ((0, 5),)
 
 
 def test_scale_shrinks_the_plan() -> None:
     small = make_plan(studies.load("full-study", scale=0.2), 5)
-    # one world: 3 conditions a group, 1 in the lab's (hand-coded and learning groups apart)
-    assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {1, 3}
+    # one world: 3 conditions a hand-coded group, 1 in the lab's hand-coded groups, its
+    # learners of 2 sizes in one; the learners of 3 rewards x 8 sizes in batches of 5 (4)
+    assert {len(b.runs) for b in small.batches if b.runs[0].task == "foraging"} == {
+        1, 2, 3, 4, 5}
     # 2 control runs, simplified soccer's 2 rewards x 2 runs, 3 opponents x 2 runs in 2 batches
     # of 3, 10 gammas x 2 runs in 4 batches of 5
     assert {len(b.runs) for b in small.batches if b.runs[0].task == "soccer"} == {2, 3, 4, 5}
@@ -142,10 +173,11 @@ def test_next_batches_keep_started_ones_going_then_costliest_first() -> None:
     plan = make_plan(studies.load("full-study"), 5)
     done = {b.batch_id: 0 for b in plan.batches}
     first = next_batches(plan, done, set(), 2)
-    assert [b.batch_id for b in first] == [
-        "foraging.learning.n8.r0-4",
-        "foraging.learning.n8.r5-9",
+    assert [b.batch_id for b in first] == [  # 8 robots, the local and global learners
+        "foraging.learning.n1-8.r35-39",
+        "foraging.learning.n1-8.r75-79",
     ]
+    assert {r.team_size for b in first for r in b.runs} == {8}
     done[first[0].batch_id] = 1
     again = next_batches(plan, done, {first[1].batch_id}, 1)
     assert again == [first[0]]

@@ -168,11 +168,13 @@ class _EventLog:
 def _fresh_state(batch: Batch, n_states: int, n_actions: int,
                  q_ps: list[QParams]) -> BatchState:
     runs = batch.runs
-    B, N = len(runs), runs[0].team_size
+    sizes = [r.team_size for r in runs]
+    B, N = len(runs), max(sizes)
     q = eps = None
     if runs[0].learning:
         rngs = [seeding.run_rng(batch.study_seed, r) for r in runs]
-        q = QLearners.initial_tables(rngs, N, n_states, n_actions, [qp.q_init for qp in q_ps])
+        q = QLearners.initial_tables(rngs, sizes, n_states, n_actions,
+                                     [qp.q_init for qp in q_ps])
         eps = np.repeat(np.array([qp.epsilon for qp in q_ps])[:, None], N, axis=1)
     return BatchState(
         tuple(r.run_id for r in runs), 0, q, eps, np.zeros((B, N, n_states), dtype=np.int64)
@@ -199,7 +201,8 @@ def run_batch(
     splits = [tasks.split_params(r) for r in runs]
     p, _, engine_p = splits[0]
     q_ps = [q_p for _, q_p, _ in splits]
-    B, N, T = len(runs), first.team_size, world.max_steps(p)
+    sizes = np.array([r.team_size for r in runs], dtype=np.int64)  # (B,) each run's team
+    B, N, T = len(runs), int(sizes.max()), world.max_steps(p)
     S, actions = task.learning_states, np.array(task.learning_actions)
     if not 0 <= start <= stop <= first.trials:
         raise ValueError(f"bad trial range [{start}, {stop}) for runs of {first.trials} trials")
@@ -215,8 +218,8 @@ def run_batch(
         world.make_layout(
             p,
             seeding.world_rng(seed, r.task, r.world),
-            seeding.start_rng(seed, r.task, r.world, N),
-            N,
+            seeding.start_rng(seed, r.task, r.world, r.team_size),
+            r.team_size,
         )
         for r in runs
     ]
@@ -225,7 +228,7 @@ def run_batch(
     own_p = [task_p for task_p, _, _ in splits]
     scenes = [Scene(**world.scene(own_p[w], layout)) for w, layout in enumerate(layouts)]
     names = (world.BEHAVIOURS, world.FEATURES)
-    learners = QLearners(state.q, state.epsilon, q_ps) if first.learning else None
+    learners = QLearners(state.q, state.epsilon, q_ps, sizes) if first.learning else None
     # each world's hand-coded team and reward (its condition) and opponent (the parameters it
     # reads): keys in batch order; the rewards' own parameters travel as per-world columns
     def values(w: int, names: tuple[str, ...]) -> tuple:
@@ -249,7 +252,7 @@ def run_batch(
     eval_start = first.trials - int(engine_p["evaluation_trials"])
     lanes = 1 if first.learning else max(1, LANE_WORLDS // B)
 
-    context = _Context(runs, seed, world, team_module, p, N, T, S, actions, layouts, scenes,
+    context = _Context(runs, seed, world, team_module, p, N, sizes, T, S, actions, layouts, scenes,
                        learners, team_key, reward_key, opponent_key, teams, opponents,
                        reward_fns, reward_p, window_start, eval_start)
     queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
@@ -259,11 +262,12 @@ def run_batch(
     if stop == first.trials:
         policy = learners.greedy_policy() if learners is not None else None
         for w, run in enumerate(runs):
+            n = run.team_size
             sink.run_end(
                 RunRecord(
                     run,
-                    final_policy=policy[w].copy() if policy is not None else None,
-                    visits=state.visits[w].copy(),
+                    final_policy=policy[w, :n].copy() if policy is not None else None,
+                    visits=state.visits[w, :n].copy(),
                     roles=None if teams is None else teams[team_key[w]].roles.copy(),
                     behaviour_names=list(team_module.LEARNING_ACTIONS if first.learning
                                          else world.BEHAVIOURS),
@@ -276,7 +280,8 @@ def run_batch(
 @dataclass
 class _Context:
     """What `run_batch` sets up once for a batch and `_play_group` reads: the runs, the task's
-    modules, the parameters all worlds share (p) and sizes (N team robots, T cycles at most, S
+    modules, the parameters all worlds share (p) and sizes (N team robots, the most of any
+    run's; sizes (B,) each run's team, T cycles at most, S
     learner states, the learner actions' behaviours), each run's layout and scene, the
     learners, each world's team, reward and opponent key, the teams, opponents, rewards and
     the rewards' parameters by key, and the
@@ -288,6 +293,7 @@ class _Context:
     team_module: Any
     p: Any
     N: int
+    sizes: np.ndarray
     T: int
     S: int
     actions: np.ndarray
@@ -311,6 +317,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     their records to the sink in (trial, run) order and advance `state`."""
     runs, seed, world, team_module, p = ctx.runs, ctx.seed, ctx.world, ctx.team_module, ctx.p
     B, N, T, S, actions = len(runs), ctx.N, ctx.T, ctx.S, ctx.actions
+    sizes = ctx.sizes
     layouts, scenes, learners = ctx.layouts, ctx.scenes, ctx.learners
     teams, opponents = ctx.teams, ctx.opponents
     team_of = [None if teams is None else teams[c] for c in ctx.team_key]
@@ -343,10 +350,12 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     for k in slots:
         record_of[k] = len(played_trials)
         played_trials.append((group[k // B], int(run_of[k])))
+    robots = np.tile(sizes, L)  # (BL,) each slot's team
     if learners is not None:  # one slot per run (L = 1): its trials one after another
         learners.learning[:] = group[0] < eval_start
-        u = np.stack([s[1].random((T, N)) for s in streams], axis=1)
-        a = np.stack([s[1].integers(0, len(actions), (T, N)) for s in streams], axis=1)
+        draws = [_explore_draws(s[1], T, n, N, len(actions)) for s, n in zip(streams, robots,
+                                                                          strict=True)]
+        u, a = (np.stack(d, axis=1) for d in zip(*draws, strict=True))
         learners.begin_trial(u, a)
         behaviour = np.full((B, N), -1, dtype=np.int64)
     else:
@@ -367,19 +376,20 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         robot_metrics = worlds.robot_metrics()
         for k in ks:
             trial, w = played_trials[record_of[k]]
+            n = int(robots[k])
             if trial >= window_start:  # the visit window
-                seen = states[: played[k], k]
-                flat = (np.arange(N) * S + seen)[seen >= 0]
-                state.visits[w] += np.bincount(flat, minlength=N * S).reshape(N, S)
+                seen = states[: played[k], k, :n]
+                flat = (np.arange(n) * S + seen)[seen >= 0]
+                state.visits[w, :n] += np.bincount(flat, minlength=n * S).reshape(n, S)
             changes_total = int(learners.changes[k].sum()) if learners is not None else 0
             finished[int(record_of[k])] = {
                 "slot": int(k), "performance": float(performance[k]),
                 "metrics": {
                     "policy_changes": float(changes_total),
-                    "policy_changes_mean": float(changes_total) / N,
+                    "policy_changes_mean": float(changes_total) / n,
                     "steps": float(played[k]),
                     **task_metrics[k],
-                    "reward_mean": float(reward_sum[k]) / (int(played[k]) * N),
+                    "reward_mean": float(reward_sum[k]) / (int(played[k]) * n),
                 },
                 "robot_metrics": {key: np.asarray(v).tolist()
                                   for key, v in robot_metrics[k].items()},
@@ -401,9 +411,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         worlds.restart(k, layouts[w], world_rng)
         if learners is not None:
             learners.learning[k] = trial < eval_start
-            u = learner_rng.random((T, N))[:, None]
-            a = learner_rng.integers(0, len(actions), (T, N))[:, None]
-            learners.begin_trial(u, a, np.array([k]))
+            u, a = _explore_draws(learner_rng, T, int(robots[k]), N, len(actions))
+            learners.begin_trial(u[:, None], a[:, None], np.array([k]))
             behaviour[k] = -1
         else:
             behaviour[k] = teams[ctx.team_key[w]].initial(1)[0]
@@ -465,7 +474,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                 log.add(step[bi], kind, record_of[bi], ni, ai, vi)
         if reward_fns is not None:
             reward = _held(playing, by_reward.reward(reward_fns, ev, N, reward_p), reward)
-            reward_sum += reward.sum(-1) if playing is None else reward.sum(-1) * active
+            _add_row_sums(reward, robots, active, reward_sum)
         if rec is not None:
             rec.record(t, worlds, commands, observed, reward)
         played += active
@@ -490,7 +499,8 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                 done["metrics"],
                 events[rid],
                 rec.trace(done["slot"], p.dt, worlds, scenes[w], world.BEHAVIOURS,
-                          done["steps"]) if rec is not None else None,
+                          done["steps"], R - N + int(robots[done["slot"]]))
+                if rec is not None else None,
                 done["robot_metrics"],
             )
         )
@@ -601,6 +611,51 @@ def _switches(new: np.ndarray, old: np.ndarray, found: np.ndarray) -> int:
     return k
 
 
+def _explore_draws(rng: np.random.Generator, T: int, n: int, N: int,
+                   actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """A trial's exploration draws for a team of n learners, from the trial's learner stream:
+    (T, N) uniforms and (T, N) random actions, columns past n zero (no learner there)."""
+    u, a = np.zeros((T, N)), np.zeros((T, N), dtype=np.int64)
+    u[:, :n] = rng.random((T, n))
+    a[:, :n] = rng.integers(0, actions, (T, n))
+    return u, a
+
+
+@njit(cache=True)
+def _add_row_sums(x: np.ndarray, robots: np.ndarray, active: np.ndarray,
+                  out: np.ndarray) -> None:
+    """out[b] += the sum of x[b, :robots[b]] times active[b] (x (B, N) float64, robots (B,),
+    active (B,) bool), each row summed as numpy sums the rows of a (K, robots[b]) array: in
+    order from 0.0 under 8 values, else 0.0 plus numpy's pairwise blocks of 8 (rows of up to
+    128 values, numpy's block; so a world's reward sum
+    has the same bits whatever team sizes share its batch; tested against numpy)."""
+    for b in range(x.shape[0]):
+        n = robots[b]
+        if n < 8:
+            total = 0.0
+            for i in range(n):
+                total += x[b, i]
+        else:
+            r0, r1, r2, r3 = x[b, 0], x[b, 1], x[b, 2], x[b, 3]
+            r4, r5, r6, r7 = x[b, 4], x[b, 5], x[b, 6], x[b, 7]
+            i = 8
+            while i < n - n % 8:
+                r0 += x[b, i]
+                r1 += x[b, i + 1]
+                r2 += x[b, i + 2]
+                r3 += x[b, i + 3]
+                r4 += x[b, i + 4]
+                r5 += x[b, i + 5]
+                r6 += x[b, i + 6]
+                r7 += x[b, i + 7]
+                i += 8
+            total = 0.0 + (((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)))  # from 0.0
+            while i < n:
+                total += x[b, i]
+                i += 1
+        out[b] += total * (1.0 if active[b] else 0.0)
+
+
 def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) -> np.ndarray:
     """(B, N) `new` in the worlds still playing (`playing`: (B,) bool, None for all), `old`
     where the world's trial has ended."""
@@ -638,19 +693,20 @@ class _Trace:
             self.target[t] = worlds.robot_targets()
 
     def trace(self, w: int, dt: float, worlds: Any, scene: Scene,
-              behaviour_names: tuple[str, ...], steps: int) -> TrialTrace:
-        """World w's first `steps` steps (the steps its trial lasted)."""
+              behaviour_names: tuple[str, ...], steps: int, robots: int) -> TrialTrace:
+        """World w's first `steps` steps (the steps its trial lasted) of its first `robots`
+        robots (its own, where worlds of several team sizes share the batch)."""
         return TrialTrace(
             dt,
-            self.xy[:steps, w].copy(),
-            self.heading[:steps, w].copy(),
-            self.behaviour[:steps, w].copy(),
-            self.state[:steps, w].copy(),
-            self.reward[:steps, w].copy(),
+            self.xy[:steps, w, :robots].copy(),
+            self.heading[:steps, w, :robots].copy(),
+            self.behaviour[:steps, w, :robots].copy(),
+            self.state[:steps, w, :robots].copy(),
+            self.reward[:steps, w, :robots].copy(),
             self.obj_xy[:steps, w].copy(),
             self.obj_active[:steps, w].copy(),
             worlds.object_kinds()[w].copy(),
             scene,
             behaviour_names,
-            self.target[:steps, w].copy() if self.target is not None else None,
+            self.target[:steps, w, :robots].copy() if self.target is not None else None,
         )

@@ -55,12 +55,13 @@ class BatchPlan:
         ordering and time-left estimates only."""
         r = self.runs[0]
         task = tasks.get(r.task)
-        b, n = len(self.runs), task.sim.robots_per_world(r.team_size)
+        b = len(self.runs)
+        robots = sum(task.sim.robots_per_world(run.team_size) for run in self.runs)  # b N
         steps = task.sim.expected_steps(task.make_params(dict(r.params))) / 3000
         start, stop = (0, r.trials) if segment is None else self.segments[segment]
         traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
-        untraced = (0.55 + 0.1 * b + 0.01 * b * n) * (stop - start)
-        return steps * (untraced + traced * b * (1.2 + 0.12 * n))
+        untraced = (0.55 + 0.1 * b + 0.01 * robots) * (stop - start)
+        return steps * (untraced + traced * (1.2 * b + 0.12 * robots))
 
     def to_json(self) -> dict[str, Any]:
         """Plain description for manifest.json."""
@@ -72,6 +73,7 @@ class BatchPlan:
             "conditions": [run.variant for run in self.runs],
             "learning": r.learning,
             "team_size": r.team_size,
+            "team_sizes": [run.team_size for run in self.runs],
             "worlds": [run.world for run in self.runs],
             "trials": r.trials,
             "segments": [list(s) for s in self.segments],
@@ -135,10 +137,15 @@ def run_groups(study: Study) -> list[list[RunSpec]]:
 
 
 def group_names(groups: list[list[RunSpec]]) -> list[str]:
-    """`task.experiment.n<size>` per group, with `.g<k>` (k = 0, 1, ...) where an experiment has
-    several groups of one team size (hand-coded and learning runs, or a swept world
-    parameter)."""
-    base = [f"{g[0].task}.{g[0].experiment}.n{g[0].team_size}" for g in groups]
+    """`task.experiment.n<size>` per group (`n<least>-<most>` for a group of several team
+    sizes, `pipeline.tasks.batch_key`), with `.g<k>` (k = 0, 1, ...) where an experiment has
+    several groups of one name (hand-coded and learning runs, or a swept world parameter)."""
+
+    def sizes(group: list[RunSpec]) -> str:
+        least, most = min(r.team_size for r in group), max(r.team_size for r in group)
+        return f"n{least}" if least == most else f"n{least}-{most}"
+
+    base = [f"{g[0].task}.{g[0].experiment}.{sizes(g)}" for g in groups]
     seen: dict[str, int] = {}
     out = []
     for name in base:
@@ -150,12 +157,19 @@ def group_names(groups: list[list[RunSpec]]) -> list[str]:
 
 def batch_size_for(study: Study, cpus: int) -> int:
     """The largest batch size that still gives TASKS_PER_CPU batches per CPU (or 1)."""
-    groups = [len(g) for g in run_groups(study)]
+    groups = run_groups(study)
     wanted = TASKS_PER_CPU * max(1, cpus)
-    for size in range(max(groups), 1, -1):
-        if sum(math.ceil(n / size) for n in groups) >= wanted:
+    for size in range(max(map(len, groups)), 1, -1):
+        if sum(_batch_count(g, size) for g in groups) >= wanted:
             return size
     return 1
+
+
+def _batch_count(group: list[RunSpec], batch_size: int) -> int:
+    """Batches a group is cut into: of at most `batch_size` runs, and at most the task's
+    `batch_worlds` (the width past which a wider batch no longer pays)."""
+    cap = tasks.get(group[0].task).batch_worlds
+    return math.ceil(len(group) / min(batch_size, cap or batch_size))
 
 
 def segments(trials: int, every: int) -> tuple[tuple[int, int], ...]:
@@ -164,13 +178,14 @@ def segments(trials: int, every: int) -> tuple[tuple[int, int], ...]:
 
 
 def make_plan(study: Study, batch_size: int) -> Plan:
-    """Cut each run group into batches of at most `batch_size` runs, sizes as even as possible,
-    and each batch into segments of the experiment's `segment_trials`."""
+    """Cut each run group into batches of at most `batch_size` runs (and of the task's
+    `batch_worlds`), sizes as even as possible, and each batch into segments of the
+    experiment's `segment_trials`."""
     every = {e.name: e.segment_trials for e in study.experiments}
     batches = []
     groups = run_groups(study)
     for group, name in zip(groups, group_names(groups), strict=True):
-        count = math.ceil(len(group) / batch_size)
+        count = _batch_count(group, batch_size)
         base, extra = divmod(len(group), count)
         start = 0
         for i in range(count):

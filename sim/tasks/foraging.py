@@ -260,6 +260,18 @@ def robots_per_world(team_size: int) -> int:
     return team_size
 
 
+MIXED_TEAM_SIZES = True
+"""Learning teams of different sizes share a batch (`pipeline.tasks`): the worlds' robot arrays
+are (B, N) for the largest team, each world's kernels loop over its own robots (`robots`)."""
+
+BATCH_WORLDS = 40
+"""The most worlds the planner puts in one batch (`pipeline.study.plan`). Measured on one core
+here, one 3000-cycle trial of all 120 learning runs of full-study (3 rewards x 8 team sizes x 5
+worlds): in batches of one team size (15 worlds) 3.06-3.35 s, of 20 mixed worlds 3.0 s, 30
+2.4 s, 40 2.2-2.45 s, 60 2.4-2.8 s, all 120 in one 3.18 s: wider batches share a cycle's fixed
+cost, but past ~40 worlds (~180 robots) the batch's state no longer stays in the caches."""
+
+
 @dataclass
 class Layout:
     """One world's fixed layout (thesis 3.7): drawn once from the world seed.
@@ -376,6 +388,10 @@ class StepEvents:
 class ForagingWorlds:
     """B foraging worlds in lockstep for one trial, reset to their layouts.
 
+    The layouts may hold teams of different sizes (`MIXED_TEAM_SIZES`): N is the largest, robots
+    (B,) each world's own, and a world's robots are the first robots[b] columns of every (B, N)
+    array (the rest are never stepped, seen or counted).
+
     Positions are complex x + iy. State: pos (B, N) robots; heading (B, N) unit complex, the
     direction of each robot's last non-zero command; attractors (B, M) positions; status (B, M)
     ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1;
@@ -398,7 +414,10 @@ class ForagingWorlds:
     ):
         self.p = p
         self.B = B = len(layouts)
-        self.N = N = len(layouts[0].starts)
+        # worlds of different team sizes may share a batch: N is the largest, robots (B,) each
+        # world's own; robot arrays (B, N) use a world's first robots[b] columns
+        self.robots = np.array([len(lay.starts) for lay in layouts], dtype=np.int64)
+        self.N = N = int(self.robots.max())
         self.M = len(layouts[0].attractors)
         discs = np.stack([np.asarray(lay.discs, float).reshape(-1, 3) for lay in layouts])
         self._disc_centre = np.ascontiguousarray(discs[..., 0] + 1j * discs[..., 1])  # (B, K)
@@ -417,7 +436,7 @@ class ForagingWorlds:
         self.physics = PhysicsBatch(
             (p.arena_width, p.arena_height),
             [lay.discs for lay in layouts],
-            np.stack([lay.starts for lay in layouts]),
+            [lay.starts for lay in layouts],
             PhysicsParams(
                 radius=p.robot_radius,
                 max_force=p.drive_force,
@@ -430,7 +449,9 @@ class ForagingWorlds:
         self.step_index = 0
         self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
         draws = p.trial_steps // self._noise_period + 1
-        angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
+        angles = np.zeros((draws, B, N))  # each world's draws for its own robots
+        for b, (rng, n) in enumerate(zip(noise_rngs, self.robots, strict=True)):
+            angles[:, b, :n] = rng.uniform(0.0, 2 * np.pi, size=(draws, n))
         self._noise = schemas.noise(angles)  # (draws, B, N)
         self._is_red = self.colours == RED  # (B, M)
         self._home = complex(*p.home)
@@ -461,7 +482,7 @@ class ForagingWorlds:
         # `_step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
         # the parameters
         self._step_args = (
-            self.holding, self.held_colour, self.attractors, self.colours, self.status,
+            self.robots, self.holding, self.held_colour, self.attractors, self.colours, self.status,
             self._bins, p.bin_side / 2, ev.dropped, ev.delivered, ev.attractor, self._counts,
             self.pos, self._to_red, self._to_blue, self._disc_centre, self._disc_radius, GAINS,
             p.arena_width, p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
@@ -474,9 +495,9 @@ class ForagingWorlds:
             self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
             p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
         self._observe_args = (
-            self.pos, self.heading, self.attractors, self.status, self._is_red, self._outside,
-            self.outside_only, self.inside_only, self.held_colour, self._home, self._bins,
-            p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
+            self.robots, self.pos, self.heading, self.attractors, self.status, self._is_red,
+            self._outside, self.outside_only, self.inside_only, self.held_colour, self._home,
+            self._bins, p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
 
     # --- perception -------------------------------------------------------------------------
 
@@ -504,7 +525,7 @@ class ForagingWorlds:
         p = self.p
         steer = behaviour is not None
         _cycle_kernel(
-            self.pos, self._noise[self.step_index // self._noise_period], self._to_red,
+            self.robots, self.pos, self._noise[self.step_index // self._noise_period], self._to_red,
             self._to_blue, self._disc_centre, self._disc_radius,
             behaviour if steer else self._no_behaviour, steer, GAINS, p.arena_width,
             p.arena_height, p.robot_radius, p.sonar_range, self._contact_horizon,
@@ -630,16 +651,17 @@ def _in_scope_one(outside_only: bool, inside_only: bool, outside: bool) -> bool:
 
 
 @njit(cache=True)
-def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_only, inside_only,
-                    held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
-                    close_to_bin, state, to_red, to_blue):
+def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside, outside_only,
+                    inside_only, held_colour, home, bins, vision_range, cos_half_fov,
+                    home_zone_radius, close_to_bin, state, to_red, to_blue):
     """`ForagingWorlds.observe` for the whole batch.
 
-    pos, heading (B, N) complex; attractors (B, M) complex; status (B, M) int8; is_red (B, M)
-    bool; outside_only, inside_only (B, N) bool; held_colour (B, N). Writes outside (B, M)
-    (attractors outside the home zone), state (B, N) (Table 6.2's bits) and to_red, to_blue
-    (B, N), the vectors to the nearest visible attractor of each colour the robot may go for
-    (zero where none; ties go to the lower index).
+    robots (B,) each world's robots (state 0 past them); pos, heading (B, N) complex;
+    attractors (B, M) complex; status (B, M) int8; is_red (B, M) bool; outside_only, inside_only
+    (B, N) bool; held_colour (B, N). Writes outside (B, M) (attractors outside the home zone),
+    state (B, N) (Table 6.2's bits) and to_red, to_blue (B, N), the vectors to the nearest
+    visible attractor of each colour the robot may go for (zero where none; ties go to the lower
+    index).
     """
     B, N = pos.shape
     M = attractors.shape[1]
@@ -647,7 +669,9 @@ def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_o
     for b in range(B):
         for m in range(M):
             outside[b, m] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
-        for n in range(N):
+        for n in range(robots[b], N):
+            state[b, n] = 0
+        for n in range(robots[b]):
             here = pos[b, n]
             h = heading[b, n]
             seen_red = seen_blue = red_outside = blue_outside = False
@@ -689,24 +713,25 @@ def _observe_kernel(pos, heading, attractors, status, is_red, outside, outside_o
 
 
 @njit(cache=True)
-def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, steer, gains,
-                  width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin, home,
-                  home_sphere, home_controlled, home_dead, bins, delivered_sphere,
+def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, steer,
+                  gains, width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin,
+                  home, home_sphere, home_controlled, home_dead, bins, delivered_sphere,
                   attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed,
                   vector_sum, vectors, static_gap, fine, velocity, heading):
     """The schemas (Table A.1's columns, `SCHEMAS` order) and, with `steer`, the active
     assemblage's command for every robot of the batch.
 
-    pos, noise, to_red, to_blue (B, N) complex; disc_centre (B, K) complex, disc_radius (B, K);
-    behaviour (B, N) int; gains (6, 10). Writes vectors (B, N, 10), static_gap (B, N, 4 + K)
-    (robot surface to each wall and disc, np.inf beyond sonar range) and fine (B,) (worlds where
-    a robot is within `horizon` of a wall, disc or robot); with steer, velocity (B, N) and the
-    headings (B, N) of robots that move.
+    robots (B,) each world's robots (its first columns); pos, noise, to_red, to_blue (B, N)
+    complex; disc_centre (B, K) complex, disc_radius (B, K); behaviour (B, N) int; gains (6, 10).
+    Writes vectors (B, N, 10), static_gap (B, N, 4 + K) (robot surface to each wall and disc, np.inf
+    beyond sonar range) and fine (B,) (worlds where a robot is within `horizon` of a wall, disc or
+    robot); with steer, velocity (B, N) and the headings (B, N) of robots that move.
     """
-    B, N = pos.shape
+    B = pos.shape[0]
     K = disc_centre.shape[1]
     for b in range(B):
         fine[b] = False
+        N = robots[b]
         for n in range(N):
             here = pos[b, n]
             # avoid_static_obstacles: walls, then discs
@@ -759,7 +784,7 @@ def _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behavio
 
 
 @njit(cache=True)
-def _step_kernel(behaviour, noise, holding, held_colour, attractors, colours, status, bins,
+def _step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colours, status, bins,
                  half_side, dropped, delivered, attractor, counts, pos, to_red, to_blue,
                  disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
                  avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
@@ -781,17 +806,18 @@ def _step_kernel(behaviour, noise, holding, held_colour, attractors, colours, st
     before = 0
     for b in range(counts.shape[0]):
         before += counts[b, 0] + counts[b, 1] + counts[b, 2]
-    _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, status, bins,
-                          half_side, dropped, delivered, attractor, counts)
-    _cycle_kernel(pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, True, gains,
-                  width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin, home,
-                  home_sphere, home_controlled, home_dead, bins, delivered_sphere,
-                  attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed,
-                  vector_sum, vectors, static_gap, fine, velocity, heading)
-    drive_read_kernel(rows, out, velocity, pos, False, fine, dt, substeps, worlds, spaces, sets,
-                      set_arrays, gets, get_arrays, each_body, step, set_iterator, get_iterator)
-    _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attractors, colours,
-                            status, bins, last_bin_dist, outside_only, inside_only, home,
+    _open_grippers_kernel(robots, behaviour, holding, held_colour, attractors, colours, status,
+                          bins, half_side, dropped, delivered, attractor, counts)
+    _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius, behaviour, True,
+                  gains, width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin,
+                  home, home_sphere, home_controlled, home_dead, bins, delivered_sphere,
+                  attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed, vector_sum,
+                  vectors, static_gap, fine, velocity, heading)
+    drive_read_kernel(rows, out, velocity, pos, robots, False, fine, dt, substeps, worlds, spaces,
+                      sets, set_arrays, gets, get_arrays, each_body, step, set_iterator,
+                      get_iterator)
+    _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colour, attractors,
+                            colours, status, bins, last_bin_dist, outside_only, inside_only, home,
                             home_zone_radius, reach, grasp_range, picked, attractor, progress,
                             claim, counts)
     after = 0
@@ -801,16 +827,15 @@ def _step_kernel(behaviour, noise, holding, held_colour, attractors, colours, st
 
 
 @njit(cache=True)
-def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, status, bins,
-                          half_side, dropped, delivered, attractor, counts):
+def _open_grippers_kernel(robots, behaviour, holding, held_colour, attractors, colours, status,
+                          bins, half_side, dropped, delivered, attractor, counts):
     """Robots holding an attractor whose behaviour is wander or stay_near_home let it go: a
     delivery where its centre lies in the square of its colour (half side `half_side`), else a
     drop. behaviour, holding, held_colour (B, N); attractors, colours, status (B, M); bins (2,).
     Writes dropped, delivered (B, N) bool and attractor (B, N); counts (B, 3) pickups, drops,
-    deliveries."""
-    B, N = behaviour.shape
-    for b in range(B):
-        for n in range(N):
+    deliveries. robots (B,): each world's robots (its first columns)."""
+    for b in range(behaviour.shape[0]):
+        for n in range(robots[b]):
             k = holding[b, n]
             if k < 0 or (behaviour[b, n] != WANDER and behaviour[b, n] != STAY_NEAR_HOME):
                 continue
@@ -826,8 +851,8 @@ def _open_grippers_kernel(behaviour, holding, held_colour, attractors, colours, 
 
 
 @njit(cache=True)
-def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attractors, colours,
-                            status, bins, last_bin_dist, outside_only, inside_only, home,
+def _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colour, attractors,
+                            colours, status, bins, last_bin_dist, outside_only, inside_only, home,
                             home_zone_radius, reach, grasp_range, picked, attractor, progress,
                             claim, counts):
     """After the move: carried attractors follow their grippers (`reach` ahead of the robot
@@ -836,10 +861,12 @@ def _carry_and_grasp_kernel(behaviour, pos, heading, holding, held_colour, attra
     on the floor within `grasp_range` of their centre (roamers only outside the home zone, the
     sorter only inside). Every robot chooses from the same floor; where two choose one
     attractor the lower-numbered robot gets it. claim: (N,) scratch. Writes picked (B, N),
-    attractor (B, N) of the captures, the holdings and counts[:, 0] (pickups)."""
-    B, N = behaviour.shape
+    attractor (B, N) of the captures, the holdings and counts[:, 0] (pickups). robots (B,): each
+    world's robots (its first columns)."""
+    B = behaviour.shape[0]
     M = attractors.shape[1]
     for b in range(B):
+        N = robots[b]
         for n in range(N):
             k = holding[b, n]
             if k >= 0:
