@@ -359,12 +359,21 @@ def slice_params(run: RunSpec, steps: int) -> tuple[tuple[str, Any], ...]:
 
 
 def plan_shapes(plan: planning.Plan) -> dict[tuple, list[planning.BatchPlan]]:
-    """The plan's batches by shape (task, team size, batch size, learning), in plan order."""
+    """The plan's batches by shape (task, team size, batch size, learning), in plan order; a
+    batch of several team sizes (`pipeline.tasks.batch_key`) has the size "least-most"."""
     shapes: dict[tuple, list[planning.BatchPlan]] = {}
     for b in plan.batches:
         r = b.runs[0]
-        shapes.setdefault((r.task, r.team_size, len(b.runs), r.learning), []).append(b)
+        sizes = sorted({run.team_size for run in b.runs})
+        size = sizes[0] if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]}"
+        shapes.setdefault((r.task, size, len(b.runs), r.learning), []).append(b)
     return shapes
+
+
+def _robots(runs: tuple[RunSpec, ...]) -> int:
+    """Robots of every world of the runs together (opponents included)."""
+    sim = tasks.get(runs[0].task).sim
+    return sum(sim.robots_per_world(r.team_size) for r in runs)
 
 
 def _plan_robot_steps(b: planning.BatchPlan) -> float:
@@ -372,7 +381,7 @@ def _plan_robot_steps(b: planning.BatchPlan) -> float:
     r = b.runs[0]
     task = tasks.get(r.task)
     cycles = task.sim.expected_steps(task.make_params(dict(r.params)))
-    return b.trials() * cycles * task.sim.robots_per_world(r.team_size)
+    return b.trials() * cycles * _robots(b.runs) / len(b.runs)
 
 
 def time_slice(b: planning.BatchPlan, steps: int, seed: int) -> float:
@@ -388,7 +397,7 @@ def time_slice(b: planning.BatchPlan, steps: int, seed: int) -> float:
     lanes = 1 if runs[0].learning else max(1, engine.LANE_WORLDS // len(runs))
     trials = min(runs[0].trials, lanes)
     (_, cpu), cycles, _ = _time_full(engine.Batch(runs, seed), sink, trials=trials)
-    return tasks.get(runs[0].task).sim.robots_per_world(runs[0].team_size) * cycles / cpu
+    return _robots(runs) / len(runs) * cycles / cpu  # world-cycles x robots a world
 
 
 def measure_plan(study: studies.Study, workers: int, steps: int,

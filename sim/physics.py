@@ -305,7 +305,7 @@ class PhysicsBatch:
                    pos: np.ndarray | None = None) -> np.ndarray:
         """`drive` then `read` in one compiled call (`drive_read_kernel`): the robots' new
         positions (B, N) complex, written into `pos` where given."""
-        pos = np.empty((self.n_worlds, self.n_robots), np.complex128) if pos is None else pos
+        pos = np.zeros((self.n_worlds, self.n_robots), np.complex128) if pos is None else pos
         drive_read_kernel(self._rows, self.io.out, np.ascontiguousarray(velocity, np.complex128),
                           pos, self.robots, fine is None,
                           fine if fine is not None else _NO_MASK, dt, self.params.substeps,

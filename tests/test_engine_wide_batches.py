@@ -56,25 +56,35 @@ def test_foraging_rewards_and_learner_variants_share_a_batch():
     assert len(set(changes.values())) > 3
 
 
-def test_foraging_learners_of_every_team_size_share_a_batch():
-    """Learning teams of 1 to 9 robots (`MIXED_TEAM_SIZES`: robot arrays padded to the largest
-    team, kernels looping over each world's own robots) in one batch, with a learner variant
-    beside, traced trial included: each run's records, events, visits, final policy and trace
-    are bit for bit those of the run alone, and shaped to its own team."""
+MIXED = [
+    ("foraging", (1, 9, 4, 8, 2, 5), ("shaped", "local"), FORAGE),
+    ("movement", (1, 6, 3, 2), ("local", "global"),
+     {"field_length": 30.0, "obstacle_zone_start": 10.0, "obstacle_zone_end": 25.0,
+      "obstacles": 12}),
+]
+
+
+@pytest.mark.parametrize("task, sizes, rewards, params", MIXED)
+def test_learners_of_every_team_size_share_a_batch(task, sizes, rewards, params):
+    """Learning teams of several sizes (`MIXED_TEAM_SIZES`: robot arrays padded to the largest
+    team, kernels looping over each world's own robots; movement's worlds restarting one by one
+    as their teams cross) in one batch, with a learner variant beside, traced trial included:
+    each run's records, events, visits, final policy, robot metrics and trace are bit for bit
+    those of the run alone, and shaped to its own team."""
     from pipeline import tasks
 
-    sizes = (1, 9, 4, 8, 2, 5)
-    specs = tuple(spec("foraging", reward, True, n, w, 3, **FORAGE, **variant)
-                  for (reward, variant) in (("shaped", {}), ("local", {"query": "every"}))
+    variants = ({}, {"query": "every"})
+    specs = tuple(spec(task, reward, True, n, w, 4, **params, **variant)
+                  for reward, variant in zip(rewards, variants, strict=True)
                   for w, n in enumerate(sizes))
     assert len({tasks.batch_key(r) for r in specs}) == 1
-    traced = lambda k: k == 1  # noqa: E731
-    together = Collect()
+    traced = lambda k: k == 3  # noqa: E731
+    together = Collect()  # trials 0 and 1 in one group (movement's worlds restart), 2, 3 traced
     state = run_batch(Batch(specs, 7), together, 0, 2, trace=traced)
-    run_batch(Batch(specs, 7), together, 2, 3, state, trace=traced)
+    run_batch(Batch(specs, 7), together, 2, 4, state, trace=traced)
     for run in specs:
         alone = Collect()
-        run_batch(Batch((run,), 7), alone, 0, 3, trace=traced)
+        run_batch(Batch((run,), 7), alone, 0, 4, trace=traced)
         mine = Collect()
         mine.trials = [r for r in together.trials if r.run == run]
         mine.runs = [r for r in together.runs if r.run == run]
@@ -82,15 +92,17 @@ def test_foraging_learners_of_every_team_size_share_a_batch():
         n = run.team_size
         assert mine.runs[0].final_policy.shape[0] == mine.runs[0].visits.shape[0] == n
         for x, y in zip(mine.trials, alone.trials, strict=True):
-            assert (x.trace is None) == (y.trace is None) == (x.trial != 1)
+            assert x.robot_metrics == y.robot_metrics
+            assert all(len(v) == n for v in x.robot_metrics.values())
+            assert (x.trace is None) == (y.trace is None) == (x.trial != 3)
             assert x.events["robot"].max(initial=0) < n
             if x.trace is not None:
                 assert x.trace.robot_xy.shape[1] == n
                 for field in ("robot_xy", "robot_heading", "behaviour", "state", "reward",
                               "object_xy"):
                     assert np.array_equal(getattr(x.trace, field), getattr(y.trace, field))
-    # the worlds did different things: deliveries and reward means differ from run to run
-    assert len({r.metrics["reward_mean"] for r in together.trials}) > 6
+    # the worlds did different things: reward means differ from run to run
+    assert len({r.metrics["reward_mean"] for r in together.trials}) > len(sizes)
 
 
 def test_row_sums_are_numpys_for_every_team_size():

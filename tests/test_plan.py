@@ -84,8 +84,9 @@ def test_batches_split_worlds_evenly_with_stable_ids() -> None:
     # sizes mix) cut into 6 batches of 20, the lab's hand-coded 2 sizes and its learners of
     # both sizes; soccer: simplified, 10 gamma values x 10 worlds in 5 batches of 20 and 3
     # human-designed opponents x 10 in 2 of 15 (per-world parameters share a group), 2 control
-    # rows; movement: fixed and learning x 8 sizes; a batch per group of at most 20
-    assert len(whole.batches) == 8 + 6 + 3 + (1 + 5 + 2 + 2) + 2 * 8
+    # rows; movement: fixed x 8 sizes, learning 2 rewards x 8 sizes x 5 worlds in 4 batches of
+    # 20; a batch per group of at most 20
+    assert len(whole.batches) == 8 + 6 + 3 + (1 + 5 + 2 + 2) + 8 + 4
     gamma = [b for b in whole.batches if b.experiment == "soccer-robocup-gamma"]
     assert [len(b.runs) for b in gamma] == [20] * 5
     learning = [b for b in whole.batches if b.experiment == "learning"]
@@ -108,10 +109,11 @@ def test_batch_size_leaves_several_tasks_per_cpu() -> None:
     assert batch_size_for(s, 1000) == 1
 
 
-def test_foraging_learners_batch_at_most_batch_worlds_of_every_team_size() -> None:
+def test_learners_batch_at_most_batch_worlds_of_every_team_size() -> None:
     """On two CPUs the batch size is 120, but foraging's learners (3 rewards x 8 team sizes x 5
     worlds, one group) are cut at BATCH_WORLDS: 3 batches of 40, one reward each, every team
-    size in each; soccer's gamma sweep keeps its one batch of 100."""
+    size in each; movement's (2 rewards) in 2; soccer's gamma sweep keeps its one batch of
+    100."""
     from sim.tasks import foraging
 
     s = studies.load("full-study")
@@ -126,6 +128,10 @@ def test_foraging_learners_batch_at_most_batch_worlds_of_every_team_size() -> No
         assert [r.team_size for r in b.runs] == [n for n in range(1, 9) for _ in range(5)]
     gamma = [b for b in plan.batches if b.experiment == "soccer-robocup-gamma"]
     assert [len(b.runs) for b in gamma] == [100]
+    movement = [b for b in plan.batches if b.experiment == "movement-learning"]
+    assert [b.batch_id for b in movement] == [
+        "movement.movement-learning.n1-8.r0-39", "movement.movement-learning.n1-8.r40-79"]
+    assert [{r.condition for r in b.runs} for b in movement] == [{"local"}, {"global"}]
 
 
 def test_segments_follow_segment_trials_and_training() -> None:

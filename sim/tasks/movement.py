@@ -215,6 +215,17 @@ def robots_per_world(team_size: int) -> int:
     return team_size
 
 
+MIXED_TEAM_SIZES = True
+"""Learning teams of different sizes share a batch (`pipeline.tasks`): the worlds' robot arrays
+are (B, N) for the largest team, each world's kernels loop over its own robots (`robots`)."""
+
+BATCH_WORLDS = 40
+"""The most worlds the planner puts in one batch (`pipeline.study.plan`). Measured on one core
+here, 3 trials of all 80 learning runs of full-study (2 rewards x 8 team sizes x 5 worlds,
+their worlds restarting one by one): in batches of one team size (10 worlds) 7.2-7.8 s, of 20
+mixed worlds 6.5 s, 40 5.8-6.4 s, all 80 in one 6.3 s."""
+
+
 @dataclass
 class Layout:
     """One world's fixed layout (thesis 8.6): discs (K, 3) x, y, radius; starts (N, 2)."""
@@ -302,14 +313,18 @@ class MovementWorlds:
     """B movement worlds in lockstep for one trial.
 
     pos (B, N) complex positions; heading (B, N) unit complex; crossing_ms (B, N) (np.inf until
-    a robot crosses); done (B,) bool.
+    a robot crosses); done (B,) bool. The layouts may hold teams of different sizes
+    (`MIXED_TEAM_SIZES`): N is the largest (or `width`, where larger), robots (B,) each world's
+    own, and a world's robots are the first robots[b] columns of every (B, N) array (the rest
+    are never stepped, seen or counted).
     """
 
     def __init__(self, p: MovementParams, layouts: list[Layout],
-                 noise_rngs: list[np.random.Generator]) -> None:
+                 noise_rngs: list[np.random.Generator], width: int = 0) -> None:
         self.p = p
         self.B = B = len(layouts)
-        self.N = N = len(layouts[0].starts)
+        self.robots = np.array([len(lay.starts) for lay in layouts], dtype=np.int64)
+        self.N = N = max(int(self.robots.max()), width)
         if p.rerandomize_worlds:
             discs = [draw_obstacles(p, rng) for rng in noise_rngs]
         else:
@@ -322,11 +337,12 @@ class MovementWorlds:
             self._centre[b, : len(d)] = d[:, 0] + 1j * d[:, 1]
             self._radius[b, : len(d)] = d[:, 2]
         self.physics = PhysicsBatch(
-            p.arena, discs, np.stack([lay.starts for lay in layouts]),
+            p.arena, discs, [lay.starts for lay in layouts],
             PhysicsParams(radius=p.robot_radius, max_force=p.drive_force,
                           collision_slop=p.collision_slop, substeps=p.physics_substeps),
         )
-        self.pos = self.physics.read()
+        self.pos = np.zeros((B, N), dtype=np.complex128)
+        self.pos[:, : self.physics.n_robots] = self.physics.read()
         self.heading = np.ones((B, N), dtype=np.complex128)
         self.behaviour = np.full((B, N), -1, dtype=np.int64)
         self.step_index = np.zeros(B, dtype=np.int64)
@@ -338,7 +354,9 @@ class MovementWorlds:
         self._max_steps = max_steps(p)
         self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
         draws = self._max_steps // self._noise_period + 1
-        angles = np.stack([rng.uniform(0.0, 2 * np.pi, size=(draws, N)) for rng in noise_rngs], 1)
+        angles = np.zeros((draws, B, N))  # each world's draws for its own robots
+        for b, (rng, n) in enumerate(zip(noise_rngs, self.robots, strict=True)):
+            angles[:, b, :n] = rng.uniform(0.0, 2 * np.pi, size=(draws, n))
         self._noise = schemas.noise(angles)  # (draws, B, N)
         self._goal = complex(p.finish_x + p.goal_beyond, p.field_width / 2)
         self._horizon = 4 * p.speed * p.dt
@@ -362,7 +380,9 @@ class MovementWorlds:
         """World b starts a new trial in `layout` with the trial's own draws (`noise_rng`), as
         it would in a fresh batch (the engine's slots: a world that has crossed starts its
         next trial while the others play on). Builds that world alone and takes its state."""
-        fresh = MovementWorlds(self.p, [layout], [noise_rng])
+        fresh = MovementWorlds(self.p, [layout], [noise_rng], width=self.N)
+        if fresh.robots[0] != self.robots[b]:
+            raise ValueError("a restarted world must keep its team size")
         for name in self._PER_WORLD:
             getattr(self, name)[b] = getattr(fresh, name)[0]
         self._noise[:, b] = fresh._noise[:, 0]
@@ -396,7 +416,8 @@ class MovementWorlds:
         p = self.p
         site = np.zeros((self.B, self.N), dtype=np.complex128)
         has = np.zeros((self.B, self.N), dtype=bool)
-        _formation_kernel(self.pos, self.heading, np.ascontiguousarray(behaviour, np.int64),
+        _formation_kernel(self.robots, self.pos, self.heading,
+                          np.ascontiguousarray(behaviour, np.int64),
                           self._goal, p.site_frame == "heading", _SITE_ROTATIONS,
                           p.formation_spacing, p.sensor_range, p.site_occupied, site, has)
         return site, has
@@ -411,7 +432,7 @@ class MovementWorlds:
         """Surface gaps from every robot to the four walls and each obstacle: (B, N, 4 + K)
         (1e9 for the padding of worlds with fewer obstacles)."""
         gap = np.zeros((self.B, self.N, 4 + self._centre.shape[1]))
-        _static_gaps_kernel(self.pos, self._centre, self._radius, *self.p.arena,
+        _static_gaps_kernel(self.robots, self.pos, self._centre, self._radius, *self.p.arena,
                             self.p.robot_radius, gap)
         return gap
 
@@ -428,7 +449,7 @@ class MovementWorlds:
         p = self.p
         noise_k = np.minimum(self.step_index // self._noise_period, len(self._noise) - 1)
         _cycle_kernel(
-            self.pos, self.heading, behaviour, self._noise[noise_k, np.arange(self.B)],
+            self.robots, self.pos, self.heading, behaviour, self._noise[noise_k, np.arange(self.B)],
             self._centre, self._radius, *p.arena, p.robot_radius, self._horizon,
             p.avoid_obstacle_sphere, p.avoid_obstacle_margin, p.avoid_robot_sphere,
             p.avoid_robot_margin, self._goal, p.goal_controlled, p.goal_dead,
@@ -453,9 +474,9 @@ class MovementWorlds:
         crossed = np.zeros((self.B, self.N), dtype=bool)
         ended = np.zeros(self.B, dtype=bool)
         team = np.full(self.B, np.inf)
-        _rules_kernel(live, before, after, self.step_index, p.dt, self._centre, self._radius,
-                      *p.arena, p.robot_radius, p.contact_gap, self._touching, self.collisions,
-                      p.finish_x, self.crossing_ms, self._max_steps, self._cap_ms,
+        _rules_kernel(self.robots, live, before, after, self.step_index, p.dt, self._centre,
+                      self._radius, *p.arena, p.robot_radius, p.contact_gap, self._touching,
+                      self.collisions, p.finish_x, self.crossing_ms, self._max_steps, self._cap_ms,
                       self.timed_out, self.done, crossed, ended, team)
         self.pos = after  # the worlds that played moved; the others kept `before`
         own = np.minimum(self.crossing_ms, self._cap_ms)
@@ -463,7 +484,9 @@ class MovementWorlds:
 
     def team_ms(self) -> np.ndarray:
         """(B,) the team time so far: the last crossing, the cap where some robot has not."""
-        return np.where(np.isfinite(self.crossing_ms).all(-1), self.crossing_ms.max(-1),
+        own = np.arange(self.N) < self.robots[:, None]  # (B, N) each world's own robots
+        crossing = np.where(own, self.crossing_ms, -np.inf)
+        return np.where((np.isfinite(self.crossing_ms) | ~own).all(-1), crossing.max(-1),
                         self._cap_ms)
 
     # --- the uniform task surface (pipeline.tasks) -----------------------------------------
@@ -488,8 +511,8 @@ class MovementWorlds:
         """Per world: each robot's crossing time in ms (-1: did not cross) and the formation it
         used (index into BEHAVIOURS; the learners' choices)."""
         ms = np.where(np.isfinite(self.crossing_ms), self.crossing_ms, -1.0)
-        return [{"crossing_ms": ms[b].copy(), "formation": self.behaviour[b].copy()}
-                for b in range(self.B)]
+        return [{"crossing_ms": ms[b, :n].copy(), "formation": self.behaviour[b, :n].copy()}
+                for b, n in enumerate(self.robots)]
 
     def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
                                                         np.ndarray, np.ndarray]]:
@@ -534,18 +557,18 @@ Worlds = MovementWorlds
 
 
 @njit(cache=True)
-def _static_gaps_kernel(pos, centre, radius, width, height, robot_radius, gap):
-    """Surface gaps (B, N, 4 + K) of every robot to the walls and discs."""
-    B, N = pos.shape
-    for b in range(B):
-        for n in range(N):
+def _static_gaps_kernel(robots, pos, centre, radius, width, height, robot_radius, gap):
+    """Surface gaps (B, N, 4 + K) of every robot (world b's first robots[b]) to the walls and
+    discs."""
+    for b in range(pos.shape[0]):
+        for n in range(robots[b]):
             for k in range(gap.shape[2]):
                 away = boundary_away_one(pos[b, n], k, centre[b], radius[b], width, height)
                 gap[b, n, k] = schemas.length_one(away) - robot_radius
 
 
 @njit(cache=True)
-def _rules_kernel(live, before, pos, step_index, dt, centre, radius, width, height,
+def _rules_kernel(robots, live, before, pos, step_index, dt, centre, radius, width, height,
                   robot_radius, contact_gap, touching, collisions, finish_x, crossing_ms,
                   max_steps, cap_ms, timed_out, done, crossed, ended, team):
     """The rules after a cycle's physics, for the worlds that played (live (B,)): positions
@@ -554,10 +577,12 @@ def _rules_kernel(live, before, pos, step_index, dt, centre, radius, width, heig
     touching (B, N, K), collisions (B,)), finish-line crossings at the interpolated time
     (crossing_ms (B, N), np.inf before; crossed (B, N) this cycle), and the trial's end when
     every robot has crossed or at max_steps (a timeout): ended, done, timed_out (B,), and the
-    team time of the ended worlds (team (B,): the last crossing, or the cap)."""
-    B, N = pos.shape
+    team time of the ended worlds (team (B,): the last crossing, or the cap). robots (B,):
+    each world's robots (its first columns)."""
+    B = pos.shape[0]
     K = touching.shape[2]
     for b in range(B):
+        N = robots[b]
         if not live[b]:
             for n in range(N):
                 pos[b, n] = before[b, n]
@@ -593,16 +618,17 @@ def _rules_kernel(live, before, pos, step_index, dt, centre, radius, width, heig
 
 
 @njit(cache=True)
-def _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
+def _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotations, spacing,
                       sensor_range, site_occupied, site, has):
     """detect_formation_position (8.3) for every robot: the nearest attachment site, of the
     formation of the robot's behaviour (rotations (3, 4)), offered by another robot within
     sensor range and not occupied (no robot but the observer within site_occupied of it). Sites
     are oriented by the observer's direction to the goal, or by the offerer's heading
     (by_heading). Ties go to the lower (offerer, slot). Writes site (B, N) (the robot's own
-    position where none) and has (B, N) (False also in no_formation)."""
-    B, N = pos.shape
-    for b in range(B):
+    position where none) and has (B, N) (False also in no_formation). robots (B,): each
+    world's robots (its first columns)."""
+    for b in range(pos.shape[0]):
+        N = robots[b]
         for i in range(N):
             here = pos[b, i]
             form = min(max(behaviour[b, i], 0), 2)
@@ -632,12 +658,12 @@ def _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spac
 
 
 @njit(cache=True)
-def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height, robot_radius,
-                  horizon, obstacle_sphere, obstacle_margin, robot_sphere, robot_margin, goal,
-                  goal_controlled, goal_dead, formation_controlled, formation_dead,
-                  unit_controlled, unit_dead, sensor_range, by_heading, rotations, spacing,
-                  site_occupied, gains, speed, steer, live, vectors, targets, fine, velocity,
-                  site, has):
+def _cycle_kernel(robots, pos, heading, behaviour, noise, centre, radius, width, height,
+                  robot_radius, horizon, obstacle_sphere, obstacle_margin, robot_sphere,
+                  robot_margin, goal, goal_controlled, goal_dead, formation_controlled,
+                  formation_dead, unit_controlled, unit_dead, sensor_range, by_heading,
+                  rotations, spacing, site_occupied, gains, speed, steer, live, vectors, targets,
+                  fine, velocity, site, has):
     """The schemas of Table A.3 (`SCHEMAS` order) for every robot, and with `steer` the
     commands (zero in worlds not `live`) and headings.
 
@@ -645,16 +671,18 @@ def _cycle_kernel(pos, heading, behaviour, noise, centre, radius, width, height,
     radius (B, K) (padding: centre at infinity); gains (4, 6). Writes vectors (B, N, 6),
     targets (B, N) (the attachment site steered to, NaN where none), fine (B,) (worlds with a
     robot within `horizon` of a wall, disc or robot) and, with steer, velocity (B, N) and
-    headings; site, has (B, N) are scratch.
+    headings; site, has (B, N) are scratch. robots (B,): each world's robots (its first
+    columns).
     """
-    B, N = pos.shape
-    _formation_kernel(pos, heading, behaviour, goal, by_heading, rotations, spacing,
+    B = pos.shape[0]
+    _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotations, spacing,
                       sensor_range, site_occupied, site, has)
     # a disc whose edge lies farther than `reach` (with a margin for rounding) neither repels
     # (its term is exactly +0: skipping it changes no bit) nor asks for fine steps
     reach = max(obstacle_sphere, horizon + robot_radius) * (1.0 + 1e-9) + 1e-9
     for b in range(B):
         fine[b] = False
+        N = robots[b]
         for n in range(N):
             here = pos[b, n]
             total = 0j
