@@ -155,7 +155,10 @@ class _EventLog:
                 np.zeros(0, dt)
                 for dt in (np.int32, np.int8, np.int64, np.int64, np.int64, np.int64)
             )
-        order = np.argsort(b, kind="stable")  # by world, each world's events in order
+        # by world, each world's events in order (a stable sort has one answer: on int16 keys
+        # numpy's is a radix sort, several times faster than on int64)
+        keys = b.astype(np.int16) if n_worlds < 2**15 else b
+        order = np.argsort(keys, kind="stable")
         bounds = np.searchsorted(b[order], np.arange(n_worlds + 1)).tolist()
         step, kind = step[order], kind[order]
         robot, first, second = (n[order].astype(np.int16), a[order].astype(np.int32),

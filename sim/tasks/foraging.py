@@ -479,6 +479,8 @@ class ForagingWorlds:
                                   np.zeros((B, N), bool), np.full((B, N), -1, dtype=np.int64),
                                   np.zeros((B, N), dtype=np.int8))
         ev = self._events
+        self._found = np.empty((4, 3 * B * N), dtype=np.int64)  # `_events_kernel`'s output
+        self._ends = np.zeros(3, dtype=np.int64)
         # `_step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
         # the parameters
         self._step_args = (
@@ -595,16 +597,15 @@ class ForagingWorlds:
     def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
                                                         np.ndarray, np.ndarray]]:
         """The cycle's discrete events as (kind, world, robot, attractor, its colour) arrays."""
-        out = []
         if ev.count == 0:  # the step kernel counted none
-            return out
-        for kind, mask in (("pickup", ev.picked), ("drop", ev.dropped),
-                           ("delivery", ev.delivered)):
-            if mask.any():
-                bi, ni = np.nonzero(mask)
-                k = ev.attractor[bi, ni]
-                out.append((kind, bi, ni, k, self.colours[bi, k]))
-        return out
+            return []
+        found, ends = self._found, self._ends
+        _events_kernel(ev.picked, ev.dropped, ev.delivered, ev.attractor, self.colours,
+                       self.robots, found, ends)
+        found = found[:, : ends[2]].copy()  # `_found` is written again next cycle
+        return [(kind, *found[:, lo:hi])
+                for kind, lo, hi in zip(("pickup", "drop", "delivery"), (0, *ends[:2]), ends,
+                                        strict=True) if hi > lo]
 
     def object_xy(self) -> np.ndarray:
         """(B, M, 2) attractor positions."""
@@ -824,6 +825,27 @@ def _step_kernel(behaviour, noise, robots, holding, held_colour, attractors, col
     for b in range(counts.shape[0]):
         after += counts[b, 0] + counts[b, 1] + counts[b, 2]
     return after - before
+
+
+@njit(cache=True)
+def _events_kernel(picked, dropped, delivered, attractor, colours, robots, found, ends):
+    """The cycle's pickups, then drops, then deliveries (masks (B, N)), each in (world, robot)
+    order (as np.nonzero gives them): world, robot, attractor (attractor (B, N)) and its colour
+    (colours (B, M)) into the columns of found (4, >= 3 B N); ends (3,): where each kind's
+    columns end. robots (B,): each world's robots (its first columns)."""
+    k = 0
+    for kind in range(3):
+        mask = picked if kind == 0 else (dropped if kind == 1 else delivered)
+        for b in range(mask.shape[0]):
+            for n in range(robots[b]):
+                if mask[b, n]:
+                    m = attractor[b, n]
+                    found[0, k] = b
+                    found[1, k] = n
+                    found[2, k] = m
+                    found[3, k] = colours[b, m]
+                    k += 1
+        ends[kind] = k
 
 
 @njit(cache=True)
