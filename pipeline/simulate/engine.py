@@ -14,7 +14,10 @@ same bits. Every random draw comes from `numpy.random.SeedSequence` keyed by the
 the run key and the trial index, so results do not depend on which batch a run is in.
 
 A batch's runs share the task, experiment, team size, trial count, kind (learning or
-hand-coded) and the world's and engine's parameters; their conditions (hand-coded team or
+hand-coded) and the world's and engine's parameters, except that learning runs of a task that
+mixes team sizes (`MIXED_TEAM_SIZES`: foraging, movement) may have teams of several sizes: the
+robot arrays are then (B, N) for the largest team, N below, and each run's records are cut to its
+own team (`sizes`); their conditions (hand-coded team or
 reward), learner parameters (`learners.qlearning.QParams`, e.g. the variants of a sweep) and
 the task parameters its teams, rewards and opponent alone read (the task's per_world_params:
 soccer's touch_gamma and opponent) may differ from world to world: each world is stepped with
