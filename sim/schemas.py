@@ -224,6 +224,18 @@ def noise(angle: np.ndarray) -> np.ndarray:
     return np.exp(1j * angle)
 
 
+def noise_draws(rngs: list[np.random.Generator], robots: np.ndarray, draws: int,
+                width: int) -> np.ndarray:
+    """A trial's noise directions for B worlds: world b's `draws` x robots[b] uniform angles
+    from its own Generator (the draws it makes alone, whatever shares its batch), as unit
+    vectors (draws, B, width) complex; columns past a world's robots point along +x (angle 0,
+    no robot there)."""
+    angles = np.zeros((draws, len(rngs), width))
+    for b, (rng, n) in enumerate(zip(rngs, robots, strict=True)):
+        angles[:, b, :n] = rng.uniform(0.0, 2 * np.pi, size=(draws, n))
+    return noise(angles)
+
+
 @guvectorize(["void(complex128[:], float64[:], float64, int64, complex128[:])"],
              "(k),(k),(),()->()", cache=True)
 def _combine(vectors, gains, speed, vector_sum, out):

@@ -632,9 +632,9 @@ def _add_row_sums(x: np.ndarray, robots: np.ndarray, active: np.ndarray,
                   out: np.ndarray) -> None:
     """out[b] += the sum of x[b, :robots[b]] times active[b] (x (B, N) float64, robots (B,),
     active (B,) bool), each row summed as numpy sums the rows of a (K, robots[b]) array: in
-    order from 0.0 under 8 values, else 0.0 plus numpy's pairwise blocks of 8 (rows of up to
-    128 values, numpy's block; so a world's reward sum
-    has the same bits whatever team sizes share its batch; tested against numpy)."""
+    order from 0.0 under 8 values, else 0.0 plus numpy's pairwise blocks of 8 (numpy 2.4, rows
+    of up to its block of 128 values), so that a world's reward sum has the same bits whatever
+    team sizes share its batch (tested against numpy)."""
     for b in range(x.shape[0]):
         n = robots[b]
         if n < 8:

@@ -449,10 +449,7 @@ class ForagingWorlds:
         self.step_index = 0
         self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
         draws = p.trial_steps // self._noise_period + 1
-        angles = np.zeros((draws, B, N))  # each world's draws for its own robots
-        for b, (rng, n) in enumerate(zip(noise_rngs, self.robots, strict=True)):
-            angles[:, b, :n] = rng.uniform(0.0, 2 * np.pi, size=(draws, n))
-        self._noise = schemas.noise(angles)  # (draws, B, N)
+        self._noise = schemas.noise_draws(noise_rngs, self.robots, draws, N)  # (draws, B, N)
         self._is_red = self.colours == RED  # (B, M)
         self._home = complex(*p.home)
         self._bins = p.bins[:, 0] + 1j * p.bins[:, 1]  # (2,) red, blue

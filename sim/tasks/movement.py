@@ -354,10 +354,7 @@ class MovementWorlds:
         self._max_steps = max_steps(p)
         self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
         draws = self._max_steps // self._noise_period + 1
-        angles = np.zeros((draws, B, N))  # each world's draws for its own robots
-        for b, (rng, n) in enumerate(zip(noise_rngs, self.robots, strict=True)):
-            angles[:, b, :n] = rng.uniform(0.0, 2 * np.pi, size=(draws, n))
-        self._noise = schemas.noise(angles)  # (draws, B, N)
+        self._noise = schemas.noise_draws(noise_rngs, self.robots, draws, N)  # (draws, B, N)
         self._goal = complex(p.finish_x + p.goal_beyond, p.field_width / 2)
         self._horizon = 4 * p.speed * p.dt
         self._everyone = np.ones(B, dtype=bool)
