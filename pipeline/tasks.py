@@ -30,8 +30,10 @@ A simulation module provides:
         n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
         step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
         trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
-        robot_xy(), heading_angle(), object_xy(), object_active(), object_kinds(), and
-        optionally robot_targets() -> (B, R, 2) the point each robot steers to (replays),
+        trace_raw() -> arrays (B, ...) a traced step records, as they are (copied by the
+        engine), trace_decode(raw: those of one world, (T, ...)) -> robot_xy (T, R, 2),
+        robot_heading (T, R), object_xy (T, M, 2), object_active (T, M), robot_target
+        (T, R, 2) the point each robot steers to, or None (replays), object_kinds() (B, M),
         restart(b, layout, rng): world b starts a new trial as a fresh world would (the
         engine's slots then start a run's next trial as soon as its world's ends), and
         stepped_finely (B,) bool: the worlds the last step drove in substeps (bench)

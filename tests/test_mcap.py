@@ -40,38 +40,90 @@ def traced():
     return record, counts, messages, make_reader(buffer)
 
 
+def _robot_messages(behaviour: np.ndarray) -> list[int]:
+    """Messages on each robot's `/scene/robot/<i>`: at step 0 and where its behaviour changed."""
+    return (1 + (behaviour[1:] != behaviour[:-1]).sum(axis=0)).tolist()
+
+
+def _still(trace) -> np.ndarray:
+    """(T, M) the objects in play lying where they lay the step before (all at step 0)."""
+    xy = np.asarray(trace.object_xy)
+    moved = np.zeros(xy.shape[:2], dtype=bool)
+    moved[1:] = (xy[1:] != xy[:-1]).any(-1)
+    return np.asarray(trace.object_active) & ~moved
+
+
 def test_channels_schemas_and_counts(traced):
     record, counts, messages, reader = traced
-    assert counts == {"/layout": 1, "/scene": 3000, "/robots": 3000, "/events": 50}
+    tr = record.trace
+    still = _still(tr)
+    robots = {f"/scene/robot/{i}": n for i, n in enumerate(_robot_messages(tr.behaviour))}
+    objects = 1 + int((still[1:] != still[:-1]).any(axis=1).sum())
+    assert objects == 41  # step 0, then each of the 40 objects leaving play
+    assert counts == {"/layout": 1, "/tf": 3000, **robots, "/objects": objects, "/scene": 3000,
+                      "/robots": 3000, "/events": 50}
     assert {topic: len(m) for topic, m in messages.items()} == counts
     names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
              for topic, m in messages.items()}
-    assert names == {"/layout": ("foxglove.SceneUpdate", "jsonschema", "json"),
-                     "/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
+    scene = ("foxglove.SceneUpdate", "jsonschema", "json")
+    assert names == {"/layout": scene, "/tf": ("foxglove.FrameTransforms", "jsonschema", "json"),
+                     **dict.fromkeys(robots, scene), "/objects": scene, "/scene": scene,
                      "/robots": ("balch.RobotStates", "jsonschema", "json"),
                      "/events": ("foxglove.Log", "jsonschema", "json")}
     assert json.loads(messages["/scene"][0][0].data)["title"] == "foxglove.SceneUpdate"
+    assert json.loads(messages["/tf"][0][0].data)["title"] == "foxglove.FrameTransforms"
     summary = reader.get_summary()
-    assert summary.statistics.message_count == 6051
+    assert summary.statistics.message_count == sum(counts.values())
     metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert metadata["trial"]["run_id"] == "foraging.learning.local.n4.w0"
     assert metadata["trial"]["performance"] == "12.0"
 
 
 def test_timestamps_are_step_plus_one_times_dt(traced):
-    _, _, messages, _ = traced
+    record, _, messages, _ = traced
     times = [m.log_time for _, _, m in messages["/scene"]]
     assert times == [(k + 1) * 200_000_000 for k in range(3000)]
     assert [m.log_time for _, _, m in messages["/robots"]] == times
+    assert [m.log_time for _, _, m in messages["/tf"]] == times
     assert [m.log_time for _, _, m in messages["/layout"]] == times[:1]
-    record = traced[0]
+    behaviour = record.trace.behaviour[:, 1]
+    changed = [0, *(np.flatnonzero(behaviour[1:] != behaviour[:-1]) + 1).tolist()]
+    assert [m.log_time for _, _, m in messages["/scene/robot/1"]] == [times[k] for k in changed]
+    for _, _, m in messages["/scene/robot/1"]:  # the entity's own stamp is its message's time
+        stamp = json.loads(m.data)["entities"][0]["timestamp"]
+        assert stamp["sec"] * 10**9 + stamp["nsec"] == m.log_time
     expected = sorted((int(s) + 1) * 200_000_000 for s in record.events["step"])
     assert [m.log_time for _, _, m in messages["/events"]] == expected
 
 
+def _shown_at(messages: dict, k: int) -> tuple[dict, dict]:
+    """What Foxglove shows at step k, read independently of the writer's reader: each
+    SceneUpdate channel's entities as its messages up to step k left them (`/scene`: step k's
+    own) by (topic, id), and the frames of step k's `/tf` message by child frame."""
+    t = (k + 1) * 200_000_000
+    shown = {}
+    for topic, listed in messages.items():
+        for schema, _, m in listed:
+            if schema.name != "foxglove.SceneUpdate" or m.log_time > t:
+                continue
+            if topic == "/scene" and m.log_time != t:
+                continue
+            shown.update(((topic, e["id"]), e) for e in json.loads(m.data)["entities"])
+    transforms = json.loads(messages["/tf"][k][2].data)["transforms"]
+    return shown, {f["child_frame_id"]: f for f in transforms}
+
+
+def _spheres(shown: dict, entity_id: str) -> list[tuple[float, float]]:
+    """(x, y) of the spheres of entity `entity_id` on `/objects` and `/scene` together, sorted."""
+    return sorted((s["pose"]["position"]["x"], s["pose"]["position"]["y"])
+                  for topic in ("/objects", "/scene")
+                  for s in shown.get((topic, entity_id), {"spheres": []})["spheres"])
+
+
 def test_scene_draws_layout_robots_and_active_objects(traced):
-    """The layout once on `/layout` (entities that live until replaced), what moves on `/scene`
-    every step."""
+    """The layout once on `/layout` (entities that live until replaced); each robot an entity in
+    its own frame, placed every step by `/tf`; the objects in play on `/objects` (lying still)
+    and `/scene` (moved this step)."""
     record, _, messages, _ = traced
     tr = record.trace
     layout = {e["id"]: e for e in json.loads(messages["/layout"][0][2].data)["entities"]}
@@ -81,27 +133,34 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     assert layout["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
     assert [c["size"]["x"] for c in layout["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
     k = 150
-    update = json.loads(messages["/scene"][k][2].data)
-    entities = {e["id"]: e for e in update["entities"]}
-    assert sorted(entities) == ["objects/blue", "objects/red", "robot/0", "robot/1",
-                                "robot/2", "robot/3"]
-    assert all(e["frame_id"] == "world" for e in entities.values())
-    robot = entities["robot/2"]["cylinders"][0]
-    assert robot["pose"]["position"]["x"] == pytest.approx(tr.robot_xy[k, 2, 0], abs=1e-4)
-    assert robot["size"]["x"] == pytest.approx(0.494)
+    shown, frames = _shown_at(messages, k)
+    assert sorted(shown) == sorted([("/layout", i) for i in ("obstacles", "walls", "zones")]
+                                   + [(f"/scene/robot/{i}", f"robot/{i}") for i in range(4)]
+                                   + [(t, f"objects/{c}") for t in ("/objects", "/scene")
+                                      for c in ("red", "blue")])
+    robot = shown["/scene/robot/2", "robot/2"]
+    assert (robot["frame_id"], robot["frame_locked"]) == ("robot/2", True)
+    assert robot["cylinders"][0]["pose"]["position"] == {"x": 0.0, "y": 0.0, "z": 0.15}
+    assert robot["cylinders"][0]["size"]["x"] == pytest.approx(0.494)
     behaviour = f.BEHAVIOURS[tr.behaviour[k, 2]]
-    assert entities["robot/2"]["texts"][0]["text"] == f"2: {behaviour}"
+    assert robot["texts"][0]["text"] == f"2: {behaviour}"
+    assert {m["key"]: m["value"] for m in robot["metadata"]} == {"behaviour": behaviour}
+    frame = frames["robot/2"]
+    assert frame["parent_frame_id"] == "world"
+    assert (frame["translation"]["x"], frame["translation"]["y"]) == (
+        round(float(tr.robot_xy[k, 2, 0]), 4), round(float(tr.robot_xy[k, 2, 1]), 4))
     yaw = tr.robot_heading[k, 2]
-    assert entities["robot/2"]["arrows"][0]["pose"]["orientation"]["z"] == pytest.approx(
-        np.sin(yaw / 2), abs=1e-6)
+    assert frame["rotation"]["z"] == pytest.approx(np.sin(yaw / 2), abs=1e-6)
+    assert frame["rotation"]["w"] == pytest.approx(np.cos(yaw / 2), abs=1e-6)
     # object j leaves play at step 10 (j + 1): at step 150, objects 15..39 remain
     active = np.flatnonzero(tr.object_active[k])
     assert active.tolist() == list(range(15, 40))
     red = [j for j in active if j % 2 == 0]
-    assert len(entities["objects/red"]["spheres"]) == len(red)
-    assert entities["objects/red"]["spheres"][0]["color"]["r"] == 0.85
-    last = {e["id"]: e for e in json.loads(messages["/scene"][-1][2].data)["entities"]}
-    assert last["objects/red"]["spheres"] == [] and last["objects/blue"]["spheres"] == []
+    assert len(_spheres(shown, "objects/red")) == len(red)
+    assert shown["/objects", "objects/red"]["spheres"][0]["color"]["r"] == 0.85
+    assert shown["/scene", "objects/red"]["spheres"] == []  # these objects never move
+    last, _ = _shown_at(messages, 2999)
+    assert _spheres(last, "objects/red") == [] and _spheres(last, "objects/blue") == []
 
 
 def test_robot_states_and_events(traced):
@@ -125,7 +184,7 @@ def test_robot_states_and_events(traced):
 def test_messages_validate_against_their_schemas(traced):
     jsonschema = pytest.importorskip("jsonschema")
     _, _, messages, _ = traced
-    for topic in ("/layout", "/scene", "/robots", "/events"):
+    for topic in ("/layout", "/tf", "/scene/robot/0", "/objects", "/scene", "/robots", "/events"):
         schema = json.loads(messages[topic][0][0].data)
         for _, _, message in messages[topic][:3]:
             jsonschema.validate(json.loads(message.data), schema)
@@ -161,13 +220,15 @@ def test_without_scene_draws_robots_with_fallback_radius():
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record)
     buffer.seek(0)
-    first = next(make_reader(buffer).iter_messages(topics=["/scene"]))[2]
-    entities = {e["id"]: e for e in json.loads(first.data)["entities"]}
-    assert "walls" not in entities and "objects/0" in entities
+    first = {channel.topic: json.loads(m.data) for _, channel, m in make_reader(
+        buffer).iter_messages(topics=["/objects", "/scene/robot/0"]) if m.log_time == 200_000_000}
+    objects = {e["id"] for e in first["/objects"]["entities"]}
+    assert "walls" not in objects and "objects/0" in objects
     buffer.seek(0)
     assert "/layout" not in {c.topic for c in make_reader(buffer).get_summary().channels.values()}
-    assert entities["robot/0"]["cylinders"][0]["size"]["x"] == 0.5
-    assert entities["robot/0"]["texts"][0]["text"].startswith("0: ")
+    (robot,) = first["/scene/robot/0"]["entities"]
+    assert robot["cylinders"][0]["size"]["x"] == 0.5
+    assert robot["texts"][0]["text"].startswith("0: ")
 
 
 def test_untraced_trial_is_refused():
@@ -176,8 +237,8 @@ def test_untraced_trial_is_refused():
 
 
 def _engine_replay(run) -> dict[str, list[dict]]:
-    """The `/layout` and `/scene` messages of one traced trial of `run` (a RunSpec) through the
-    engine, by topic."""
+    """The SceneUpdate messages of one traced trial of `run` (a RunSpec) through the engine, by
+    topic."""
     from test_engine import Collect
 
     from pipeline.simulate.engine import Batch, run_batch
@@ -188,9 +249,10 @@ def _engine_replay(run) -> dict[str, list[dict]]:
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record, record.trace.scene, record.trace.behaviour_names)
     buffer.seek(0)
-    out: dict[str, list[dict]] = {"/layout": [], "/scene": []}
-    for _, channel, m in make_reader(buffer).iter_messages(topics=list(out)):
-        out[channel.topic].append(json.loads(m.data))
+    out: dict[str, list[dict]] = {}
+    for schema, channel, m in make_reader(buffer).iter_messages():
+        if schema.name == "foxglove.SceneUpdate":
+            out.setdefault(channel.topic, []).append(json.loads(m.data))
     return out
 
 
@@ -202,7 +264,9 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
     run = RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),))
     replay = _engine_replay(run)
     (layout,) = replay["/layout"]
-    entities = {e["id"]: e for e in layout["entities"] + replay["/scene"][0]["entities"]}
+    entities = {e["id"]: e for e in layout["entities"] + replay["/objects"][0]["entities"]}
+    for i in range(10):
+        entities |= {e["id"]: e for e in replay[f"/scene/robot/{i}"][0]["entities"]}
     walls = [c["pose"]["position"] for c in entities["walls"]["cubes"]]
     assert [round(w["x"], 3) for w in walls[2:]] == [-1.395, 1.395]  # west and east walls
     assert [round(w["y"], 4) for w in walls[:2]] == [-0.7875, 0.7875]
@@ -212,7 +276,7 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
     arrows = {r["arrows"][0]["color"]["r"] for r in robots[:5]}, {
         r["arrows"][0]["color"]["r"] for r in robots[5:]}
     assert arrows == ({1.0}, {0.0})
-    assert len(entities["objects/ball"]["spheres"]) == 1
+    assert len(entities["objects/ball"]["spheres"]) == 1  # at step 0, lying still
 
 
 def test_a_movement_replay_marks_each_robots_attachment_site():
@@ -262,9 +326,10 @@ def test_the_same_trial_gives_the_same_bytes(traced):
 
 
 def test_objects_across_block_boundaries():
-    """Spheres follow their objects: one carried (moving every step), one that leaves play just
-    before a block boundary, moves while out of play and comes back after it (drawn at its new
-    place), one that lies still; each step draws exactly the objects in play, where they are."""
+    """Spheres follow their objects: one carried (moving every step: on `/scene`), one that
+    leaves play just before a block boundary, moves while out of play and comes back after it
+    (drawn at its new place), one that lies still (on `/objects`, written where what lies still
+    changed); each step draws exactly the objects in play, where they are."""
     block = mcap_writer.BLOCK_STEPS
     steps = block + 40
     record = f.trial(f.spec(), 0, 1.0, traced=True, steps=steps)
@@ -279,15 +344,22 @@ def test_objects_across_block_boundaries():
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record, f.scene(), f.BEHAVIOURS)
     buffer.seek(0)
-    scenes = [json.loads(m.data) for _, _, m in make_reader(buffer).iter_messages(
-        topics=["/scene"])]
-    for k, scene in enumerate(scenes):
-        entities = {e["id"]: e for e in scene["entities"]}
-        drawn = [(s["pose"]["position"]["x"], s["pose"]["position"]["y"])
-                 for kind in ("red", "blue") for s in entities[f"objects/{kind}"]["spheres"]]
-        expected = [(round(float(x), 4), round(float(y), 4)) for j in (0, 2, 1)
-                    if active[k, j] for x, y in [xy[k, j]]]
+    messages: dict[str, list] = {}
+    for schema, channel, message in make_reader(buffer).iter_messages():
+        messages.setdefault(channel.topic, []).append((schema, channel, message))
+    for k in range(steps):
+        shown, _ = _shown_at(messages, k)
+        drawn = _spheres(shown, "objects/red") + _spheres(shown, "objects/blue")
+        expected = sorted((round(float(x), 4), round(float(y), 4)) for j in (0, 2)
+                          if active[k, j] for x, y in [xy[k, j]])
+        expected += [(round(float(x), 4), round(float(y), 4)) for x, y in [xy[k, 1]]
+                     if active[k, 1]]
         assert drawn == expected, k
+        moving = [(s["pose"]["position"]["x"], s["pose"]["position"]["y"])
+                  for s in shown["/scene", "objects/red"]["spheres"]]
+        assert moving == ([(round(float(xy[k, 0, 0]), 4), round(float(xy[k, 0, 1]), 4))]
+                          if k and (xy[k, 0] != xy[k - 1, 0]).any() else []), k
+    assert len(messages["/objects"]) < steps // 4  # written where what lies still changed
 
 
 @settings(max_examples=300, deadline=None)
@@ -332,15 +404,13 @@ def test_numbers_in_bulk_as_python_writes_them():
 
 
 def _messages_of(traced) -> list[tuple[str, int, bytes]]:
-    """(topic, log time, data) of every message of the traced trial, in file order."""
-    _, _, messages, reader = traced
-    order = [(m.log_time, channel.topic, m.sequence) for topic in messages
-             for _, channel, m in messages[topic]]
-    data = {(t, topic, seq): m.data for topic in messages
-            for _, _, m in messages[topic] for t, seq in [(m.log_time, m.sequence)]}
-    rank = {"/layout": -1, "/scene": 0, "/robots": 1, "/events": 2}
-    order.sort(key=lambda k: (k[0], rank[k[1]], k[2]))
-    return [(topic, t, data[(t, topic, seq)]) for t, topic, seq in order]
+    """(topic, log time, data) of every message of the traced trial, in file order: by time,
+    then channel (the writer registers channels in the order of a step's messages)."""
+    _, _, messages, _ = traced
+    listed = [(m.log_time, channel.id, m.sequence, topic, m.data) for topic in messages
+              for _, channel, m in messages[topic]]
+    listed.sort(key=lambda k: k[:3])
+    return [(topic, t, data) for t, _, _, topic, data in listed]
 
 
 @pytest.mark.parametrize("chunk_size", [100, 50_000, mcap_writer.CHUNK_BYTES])
@@ -351,10 +421,8 @@ def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
     it; times that go back (the last 50 messages repeat earlier ones) included."""
     messages = _messages_of(traced)[:1500]
     messages += messages[100:150]
-    schemas = {"/layout": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
-               "/scene": ("foxglove.SceneUpdate", mcap_writer._packaged_schema("SceneUpdate")),
-               "/robots": ("balch.RobotStates", b"{}"),
-               "/events": ("foxglove.Log", mcap_writer._packaged_schema("Log"))}
+    schemas = {topic: (listed[0][0].name, listed[0][0].data)
+               for topic, listed in sorted(traced[2].items(), key=lambda t: t[1][0][1].id)}
     metadata = {"run_id": "r", "trial": "3"}
     reference = io.BytesIO()
     writer = Writer(reference, chunk_size=chunk_size, compression=CompressionType.ZSTD)

@@ -8,6 +8,7 @@ folder: through the segment records.
 from __future__ import annotations
 
 import io
+import math
 import shutil
 from pathlib import Path
 
@@ -103,11 +104,14 @@ def test_frames_draw_the_robots_where_the_mcap_has_them(study, records):
         discs, _, lines, title = replay.draw_frame(ax, shown, frame)
         assert f"step {frame.step + 1} of 60" in title.get_text()
         centres, widths = discs.get_offsets(), discs.get_widths()
-        starts = [segment[0] for segment in lines.get_segments()]
-        for x, y in record.trace.robot_xy[frame.step]:
+        for (x, y), yaw in zip(record.trace.robot_xy[frame.step],
+                               record.trace.robot_heading[frame.step], strict=True):
             at = np.flatnonzero(np.hypot(centres[:, 0] - x, centres[:, 1] - y) < 1e-3)
             assert [widths[i] for i in at] == [pytest.approx(diameter, abs=1e-3)]
-            assert any(np.hypot(*(s - (x, y))) < 1e-3 for s in starts)
+            (line,) = [g for g in lines.get_segments() if np.hypot(*(g[0] - (x, y))) < 1e-3]
+            (dx, dy) = line[1] - line[0]  # along the heading
+            assert math.atan2(dy, dx) == pytest.approx(math.atan2(math.sin(yaw), math.cos(yaw)),
+                                                       abs=1e-4)
         in_play = int(record.trace.object_active[frame.step].sum())
         assert len(centres) == len(record.trace.robot_xy[frame.step]) + in_play
     Figure()  # the drawing needs no pyplot

@@ -66,6 +66,15 @@ BACKGROUND = "0.85"
 """Colour around and under the arena (light grey: white and black heading lines both show)."""
 
 SCENE_TOPIC = "/scene"
+"""What moves besides the robots, one complete message a step (before `/tf` existed: all)."""
+
+TF_TOPIC = "/tf"
+"""The robots' frames, one message a step (`mcap_writer.TF_TOPIC`)."""
+
+ROBOTS_TOPIC = "/robots"
+"""One message a step: the clock of the steps."""
+
+EVENTS_TOPIC = "/events"
 
 LAYOUT_TOPIC = "/layout"
 """What never moves, one message a trial (`mcap_writer.LAYOUT_TOPIC`)."""
@@ -293,30 +302,52 @@ def entity_shapes(entity: dict[str, Any]) -> tuple[list[Patch], list[Segment]]:
     return patches, [_segment(a) for a in entity["arrows"]]
 
 
-def _scene_count(reader: Any) -> int | None:
-    """Messages on `/scene` per the file's summary (one per step), None without a summary."""
+def _step_count(reader: Any) -> int | None:
+    """Messages on `/robots` per the file's summary (one per step), None without a summary."""
     summary = reader.get_summary()
     if summary is None or summary.statistics is None:
         return None
-    ids = [c.id for c in summary.channels.values() if c.topic == SCENE_TOPIC]
+    ids = [c.id for c in summary.channels.values() if c.topic == ROBOTS_TOPIC]
     return sum(summary.statistics.channel_message_counts.get(i, 0) for i in ids)
 
 
-def _scene_messages(path: Path) -> Iterable[tuple[int, int, bytes]]:
-    """(step, log time ns, JSON bytes) of every `/scene` message, in file order."""
+def _step_clock(path: Path, metadata: dict[str, str]) -> tuple[int, int]:
+    """(steps, step length ns) of the trial: step k is logged at (k + 1) * dt (the `dt` of the
+    file's `trial` metadata, else the first `/robots` message's time)."""
     with open(path, "rb") as stream:
-        for step, (_, _, message) in enumerate(
-                make_reader(stream).iter_messages(topics=[SCENE_TOPIC], log_time_order=False)):
-            yield step, message.log_time, message.data
+        reader = make_reader(stream)
+        total = _step_count(reader)
+        dt_ns = round(float(metadata["dt"]) * 1e9) if "dt" in metadata else None
+        if total is None or dt_ns is None:
+            times = [m.log_time for _, _, m in reader.iter_messages(topics=[ROBOTS_TOPIC],
+                                                                    log_time_order=False)]
+            total, dt_ns = len(times), dt_ns or (times[0] if times else 1)
+    return total, dt_ns
 
 
-def _layout(path: Path) -> list[Patch]:
-    """The shapes of the file's `/layout` message (none in a file without one)."""
-    with open(path, "rb") as stream:
-        for _, _, message in make_reader(stream).iter_messages(topics=[LAYOUT_TOPIC]):
-            return [p for entity in json.loads(message.data)["entities"]
-                    for p in entity_shapes(entity)[0]]
-    return []
+def _posed(patches: list[Patch], segments: list[Segment],
+           pose: tuple[float, float, float]) -> tuple[list[Patch], list[Segment]]:
+    """Shapes given in a frame placed at pose (x, y, yaw radians) in `world`, in `world`."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+
+    def at(px: float, py: float) -> tuple[float, float]:
+        return x + c * px - s * py, y + s * px + c * py
+
+    moved = [replace(p, x=at(p.x, p.y)[0], y=at(p.x, p.y)[1], angle=p.angle + math.degrees(yaw))
+             for p in patches]
+    lines = [Segment(*at(g.x0, g.y0), *at(g.x1, g.y1), g.rgba) for g in segments]
+    return moved, lines
+
+
+def _frame_poses(data: bytes) -> dict[str, tuple[float, float, float]]:
+    """Child frame -> (x, y, yaw) of a `/tf` message (foxglove.FrameTransforms)."""
+    out = {}
+    for t in json.loads(data)["transforms"]:
+        q = t["rotation"]
+        out[t["child_frame_id"]] = (t["translation"]["x"], t["translation"]["y"],
+                                    2.0 * math.atan2(q["z"], q["w"]))
+    return out
 
 
 def _legend_entries(replay: Replay, entity: dict[str, Any]) -> None:
@@ -334,29 +365,69 @@ def _legend_entries(replay: Replay, entity: dict[str, Any]) -> None:
 
 def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                 frames: int = KEY_FRAMES) -> Replay:
-    """The trial in MCAP file `path`, with the frames `steps_to_draw(kind, every, frames)` picks
-    decoded (only those are parsed)."""
+    """The trial in MCAP file `path`, with the frames `steps_to_draw(kind, every, frames)` picks.
+
+    The scene at a step is what Foxglove shows there: each SceneUpdate channel's entities as its
+    messages up to that step left them (`/layout`, `/objects`, `/scene/robot/<i>`: written where
+    they change), `/scene` and `/tf` as of that step (one complete message a step, decoded only
+    at the steps drawn), entities in a robot's frame placed by its `/tf` transform. A file
+    written before `/tf` existed has everything on `/scene`, in frame `world`.
+    """
     with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        metadata = next((m.metadata for m in reader.iter_metadata() if m.name == "trial"), {})
-        total = _scene_count(reader)
-    if total is None:
-        total = sum(1 for _ in _scene_messages(path))
+        metadata = next((m.metadata for m in make_reader(stream).iter_metadata()
+                         if m.name == "trial"), {})
+    total, dt_ns = _step_clock(path, dict(metadata))
     wanted = set(steps_to_draw(total, kind, every, frames))
-    replay = Replay(path, dict(metadata), total, _layout(path), [])
-    for step, log_time, data in _scene_messages(path):
-        if step not in wanted:
-            continue
-        frame = Frame(step, log_time / 1e9, {}, {})
-        for entity in json.loads(data)["entities"]:
+    replay = Replay(path, dict(metadata), total, [], [])
+    kept: dict[str, dict[str, dict[str, Any]]] = {}  # topic -> entity id -> entity
+    now: dict[str, Any] = {"poses": {}, "scene": []}  # as of the step being read
+
+    def draw(step: int) -> None:
+        frame = Frame(step, (step + 1) * dt_ns / 1e9, {}, {})
+        entities = [e for topic in kept.values() for e in topic.values()] + now["scene"]
+        for entity in entities:
             patches, segments = entity_shapes(entity)
-            if entity["id"] in STATIC_IDS:  # a file written before `/layout`
-                if not replay.frames:
-                    replay.static += patches
-                continue
-            frame.patches[entity["id"]], frame.segments[entity["id"]] = patches, segments
+            if entity["frame_id"] in now["poses"]:
+                patches, segments = _posed(patches, segments, now["poses"][entity["frame_id"]])
+            frame.patches.setdefault(entity["id"], []).extend(patches)
+            frame.segments.setdefault(entity["id"], []).extend(segments)
             _legend_entries(replay, entity)
         replay.frames.append(frame)
+
+    step = -1
+    with open(path, "rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            at = round(message.log_time / dt_ns) - 1
+            if at != step:
+                if step in wanted:
+                    draw(step)
+                step = at
+            topic = channel.topic
+            if topic in (ROBOTS_TOPIC, EVENTS_TOPIC):
+                continue
+            if topic == TF_TOPIC:
+                if at in wanted:
+                    now["poses"] = _frame_poses(message.data)
+            elif topic == SCENE_TOPIC:
+                if at in wanted:
+                    now["scene"] = json.loads(message.data)["entities"]
+                    for entity in now["scene"]:  # a file written before `/layout`
+                        if entity["id"] in STATIC_IDS and not replay.frames:
+                            replay.static += entity_shapes(entity)[0]
+                    now["scene"] = [e for e in now["scene"] if e["id"] not in STATIC_IDS]
+            elif topic == LAYOUT_TOPIC:
+                replay.static += [p for entity in json.loads(message.data)["entities"]
+                                  for p in entity_shapes(entity)[0]]
+            else:  # entities that live until replaced
+                update = json.loads(message.data)
+                mine = kept.setdefault(topic, {})
+                for gone in update.get("deletions", []):
+                    if gone.get("type") == 1:  # foxglove.SceneEntityDeletion ALL
+                        mine.clear()
+                    mine.pop(gone.get("id"), None)
+                mine.update((e["id"], e) for e in update["entities"])
+    if step in wanted:
+        draw(step)
     if len(replay.teams) < 2:
         replay.teams = {}
     return replay

@@ -345,7 +345,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                           **_world_options(team_module, p, N, team_of * L))
     R = worlds.n_robots
     log = _EventLog()
-    rec = _Trace(T, BL, R, worlds.object_xy().shape[1]) if traced else None
+    rec = _Trace(T, worlds) if traced else None
     states = np.full((T, BL, N), -1, dtype=np.int64)  # -1: not played (uncounted)
     played = np.zeros(BL, dtype=np.int64)  # each slot's cycles in its current trial
     idle = np.zeros(BL, dtype=bool)  # slots whose runs have no trial left in this group
@@ -669,50 +669,45 @@ def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) ->
 
 
 class _Trace:
-    """Per-step buffers of a traced trial for the whole batch, every robot of a world (both
-    teams where the task has an opponent): (T, B, R, ...) and (T, B, M, ...)."""
+    """Per-step buffers of a traced trial for the whole batch: what the worlds record of a step
+    (`trace_raw`, (T, B, ...) each, as the task keeps it: decoded only for the world traced, at
+    its end), and every robot's behaviour, perceptual state and reward (T, B, R) (both teams
+    where the task has an opponent)."""
 
-    def __init__(self, T: int, B: int, R: int, M: int) -> None:
-        self.xy = np.zeros((T, B, R, 2))
-        self.heading = np.zeros((T, B, R))
+    def __init__(self, T: int, worlds: Any) -> None:
+        self.raw = [np.zeros((T, *a.shape), dtype=a.dtype) for a in worlds.trace_raw()]
+        B, R = len(worlds.done), worlds.n_robots
         self.behaviour = np.zeros((T, B, R), dtype=np.int16)
         self.state = np.zeros((T, B, R), dtype=np.int16)
         self.reward = np.zeros((T, B, R))
-        self.obj_xy = np.zeros((T, B, M, 2))
-        self.obj_active = np.zeros((T, B, M), dtype=bool)
-        self.target: np.ndarray | None = None
 
     def record(self, t: int, worlds: Any, behaviour: np.ndarray, state: np.ndarray,
                reward: np.ndarray) -> None:
-        """Step t: poses, behaviours (B, R), perceptual states (B, R) and the team's rewards
-        (B, N; the opponent's robots get 0)."""
-        self.xy[t] = worlds.robot_xy()
-        self.heading[t] = worlds.heading_angle()
+        """Step t: the worlds' `trace_raw`, behaviours (B, R), perceptual states (B, R) and the
+        team's rewards (B, N; the opponent's robots get 0)."""
+        for buffer, now in zip(self.raw, worlds.trace_raw(), strict=True):
+            buffer[t] = now
         self.behaviour[t] = behaviour
         self.state[t] = state
         self.reward[t, :, : reward.shape[1]] = reward
-        self.obj_xy[t] = worlds.object_xy()
-        self.obj_active[t] = worlds.object_active()
-        if hasattr(worlds, "robot_targets"):  # optional surface: what each robot steers to
-            if self.target is None:
-                self.target = np.full(self.xy.shape, np.nan)
-            self.target[t] = worlds.robot_targets()
 
     def trace(self, w: int, dt: float, worlds: Any, scene: Scene,
               behaviour_names: tuple[str, ...], steps: int, robots: int) -> TrialTrace:
         """World w's first `steps` steps (the steps its trial lasted) of its first `robots`
         robots (its own, where worlds of several team sizes share the batch)."""
+        columns = worlds.trace_decode(tuple(buffer[:steps, w] for buffer in self.raw))
+        target = columns["robot_target"]
         return TrialTrace(
             dt,
-            self.xy[:steps, w, :robots].copy(),
-            self.heading[:steps, w, :robots].copy(),
+            columns["robot_xy"][:, :robots].copy(),
+            columns["robot_heading"][:, :robots].copy(),
             self.behaviour[:steps, w, :robots].copy(),
             self.state[:steps, w, :robots].copy(),
             self.reward[:steps, w, :robots].copy(),
-            self.obj_xy[:steps, w].copy(),
-            self.obj_active[:steps, w].copy(),
+            columns["object_xy"],
+            columns["object_active"],
             worlds.object_kinds()[w].copy(),
             scene,
             behaviour_names,
-            self.target[:steps, w, :robots].copy() if self.target is not None else None,
+            target[:, :robots].copy() if target is not None else None,
         )

@@ -164,6 +164,15 @@ these besides the trace."""
 LAYOUT_TOPIC = "/layout"
 """The channel of what never moves (one message a trial)."""
 
+OBJECTS_TOPIC = "/objects"
+"""The channel of the objects in play lying still (a message where they change)."""
+
+TF_TOPIC = "/tf"
+"""The channel of the robots' frames (`foxglove.FrameTransforms`, one message a step)."""
+
+ROBOT_TOPIC_PREFIX = "/scene/robot/"
+"""Robot i's entity is on channel `/scene/robot/<i>` (a message where its behaviour changes)."""
+
 LIBRARY = "balch-teams pipeline.store.mcap_writer"
 """The Header record's `library`."""
 
@@ -233,18 +242,20 @@ def _size(x: float, y: float, z: float) -> dict[str, float]:
 
 
 def _entity(entity_id: str, stamp: dict[str, Any], metadata: dict[str, str] | None = None,
-            **primitives: Any) -> dict[str, Any]:
-    """A foxglove.SceneEntity in frame `world` that lives until replaced (lifetime 0).
+            frame: str = FRAME, locked: bool = False, **primitives: Any) -> dict[str, Any]:
+    """A foxglove.SceneEntity in `frame` that lives until replaced (lifetime 0).
 
-    stamp: its timestamp (`_time`, or slots); primitives: a list per kind (arrows, cubes, ...),
-    or a slot that a template fills with the whole list.
+    stamp: its timestamp (`_time`, or slots); locked: it follows its frame as the frame moves
+    (a robot's, through `/tf`), rather than staying where the frame was at its timestamp;
+    primitives: a list per kind (arrows, cubes, ...), or a slot that a template fills with the
+    whole list.
     """
     entity: dict[str, Any] = {
         "timestamp": stamp,
-        "frame_id": FRAME,
+        "frame_id": frame,
         "id": entity_id,
         "lifetime": {"sec": 0, "nsec": 0},
-        "frame_locked": False,
+        "frame_locked": locked,
         "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()],
     }
     for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
@@ -526,8 +537,104 @@ def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _rounded(np.sin(halves), 6), _rounded(np.cos(halves), 6)
 
 
+class _SphereLists:
+    """Each step's JSON list of spheres per object kind, of the objects a membership mask picks
+    (those lying still, or those that moved), carried from block to block.
+
+    An object's sphere is rebuilt at the steps where it is a member and has moved or has just
+    become one, and a kind's list only at the steps where one of its spheres was rebuilt or its
+    members changed; the other steps repeat the list before them.
+
+    spheres: kind -> the sphere's JSON with two %s (x, y); kinds: the kinds, sorted; kind_of:
+    (M,) each object's kind.
+    """
+
+    def __init__(self, spheres: dict[int, bytes], kinds: list[int], kind_of: np.ndarray) -> None:
+        self.spheres, self.kinds, self.kind_of = spheres, kinds, kind_of
+        self.slot_of = np.searchsorted(kinds, kind_of)
+        """(M,) each object's kind as its position in `kinds`."""
+        self.members = {kind: kind_of == kind for kind in kinds}
+        """(M,) bool: the objects of each kind."""
+        self.current: list[bytes] = [b""] * len(kind_of)
+        """Each object's sphere JSON as of the last step where it was rebuilt."""
+        self.listed: dict[int, list[int]] = {kind: [] for kind in kinds}
+        self.joined = dict.fromkeys(kinds, b"[]")
+        """Each kind's members and their JSON list, as of the last step rendered."""
+        self.before = np.zeros(len(kind_of), dtype=bool)
+        """(M,) the members at the step before the next block."""
+
+    def lists(self, xy: np.ndarray, moved: np.ndarray,
+              member: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
+        """(kind -> (n,) JSON lists, (n,) bool: steps where some kind's members changed) of n
+        steps. xy: (n, M, 2) positions; moved: (n, M) bool, moved since the step before;
+        member: (n, M) bool."""
+        n = len(member)
+        toggled = member != np.concatenate((self.before[None], member[:-1]))
+        fresh = member & (moved | toggled)
+        rows, objects = np.nonzero(fresh)  # row-major: by step
+        x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
+        y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
+        built = [self.spheres[kind] % (a, b)
+                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
+        starts = np.searchsorted(rows, np.arange(n + 1)).tolist()
+        # (n, K): the kinds whose members changed, and those whose list is rebuilt
+        changed = np.zeros((n, len(self.kinds)), dtype=bool)
+        toggle_rows, toggle_objects = np.nonzero(toggled)
+        changed[toggle_rows, self.slot_of[toggle_objects]] = True
+        dirty = changed.copy()
+        dirty[rows, self.slot_of[objects]] = True
+        dirty_rows, dirty_kinds = np.nonzero(dirty)  # by step, then kind
+        objects = objects.tolist()
+        current, listed = self.current, self.listed
+        lists = [[self.joined[kind]] for kind in self.kinds]
+        """Each kind's lists: as the block starts, then as rebuilt, in step order."""
+        updated = -1
+        for r, k, again in zip(dirty_rows.tolist(), dirty_kinds.tolist(),
+                               changed[dirty_rows, dirty_kinds].tolist(), strict=True):
+            if r != updated:
+                for p in range(starts[r], starts[r + 1]):
+                    current[objects[p]] = built[p]
+                updated = r
+            kind = self.kinds[k]
+            if again:
+                listed[kind] = np.flatnonzero(member[r] & self.members[kind]).tolist()
+            lists[k].append(b"[" + b",".join([current[j] for j in listed[kind]]) + b"]")
+        versions = np.cumsum(dirty, axis=0)  # (n, K): the list each step shows
+        columns = {}
+        for k, kind in enumerate(self.kinds):
+            table = np.empty(len(lists[k]), dtype=object)
+            table[:] = lists[k]
+            columns[kind] = table[versions[:, k]]
+            self.joined[kind] = lists[k][-1]
+        if n:
+            self.before = member[-1].copy()
+        return columns, changed.any(axis=1)
+
+    def each_step(self, xy: np.ndarray, member: np.ndarray) -> dict[int, np.ndarray]:
+        """kind -> (n,) JSON lists of the spheres of `member` ((n, M) bool) at each of n steps,
+        every sphere built afresh (for objects that move: their spheres change every step);
+        xy: (n, M, 2). Leaves the lists carried between blocks as they are."""
+        n, kinds = len(member), len(self.kinds)
+        rows, objects = np.nonzero(member)  # by step, then object
+        x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
+        y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
+        built = [self.spheres[kind] % (a, b)
+                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
+        group = rows * kinds + self.slot_of[objects]
+        order = np.argsort(group, kind="stable")  # by step, kind, then object
+        keys, starts = np.unique(group[order], return_index=True)
+        bounds = [*starts.tolist(), len(order)]
+        order = order.tolist()
+        lists = np.full(n * kinds, b"[]", dtype=object)
+        lists[keys] = [b"[" + b",".join([built[p] for p in order[a:b]]) + b"]"
+                       for a, b in zip(bounds[:-1], bounds[1:], strict=False)]
+        lists = lists.reshape(n, kinds)
+        return {kind: lists[:, k] for k, kind in enumerate(self.kinds)}
+
+
 class _Messages:
-    """The `/scene` and `/robots` messages of a traced trial, rendered a block of steps at a time.
+    """The per-step messages of a traced trial (`/tf`, `/scene`, `/robots`) and those written
+    when what they draw changes (`/scene/robot/<i>`, `/objects`), a block of steps at a time.
 
     trace: the TrialTrace (shapes there: T steps, N robots, M objects). scene: the layout (None:
     none drawn, fallback radii). behaviour_names: names of the behaviour indices. dt_ns: the step.
@@ -537,6 +644,7 @@ class _Messages:
                  dt_ns: int) -> None:
         self.trace, self.dt_ns = trace, dt_ns
         robots = trace.behaviour.shape[1]
+        self.robot_count = robots
         kind_names = list(scene.object_kind_names) if scene is not None else []
         robot_r = scene.robot_radius if scene is not None else FALLBACK_ROBOT_RADIUS
         object_r = scene.object_radius if scene is not None else FALLBACK_OBJECT_RADIUS
@@ -559,141 +667,135 @@ class _Messages:
             table[:] = [_json(text(b)) for b in played.tolist()]
             return table
 
-        # (T, N) JSON text by behaviour: name, robot colour, label, target marker colour
         self.name = by_behaviour(name)[played_at]
-        self.colour = by_behaviour(
-            lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)]))[played_at]
-        self.text = np.empty(behaviour.shape, dtype=object)
-        for i in range(robots):
-            self.text[:, i] = by_behaviour(
-                lambda b, i=i: f"{prefix[teams[i]]}{i}: {name(b)}")[played_at[:, i]]
+        """(T, N) each robot's behaviour name (JSON) at each step."""
         self.target_colour = (None if trace.robot_target is None else by_behaviour(
             lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8)
         )[played_at])
+        stamp = {"sec": _slot("sec"), "nsec": _slot("nsec")}
+        self.robot_entities = []
+        """Per robot: its `/scene/robot/<i>` message with a %s per slot, and the slots' names."""
+        for i in range(robots):
+            entity = _Template({"deletions": [], "entities": [_robot_entity(
+                i, stamp, teams[i], robot_r, _slot("name"), _slot("label"), _slot("colour"))]})
+            self.robot_entities.append((entity.format, [name for name, _ in entity.fields]))
+        self.looks = {b: {"name": _json(name(b)),
+                          "colour": _json(_colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)]))}
+                      for b in played.tolist()}
+        """Behaviour -> the JSON of its name and robot colour."""
+        self.labels = {(i, b): _json(f"{prefix[teams[i]]}{i}: {name(b)}")
+                       for i in range(robots) for b in np.unique(behaviour[:, i]).tolist()}
+        """(robot, behaviour) -> the JSON of the robot's label."""
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
         self.kinds = sorted(set(object_kind.tolist()))
-        self.kind_of = object_kind
-        self.spheres = {kind: _Template({
+        spheres = {kind: _Template({
             "pose": _pose_of(_slot("x"), _slot("y"), round(object_r, 4)),
             "size": _size(2 * object_r, 2 * object_r, 2 * object_r),
             "color": _colour(_object_colour(kind, kind_names)),
         }).format for kind in self.kinds}
+        self.still = _SphereLists(spheres, self.kinds, object_kind)
+        """The objects in play lying where they lay the step before (`/objects`)."""
         self.marker = _Template({
             "pose": _pose_of(_slot("x"), _slot("y"), 0.02),
             "size": _size(0.4 * robot_r, 0.4 * robot_r, 0.04),
             "color": _slot("colour"),
         })
-        self.members = {kind: object_kind == kind for kind in self.kinds}
-        """(M,) bool: the objects of each kind."""
-        self.slot_of = np.searchsorted(self.kinds, object_kind)
-        """(M,) each object's kind as its position in `kinds`."""
-        self.current: list[bytes] = [b""] * len(object_kind)
-        """Each object's sphere JSON as of the last rendered step where it was in play."""
-        self.in_play: dict[int, list[int]] = {kind: [] for kind in self.kinds}
-        self.joined = dict.fromkeys(self.kinds, b"[]")
-        """Each kind's objects in play and their JSON list, as of the last rendered step."""
 
-        stamp = {"sec": _slot("sec"), "nsec": _slot("nsec")}
         self.layout = None if scene is None else _json(
             {"deletions": [], "entities": static_entities(scene, dt_ns)})
         """The `/layout` message (JSON), None without a scene."""
-        entities = [_robot_entity(i, stamp, teams[i], robot_r) for i in range(robots)]
-        for kind in self.kinds:
-            label = kind_names[kind] if kind < len(kind_names) else str(kind)
-            entities.append(_entity(f"objects/{label}", stamp, spheres=_slot(f"spheres_{kind}")))
+        object_entities = [
+            _entity(f"objects/{kind_names[kind] if kind < len(kind_names) else kind}", stamp,
+                    spheres=_slot(f"spheres_{kind}")) for kind in self.kinds]
+        self.objects = _Template({"deletions": [], "entities": object_entities})
+        entities = list(object_entities)
         if trace.robot_target is not None:
             entities.append(_entity("targets", stamp, spheres=_slot("targets")))
         self.scene = _Template({"deletions": [], "entities": entities})
+        self.tf = _Template({"transforms": [{
+            "timestamp": stamp, "parent_frame_id": FRAME, "child_frame_id": f"robot/{i}",
+            "translation": {"x": _slot(f"x4.{i}"), "y": _slot(f"y4.{i}"), "z": 0.0},
+            "rotation": {"x": 0.0, "y": 0.0, "z": _slot(f"qz.{i}"), "w": _slot(f"qw.{i}")},
+        } for i in range(robots)]})
         self.robots = _Template({"timestamp": stamp, "step": _slot("step"), "robots": [
-            {"robot": i, "x": _slot(f"x.{i}"), "y": _slot(f"y.{i}"),
-             "heading": _slot(f"heading.{i}"), "behaviour": _slot(f"behaviour.{i}"),
+            {"robot": i, "x": _slot(f"x4.{i}"), "y": _slot(f"y4.{i}"),
+             "heading": _slot(f"heading6.{i}"), "behaviour": _slot(f"behaviour.{i}"),
              "behaviour_name": _slot(f"name.{i}"), "state": _slot(f"state.{i}"),
              "reward": _slot(f"reward.{i}")} for i in range(robots)]})
 
-    def block(self, start: int, stop: int) -> tuple[list[bytes], list[bytes]]:
-        """(`/scene` messages, `/robots` messages) of steps [start, stop)."""
-        columns = self._columns(start, stop)
-        return (self.scene.render(columns, stop - start),
-                self.robots.render(columns, stop - start))
+    def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, list[bytes]]]:
+        """Topic -> (the steps of its messages, the messages) of steps [start, stop): one a step
+        on `/tf`, `/scene` and `/robots`; on `/scene/robot/<i>` at step 0 and where robot i's
+        behaviour changed; on `/objects` (where the trial has objects) at step 0 and where the
+        objects lying still changed."""
+        n = stop - start
+        columns, still_changed = self._columns(start, stop)
+        every = np.arange(start, stop)
+        out = {"/tf": (every, self.tf.render(columns, n)),
+               "/scene": (every, self.scene.render(columns, n)),
+               "/robots": (every, self.robots.render(columns, n))}
+        if self.kinds:
+            rows = np.flatnonzero(still_changed | (every == 0))
+            picked = {f"spheres_{kind}": columns[f"still_{kind}"][rows] for kind in self.kinds}
+            picked |= {"sec": [columns["sec"][r] for r in rows.tolist()],
+                       "nsec": [columns["nsec"][r] for r in rows.tolist()]}
+            out["/objects"] = (every[rows], self.objects.render(picked, len(rows)))
+        behaviour = np.asarray(self.trace.behaviour)
+        before = behaviour[start - 1] if start else np.full(behaviour.shape[1], -1)
+        now = behaviour[start:stop]
+        switched = now != np.concatenate((before[None], now[:-1]))
+        for i in range(self.robot_count):
+            rows = np.flatnonzero(switched[:, i]).tolist()
+            form, slots = self.robot_entities[i]
+            messages = []
+            for r, b in zip(rows, now[rows, i].tolist(), strict=True):
+                values = {"sec": columns["sec"][r], "nsec": columns["nsec"][r],
+                          "label": self.labels[i, b], **self.looks[b]}
+                messages.append(form % tuple(values[name] for name in slots))
+            out[robot_topic(i)] = (every[rows], messages)
+        return out
 
-    def _columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """The slot values of steps [start, stop): (n,) per step, (n, N) per robot."""
+    def _columns(self, start: int, stop: int) -> tuple[dict[str, Any], np.ndarray]:
+        """The slot values of steps [start, stop) ((n,) per step, (n, N) per robot) and (n,)
+        bool: the steps where the objects lying still changed."""
         trace, steps = self.trace, slice(start, stop)
         ns = (np.arange(start, stop, dtype=np.int64) + 1) * self.dt_ns
         xy = np.asarray(trace.robot_xy[steps], dtype=float)
         heading = np.asarray(trace.robot_heading[steps], dtype=float)
         qz, qw = _half_turns(heading)
-        floats = {"x": xy[..., 0], "y": xy[..., 1], "heading": heading,
-                  "x4": _rounded(xy[..., 0], 4), "y4": _rounded(xy[..., 1], 4), "qz": qz, "qw": qw}
+        floats = {"x4": _rounded(xy[..., 0], 4), "y4": _rounded(xy[..., 1], 4),
+                  "heading6": _rounded(heading, 6), "qz": qz, "qw": qw}
         ints = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000,
                 "step": np.arange(start, stop), "behaviour": trace.behaviour[steps],
                 "state": trace.state[steps]}
         columns = {**_texts_of(floats, float), **_texts_of(ints, np.int64),
-                   "reward": _few_texts(trace.reward[steps]),
-                   "name": self.name[steps], "colour": self.colour[steps],
-                   "text": self.text[steps]}
-        columns.update(self._objects(start, stop))
+                   "reward": _few_texts(trace.reward[steps]), "name": self.name[steps]}
+        still_changed = np.zeros(stop - start, dtype=bool)
+        if self.kinds:
+            still, moving, still_changed = self._objects(start, stop)
+            columns |= {f"spheres_{kind}": lists for kind, lists in moving.items()}
+            columns |= {f"still_{kind}": lists for kind, lists in still.items()}
         if trace.robot_target is not None:
             columns["targets"] = self._targets(start, stop)
-        return columns
+        return columns, still_changed
 
-    def _objects(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Column `spheres_<kind>`: (n,) JSON lists of the spheres of the kind's objects in play.
-
-        An object's sphere is rebuilt at the steps where it is in play and has moved or has just
-        come into play (most lie still), and a kind's list only at the steps where one of its
-        spheres was rebuilt or its objects in play changed; the other steps repeat the list
-        before them. `current`, `in_play` and `joined` carry them from block to block.
-        """
-        trace, n = self.trace, stop - start
+    def _objects(self, start: int, stop: int) -> tuple[dict, dict, np.ndarray]:
+        """(kind -> (n,) sphere lists of the objects lying still, the same of those that moved,
+        (n,) bool: the steps where the still ones changed) of steps [start, stop). An object in
+        play has moved at step k > 0 where it is not where it was at step k - 1; at step 0 every
+        object lies still."""
+        trace = self.trace
         xy = np.asarray(trace.object_xy[start:stop], dtype=float)  # (n, M, 2)
         active = np.asarray(trace.object_active[start:stop], dtype=bool)  # (n, M)
         if start == 0:
-            before_xy, before_active = np.full_like(xy[:1], np.nan), np.zeros_like(active[:1])
+            before = xy[:1]  # step 0: nothing has moved
         else:
-            before_xy = np.asarray(trace.object_xy[start - 1:start], dtype=float)
-            before_active = np.asarray(trace.object_active[start - 1:start], dtype=bool)
-        previous = np.concatenate((before_xy, xy[:-1]))
+            before = np.asarray(trace.object_xy[start - 1:start], dtype=float)
+        previous = np.concatenate((before, xy[:-1]))
         moved = (xy[..., 0] != previous[..., 0]) | (xy[..., 1] != previous[..., 1])
-        toggled = active != np.concatenate((before_active, active[:-1]))
-        fresh = active & (moved | toggled)
-        rows, objects = np.nonzero(fresh)  # row-major: by step
-        x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
-        y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
-        built = [self.spheres[kind] % (a, b)
-                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
-        starts = np.searchsorted(rows, np.arange(n + 1)).tolist()
-        # (n, K): the kinds whose objects in play changed, and those whose list is rebuilt
-        changed = np.zeros((n, len(self.kinds)), dtype=bool)
-        toggle_rows, toggle_objects = np.nonzero(toggled)
-        changed[toggle_rows, self.slot_of[toggle_objects]] = True
-        dirty = changed.copy()
-        dirty[rows, self.slot_of[objects]] = True
-        dirty_rows, dirty_kinds = np.nonzero(dirty)  # by step, then kind
-        objects = objects.tolist()
-        current, in_play = self.current, self.in_play
-        lists = [[self.joined[kind]] for kind in self.kinds]
-        """Each kind's lists: as the block starts, then as rebuilt, in step order."""
-        updated = -1
-        for r, k, again in zip(dirty_rows.tolist(), dirty_kinds.tolist(),
-                               changed[dirty_rows, dirty_kinds].tolist(), strict=True):
-            if r != updated:
-                for p in range(starts[r], starts[r + 1]):
-                    current[objects[p]] = built[p]
-                updated = r
-            kind = self.kinds[k]
-            if again:
-                in_play[kind] = np.flatnonzero(active[r] & self.members[kind]).tolist()
-            lists[k].append(b"[" + b",".join([current[j] for j in in_play[kind]]) + b"]")
-        versions = np.cumsum(dirty, axis=0)  # (n, K): the list each step shows
-        columns = {}
-        for k, kind in enumerate(self.kinds):
-            table = np.empty(len(lists[k]), dtype=object)
-            table[:] = lists[k]
-            columns[f"spheres_{kind}"] = table[versions[:, k]]
-            self.joined[kind] = lists[k][-1]
-        return columns
+        still, still_changed = self.still.lists(xy, moved, active & ~moved)
+        return still, self.still.each_step(xy, active & moved), still_changed
 
     def _targets(self, start: int, stop: int) -> np.ndarray:
         """(n,) JSON lists of the target markers: one per robot with a finite target, in robot
@@ -732,23 +834,28 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
     return step, log.render(columns, len(order))
 
 
-def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float) -> dict[str, Any]:
-    """Template of entity `robot/<i>`: a cylinder in its behaviour's colour, an arrow along its
-    heading in its team's colour, a label; metadata behaviour, state, reward (the reward's text
-    as `/robots` writes the number: a non-finite one reads NaN or Infinity)."""
+def robot_topic(i: int) -> str:
+    """The channel of robot i's entity (`/scene/robot/<i>`)."""
+    return f"{ROBOT_TOPIC_PREFIX}{i}"
 
-    def at(z: float, turned: bool = True) -> dict[str, Any]:
-        turn = (_slot(f"qz.{i}"), _slot(f"qw.{i}")) if turned else (0.0, 1.0)
-        return _pose_of(_slot(f"x4.{i}"), _slot(f"y4.{i}"), round(z, 4), *turn)
+
+def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, behaviour: Any,
+                  label: Any, colour: Any) -> dict[str, Any]:
+    """Entity `robot/<i>` in its own frame `robot/<i>` (frame-locked: it follows the robot's
+    `/tf` transform): a cylinder in its behaviour's `colour`, an arrow along the frame's x (the
+    robot's heading) in its team's colour, the `label`; metadata: the `behaviour`'s name (all
+    three as written, or slots)."""
+
+    def at(z: float) -> dict[str, Any]:
+        return _pose_of(0.0, 0.0, round(z, 4))
 
     return _entity(
-        f"robot/{i}", stamp,
-        metadata={"behaviour": _slot(f"name.{i}"), "state": _inner(f"state.{i}"),
-                  "reward": _inner(f"reward.{i}")},
+        f"robot/{i}", stamp, frame=f"robot/{i}", locked=True,
+        metadata={"behaviour": behaviour},
         cylinders=[{
             "pose": at(ROBOT_HEIGHT / 2),
             "size": _size(2 * robot_r, 2 * robot_r, ROBOT_HEIGHT),
-            "bottom_scale": 1.0, "top_scale": 1.0, "color": _slot(f"colour.{i}"),
+            "bottom_scale": 1.0, "top_scale": 1.0, "color": colour,
         }],
         arrows=[{
             "pose": at(ROBOT_HEIGHT + 0.01),
@@ -759,9 +866,9 @@ def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float) -> d
             "color": _colour(TEAM_ARROWS[team % len(TEAM_ARROWS)]),
         }],
         texts=[{
-            "pose": at(ROBOT_HEIGHT + 2 * robot_r, turned=False),
+            "pose": at(ROBOT_HEIGHT + 2 * robot_r),
             "billboard": True, "font_size": 12.0, "scale_invariant": True,
-            "color": _colour((0.0, 0.0, 0.0)), "text": _slot(f"text.{i}"),
+            "color": _colour((0.0, 0.0, 0.0)), "text": label,
         }],
     )
 
@@ -1014,35 +1121,38 @@ def write_trial(
             "dt": repr(float(trace.dt)),
         },
     )
-    channels = {
-        "/scene": ("foxglove.SceneUpdate", _packaged_schema("SceneUpdate")),
-        "/robots": ("balch.RobotStates", json.dumps(ROBOT_STATES_SCHEMA).encode()),
-        "/events": ("foxglove.Log", _packaged_schema("Log")),
-    }
-    scene_schema, robots_schema, events_schema = (
-        mcap.register_schema(name, "jsonschema", data) for name, data in channels.values())
+    schemas = {name: mcap.register_schema(name, "jsonschema", data) for name, data in (
+        ("foxglove.SceneUpdate", _packaged_schema("SceneUpdate")),
+        ("foxglove.FrameTransforms", _packaged_schema("FrameTransforms")),
+        ("balch.RobotStates", json.dumps(ROBOT_STATES_SCHEMA).encode()),
+        ("foxglove.Log", _packaged_schema("Log")))}
+    scene = "foxglove.SceneUpdate"
+    topics = {LAYOUT_TOPIC: scene} if messages.layout is not None else {}
+    topics |= {TF_TOPIC: "foxglove.FrameTransforms"}
+    topics |= {robot_topic(i): scene for i in range(messages.robot_count)}
+    topics |= {OBJECTS_TOPIC: scene} if messages.kinds else {}
+    topics |= {"/scene": scene, "/robots": "balch.RobotStates", "/events": "foxglove.Log"}
+    ids = {topic: mcap.register_channel(topic, "json", schemas[name])
+           for topic, name in topics.items()}
+    """Channel ids in the order a step's messages are written."""
+    counts = dict.fromkeys(topics, 0)
     if messages.layout is not None:  # first, at step 0's time
-        layout_id = mcap.register_channel(LAYOUT_TOPIC, "json", scene_schema)
-        mcap.add_messages(np.array([layout_id]), np.array([dt_ns]), [messages.layout])
-    scene_id, robots_id, events_id = (
-        mcap.register_channel(topic, "json", schema)
-        for topic, schema in zip(channels, (scene_schema, robots_schema, events_schema),
-                                 strict=True))
+        mcap.add_messages(np.array([ids[LAYOUT_TOPIC]]), np.array([dt_ns]), [messages.layout])
+        counts[LAYOUT_TOPIC] = 1
     for start in range(0, steps, BLOCK_STEPS):
         stop = min(start + BLOCK_STEPS, steps)
-        scenes, states = messages.block(start, stop)
-        # step k's /scene, its /robots, then its events, in time order
+        block = messages.block(start, stop)
         first, last = np.searchsorted(event_steps, (start, stop))
-        at = event_steps[first:last] - start
-        held = 2 + np.bincount(at, minlength=stop - start)
-        base = np.cumsum(held) - held
-        spots = base[at] + 2 + (np.arange(first, last) - np.searchsorted(event_steps, at + start))
-        order = np.empty(int(held.sum()), dtype=object)
-        order[base], order[base + 1], order[spots] = scenes, states, event_logs[first:last]
-        channel = np.full(len(order), events_id)
-        channel[base], channel[base + 1] = scene_id, robots_id
-        step = np.repeat(np.arange(start, stop), held)
-        mcap.add_messages(channel, (step + 1) * dt_ns, order.tolist())
+        block["/events"] = (event_steps[first:last], event_logs[first:last])
+        # by step, then channel (the order of `ids`), each channel's messages in their order
+        at = np.concatenate([block[topic][0] for topic in block]).astype(np.int64)
+        channel = np.concatenate([np.full(len(block[topic][0]), ids[topic], dtype=np.int64)
+                                  for topic in block])
+        datas = [data for topic in block for data in block[topic][1]]
+        order = np.lexsort((channel, at))  # stable: a channel's messages keep their order
+        for topic in block:
+            counts[topic] += len(block[topic][1])
+        mcap.add_messages(channel[order], (at[order] + 1) * dt_ns,
+                          [datas[i] for i in order.tolist()])
     mcap.finish()
-    layout = {} if messages.layout is None else {LAYOUT_TOPIC: 1}
-    return {**layout, "/scene": steps, "/robots": steps, "/events": len(event_steps)}
+    return counts

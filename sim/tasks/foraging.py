@@ -604,13 +604,20 @@ class ForagingWorlds:
                 for kind, lo, hi in zip(("pickup", "drop", "delivery"), (0, *ends[:2]), ends,
                                         strict=True) if hi > lo]
 
-    def object_xy(self) -> np.ndarray:
-        """(B, M, 2) attractor positions."""
-        return self.attractor_xy()
+    def trace_raw(self) -> tuple[np.ndarray, ...]:
+        """What a traced step records, as it is (the engine copies it): robot positions and
+        headings (B, N) complex, attractor positions (B, M) complex, their status (B, M)."""
+        return self.pos, self.heading, self.attractors, self.status
 
-    def object_active(self) -> np.ndarray:
-        """(B, M) bool: attractors still in play (not delivered)."""
-        return self.status != DELIVERED
+    @staticmethod
+    def trace_decode(raw: tuple[np.ndarray, ...]) -> dict[str, np.ndarray | None]:
+        """One world's recorded steps (`trace_raw`'s arrays, each (T, ...)) as a trace's
+        columns: robot_xy (T, N, 2), robot_heading (T, N) radians, object_xy (T, M, 2),
+        object_active (T, M) (not delivered); no robot_target."""
+        pos, heading, attractors, status = raw
+        return {"robot_xy": schemas.as_xy(pos), "robot_heading": np.angle(heading),
+                "object_xy": schemas.as_xy(attractors), "object_active": status != DELIVERED,
+                "robot_target": None}
 
     def object_kinds(self) -> np.ndarray:
         """(B, M) int: each attractor's colour, an index into COLOURS."""
@@ -620,17 +627,6 @@ class ForagingWorlds:
         """Performance so far: attractors delivered in each world, (B,) int."""
         return (self.status == DELIVERED).sum(-1)
 
-    def heading_angle(self) -> np.ndarray:
-        """Headings in radians, (B, N)."""
-        return np.angle(self.heading)
-
-    def attractor_xy(self) -> np.ndarray:
-        """Attractor positions as (B, M, 2) floats."""
-        return schemas.as_xy(self.attractors)
-
-    def robot_xy(self) -> np.ndarray:
-        """Robot positions as (B, N, 2) floats."""
-        return schemas.as_xy(self.pos)
 
 
 Worlds = ForagingWorlds

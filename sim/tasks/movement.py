@@ -524,23 +524,21 @@ class MovementWorlds:
                 & (np.arange(self.N)[None, :] < ni[:, None])).sum(-1)
         return [("crossing", bi, ni, np.rint(ms).astype(np.int64), before + ties)]
 
-    def robot_targets(self) -> np.ndarray:
-        """(B, N, 2) the attachment site each robot steered to this cycle (NaN where none: in
-        no_formation, or no free site in range), for replays (8.3)."""
-        targets = getattr(self, "_targets", np.full((self.B, self.N), np.nan + 1j * np.nan))
-        return schemas.as_xy(targets)
+    def trace_raw(self) -> tuple[np.ndarray, ...]:
+        """What a traced step records, as it is (the engine copies it): robot positions,
+        headings and the attachment site each robot steered to this cycle (NaN where none: in
+        no_formation, or no free site in range; 8.3), each (B, N) complex."""
+        return self.pos, self.heading, self._targets
 
-    def robot_xy(self) -> np.ndarray:
-        return schemas.as_xy(self.pos)
-
-    def heading_angle(self) -> np.ndarray:
-        return np.angle(self.heading)
-
-    def object_xy(self) -> np.ndarray:
-        return np.zeros((self.B, 0, 2))
-
-    def object_active(self) -> np.ndarray:
-        return np.zeros((self.B, 0), dtype=bool)
+    @staticmethod
+    def trace_decode(raw: tuple[np.ndarray, ...]) -> dict[str, np.ndarray | None]:
+        """One world's recorded steps (`trace_raw`'s arrays, each (T, N)) as a trace's columns:
+        robot_xy (T, N, 2), robot_heading (T, N) radians, robot_target (T, N, 2); no objects."""
+        pos, heading, targets = raw
+        T = len(pos)
+        return {"robot_xy": schemas.as_xy(pos), "robot_heading": np.angle(heading),
+                "object_xy": np.zeros((T, 0, 2)), "object_active": np.zeros((T, 0), dtype=bool),
+                "robot_target": schemas.as_xy(targets)}
 
     def object_kinds(self) -> np.ndarray:
         return np.zeros((self.B, 0), dtype=np.int64)

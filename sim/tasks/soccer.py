@@ -1070,25 +1070,24 @@ class SoccerWorlds:
                 out.append((kind, bi, none, 0 * bi, 0 * bi))
         return out
 
-    def object_active(self) -> np.ndarray:
-        """(B, 1) bool: the ball is always in play."""
-        return np.ones((self.B, 1), dtype=bool)
-
     def object_kinds(self) -> np.ndarray:
         """(B, 1) int: one object of kind 0, the ball."""
         return np.zeros((self.B, 1), dtype=np.int64)
 
-    def robot_xy(self) -> np.ndarray:
-        """Robot positions (B, N, 2)."""
-        return schemas.as_xy(self.pos)
+    def trace_raw(self) -> tuple[np.ndarray, ...]:
+        """What a traced step records, as it is (the engine copies it): robot positions (B, R)
+        complex, headings (B, R) radians, the ball's position (B,) complex."""
+        return self.pos, self.heading, self.ball
 
-    def heading_angle(self) -> np.ndarray:
-        """Headings in radians (B, N)."""
-        return self.heading.copy()
-
-    def object_xy(self) -> np.ndarray:
-        """The ball's position (B, 1, 2)."""
-        return schemas.as_xy(self.ball[:, None])
+    @staticmethod
+    def trace_decode(raw: tuple[np.ndarray, ...]) -> dict[str, np.ndarray | None]:
+        """One world's recorded steps (`trace_raw`'s arrays, each (T, ...)) as a trace's
+        columns: robot_xy (T, R, 2), robot_heading (T, R), object_xy (T, 1, 2) the ball,
+        object_active (T, 1) (always in play); no robot_target."""
+        pos, heading, ball = raw
+        return {"robot_xy": schemas.as_xy(pos), "robot_heading": np.array(heading),
+                "object_xy": schemas.as_xy(ball[:, None]),
+                "object_active": np.ones((len(ball), 1), dtype=bool), "robot_target": None}
 
 
 Worlds = SoccerWorlds
