@@ -304,12 +304,13 @@ def test_messages_are_the_text_json_dumps_writes(traced):
     _, _, messages, _ = traced
     block = mcap_writer.BLOCK_STEPS
     steps = sorted({0, 1, block - 1, block, block + 1, 2 * block, 2999} | set(range(0, 3000, 97)))
-    for topic in ("/scene", "/robots"):
+    for topic in ("/tf", "/scene", "/robots"):
         for k in steps:
             data = messages[topic][k][2].data
             assert data == _compact(data), (topic, k)
-    for _, _, message in messages["/events"]:
-        assert message.data == _compact(message.data)
+    for topic in ("/layout", "/objects", "/events", *(f"/scene/robot/{i}" for i in range(4))):
+        for _, _, message in messages[topic]:
+            assert message.data == _compact(message.data), topic
 
 
 def test_the_same_trial_gives_the_same_bytes(traced):

@@ -211,3 +211,55 @@ def test_a_soccer_replay_tells_the_teams_apart(tmp_path):
         "west": (1.0, 1.0, 1.0), "east (control)": (0.0, 0.0, 0.0)}
     assert sum(k.startswith("robot/") for k in shown.frames[0].patches) == 4
     assert len(shown.frames[0].patches["objects/ball"]) == 1
+
+
+def test_a_replay_written_before_tf_is_drawn_from_its_scene_messages(tmp_path):
+    """Files written before `/tf` (robots drawn in frame `world` on every `/scene` message, the
+    walls there too where there was no `/layout`) still draw: each step's robots and objects
+    from that step's message, the walls once."""
+    import json
+
+    from mcap.writer import Writer
+
+    def entity(entity_id: str, **primitives) -> dict:
+        return {"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "world", "id": entity_id,
+                "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+                "metadata": [{"key": "behaviour", "value": "wander"}],
+                **{k: primitives.get(k, []) for k in ("arrows", "cubes", "spheres", "cylinders",
+                                                       "lines", "triangles", "texts", "models")}}
+
+    def pose(x: float, y: float) -> dict:
+        return {"position": {"x": x, "y": y, "z": 0.1},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+    colour = {"r": 0.5, "g": 0.5, "b": 0.5, "a": 1.0}
+    path = tmp_path / "old.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        writer.add_metadata("trial", {"run_id": "old.run", "trial": "0", "dt": "0.1"})
+        schema = writer.register_schema("foxglove.SceneUpdate", "jsonschema", b"{}")
+        scene = writer.register_channel("/scene", "json", schema)
+        robots = writer.register_channel("/robots", "json", writer.register_schema(
+            "balch.RobotStates", "jsonschema", b"{}"))
+        for k in range(3):
+            t = (k + 1) * 100_000_000
+            walls = entity("walls", cubes=[{"pose": pose(0.0, 0.0), "size": {
+                "x": 10.0, "y": 0.1, "z": 0.3}, "color": colour}])
+            robot = entity("robot/0", cylinders=[{"pose": pose(1.0 + k, 2.0), "size": {
+                "x": 0.5, "y": 0.5, "z": 0.3}, "bottom_scale": 1.0, "top_scale": 1.0,
+                "color": colour}])
+            ball = entity("objects/ball", spheres=[{"pose": pose(5.0, 5.0 - k), "size": {
+                "x": 0.1, "y": 0.1, "z": 0.1}, "color": colour}])
+            writer.add_message(scene, t, json.dumps(
+                {"deletions": [], "entities": [walls, robot, ball]}).encode(), t)
+            writer.add_message(robots, t, b"{}", t)
+        writer.finish()
+    shown = replay.read_replay(path, ".png", frames=3)
+    assert shown.steps == 3 and [f.step for f in shown.frames] == [0, 1, 2]
+    assert len(shown.static) == 1 and shown.static[0].width == 10.0
+    for k, frame in enumerate(shown.frames):
+        assert sorted(frame.patches) == ["objects/ball", "robot/0"]
+        assert [(p.x, p.y) for p in frame.patches["robot/0"]] == [(1.0 + k, 2.0)]
+        assert [(p.x, p.y) for p in frame.patches["objects/ball"]] == [(5.0, 5.0 - k)]
+    assert shown.behaviours == {"wander": (0.5, 0.5, 0.5, 1.0)}

@@ -8,9 +8,11 @@ objects in play (attractors, the ball), each robot a disc of its radius coloured
 behaviour with a heading line in its team's colour (white for the first team, black for the
 second, as in Foxglove), and movement's attachment sites as small markers.
 
-Everything is read from the `/layout` and `/scene` channels (`foxglove.SceneUpdate`: what
-never moves, once; what moves, one complete picture per step), so the drawing is the Foxglove
-scene flattened onto the floor: a cube becomes a rectangle, a cylinder or sphere a disc, an
+Everything is read from the scene channels (`foxglove.SceneUpdate`: `/layout`, what never
+moves, once; `/scene/robot/<i>` and `/objects`, written where they change; `/scene`, one
+complete picture a step of what else moves) and `/tf` (the robots' frames, a message a step),
+as Foxglove shows them at each step (`read_replay`), so the drawing is the Foxglove scene
+flattened onto the floor: a cube becomes a rectangle, a cylinder or sphere a disc, an
 arrow a line along its heading; labels become the legend. Long trials are subsampled: an
 animation draws every `every`-th step (by default as many as keep it within `MAX_FRAMES`
 frames), always ending on the last step; a strip draws `frames` steps evenly spaced from the

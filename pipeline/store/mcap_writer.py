@@ -8,21 +8,35 @@ Channels (all JSON messages; schemas with encoding `jsonschema`):
   (flat, translucent cylinders, or flat cubes for square zones such as foraging's delivery
   areas). Its entities live until replaced (lifetime 0), and Foxglove, seeking, shows each
   topic's latest message before the time sought: the one layout message.
-- `/scene`, `foxglove.SceneUpdate`, one message per step: every robot (a cylinder of its radius
-  coloured by its active behaviour, an arrow along its heading, a label "robot: behaviour") and
-  every object still in play (spheres coloured by kind; objects out of play are not drawn), and
-  where the trace has them each robot's target point (movement's attachment sites) as a small
-  marker in the robot's colour. Each message is a complete picture of what moves, so seeking in
-  Foxglove shows the right scene at once. (The layout was in every `/scene` message before: a
-  quarter of foraging's, two thirds of movement's bytes, written 3000 times a trial.)
-- `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose,
-  behaviour (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
+- `/tf`, `foxglove.FrameTransforms`, one message per step: each robot's frame `robot/<i>` in
+  `world` (its position, rounded to 0.1 mm, and heading as a turn about z).
+- `/scene/robot/<i>`, `foxglove.SceneUpdate`, one channel per robot: its entity `robot/<i>` in
+  its own frame, frame-locked (it follows the frame as `/tf` moves it): a cylinder of its radius
+  coloured by its active behaviour, an arrow along its heading, a label "robot: behaviour",
+  metadata its behaviour's name. Written at step 0 and at each step where the robot's behaviour
+  changed (a few hundred times a trial where `/scene` drew every robot 3000 times).
+- `/objects`, `foxglove.SceneUpdate` (where the trial has objects): the objects in play lying
+  where they lay the step before (at step 0 all of them), as spheres coloured by kind, one
+  entity `objects/<kind>` per kind; written at step 0 and at each step where that set changed
+  (an object picked up, put down, delivered, pushed).
+- `/scene`, `foxglove.SceneUpdate`, one message per step: the objects in play that moved that
+  step (a carried attractor, the ball; same entity ids as on `/objects`) and, where the trace
+  has them, each robot's target point (movement's attachment sites) as a small marker in the
+  robot's colour.
+
+Each channel's latest message is its complete picture, and Foxglove, seeking, shows each
+topic's latest message before the time sought, so a seek shows the right scene at once; the
+scene at a step is the union of the channels' (`pipeline.results.replay` composes it so).
+- `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose
+  (rounded as drawn: 0.1 mm, 1e-6 rad; the Parquet `steps` table holds it in full), behaviour
+  (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
 - `/events`, `foxglove.Log`, one message per event (pickups, drops, deliveries, behaviour
   switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
 
-Everything is in frame `world` (metres, x right, y up; the arena's lower-left corner at the
-scene's `origin`). Where a world holds two teams (soccer) each robot's heading arrow and label
-carry its team: white arrows and the first team's name for one side, black for the other.
+Everything but the robots is in frame `world` (metres, x right, y up; the arena's lower-left
+corner at the scene's `origin`). Where a world holds two teams (soccer) each robot's heading
+arrow and label carry its team: white arrows and the first team's name for one side, black for
+the other.
 Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds.
 
 The file: one indexed MCAP file, its chunks zstd-compressed (`ZSTD_LEVEL`, `ZSTD_WINDOW_LOG`),
@@ -33,21 +47,21 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: 10,875 messages, 51 MB of JSON,
-2.55 MB written; about 0.1 s of CPU, against 0.25 s through the `mcap` library's Writer): a
-quarter to a third is zstd's pass over the JSON, a fifth joining each message's text, the rest
-turning the numbers into text, the objects' sphere lists and the records; all of it grows with
-the number of values and pieces more than with the bytes (the layout's move out of `/scene`
-took two thirds of a movement trial's bytes away, and a fifth of its writing time), not with
-per-message Python. Each message's fixed text is dumped
-once per trial into a template, and the values that change fill it from whole-trace numpy
-columns, BLOCK_STEPS steps at a time, turned into text by one orjson call per block and dtype
-(no per-robot dicts or json.dumps per step); the text is byte for byte what json.dumps writes
-for the same message. `_McapFile` takes a block's messages at once: their record headers packed
-with one struct call each, each chunk's records joined in one call, its message indexes built
-from numpy columns (none of the library's per-message record objects). Messages are written in
-time order, so the file never exists as a list of messages in memory (at most one block's and
-one chunk's).
+What writing costs (a 3000-step trial of 8 learning foragers: about 17,000 messages, 16 MB of
+JSON, 2.1 MB written; 0.07 s of CPU where drawing every robot and object on `/scene` every
+step took 0.1 s for 51 MB, and the `mcap` library's Writer 0.25 s): a fifth is zstd's pass over
+the JSON (it costs by what is new in the text more than by its bytes: 51 MB that repeated
+itself step after step took no longer than these 16), a sixth the messages' record headers and
+chunks, the rest turning the numbers into text, filling the templates and the objects' sphere
+lists; it grows with the number of values and pieces, not with per-message Python. Each
+message's fixed text is dumped once per trial into a template, and the values that change fill
+it from whole-trace numpy columns, BLOCK_STEPS steps at a time, turned into text by one orjson
+call per block and dtype (no per-robot dicts or json.dumps per step); the text is byte for
+byte what json.dumps writes for the same message. `_McapFile` takes a block's messages at once:
+their record headers packed with one struct call each, each chunk's records joined in one
+call, its message indexes built from numpy columns (none of the library's per-message record
+objects). Messages are written in time order, so the file never exists as a list of messages
+in memory (at most one block's and one chunk's).
 """
 
 from __future__ import annotations
@@ -528,6 +542,11 @@ def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
     return list(zip(*(column[first].tolist() for column in ints), strict=True)), which
 
 
+def _stamps(sec: list[bytes], nsec: list[bytes]) -> list[bytes]:
+    """Each step's foxglove time {"sec": s, "nsec": n} (JSON) from the texts of its parts."""
+    return [b'{"sec":' + s + b',"nsec":' + n + b"}" for s, n in zip(sec, nsec, strict=True)]
+
+
 def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Quaternion z and w of each yaw (radians), as `_pose` writes them: round(sin(yaw / 2), 6)
     and round(cos(yaw / 2), 6) (float arrays, heading's shape), with numpy's sin and cos (the
@@ -672,7 +691,7 @@ class _Messages:
         self.target_colour = (None if trace.robot_target is None else by_behaviour(
             lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8)
         )[played_at])
-        stamp = {"sec": _slot("sec"), "nsec": _slot("nsec")}
+        stamp = _slot("stamp")  # the step's {"sec": ..., "nsec": ...}
         self.robot_entities = []
         """Per robot: its `/scene/robot/<i>` message with a %s per slot, and the slots' names."""
         for i in range(robots):
@@ -738,8 +757,7 @@ class _Messages:
         if self.kinds:
             rows = np.flatnonzero(still_changed | (every == 0))
             picked = {f"spheres_{kind}": columns[f"still_{kind}"][rows] for kind in self.kinds}
-            picked |= {"sec": [columns["sec"][r] for r in rows.tolist()],
-                       "nsec": [columns["nsec"][r] for r in rows.tolist()]}
+            picked["stamp"] = [columns["stamp"][r] for r in rows.tolist()]
             out["/objects"] = (every[rows], self.objects.render(picked, len(rows)))
         behaviour = np.asarray(self.trace.behaviour)
         before = behaviour[start - 1] if start else np.full(behaviour.shape[1], -1)
@@ -750,8 +768,7 @@ class _Messages:
             form, slots = self.robot_entities[i]
             messages = []
             for r, b in zip(rows, now[rows, i].tolist(), strict=True):
-                values = {"sec": columns["sec"][r], "nsec": columns["nsec"][r],
-                          "label": self.labels[i, b], **self.looks[b]}
+                values = {"stamp": columns["stamp"][r], "label": self.labels[i, b], **self.looks[b]}
                 messages.append(form % tuple(values[name] for name in slots))
             out[robot_topic(i)] = (every[rows], messages)
         return out
@@ -771,6 +788,7 @@ class _Messages:
                 "state": trace.state[steps]}
         columns = {**_texts_of(floats, float), **_texts_of(ints, np.int64),
                    "reward": _few_texts(trace.reward[steps]), "name": self.name[steps]}
+        columns["stamp"] = _stamps(columns.pop("sec"), columns.pop("nsec"))
         still_changed = np.zeros(stop - start, dtype=bool)
         if self.kinds:
             still, moving, still_changed = self._objects(start, stop)
@@ -820,15 +838,15 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
     step = np.asarray(events["step"], dtype=np.int64)
     order = np.argsort(step, kind="stable")
     step = step[order]
-    columns = {"sec": _texts((step + 1) * dt_ns // 1_000_000_000),
-               "nsec": _texts((step + 1) * dt_ns % 1_000_000_000),
+    columns = {"stamp": _stamps(_text_list((step + 1) * dt_ns // 1_000_000_000),
+                                _text_list((step + 1) * dt_ns % 1_000_000_000)),
                "name": _lookup(np.asarray(events["robot"])[order], lambda r: _json(f"robot/{r}"))}
     distinct, which = _distinct(*(np.asarray(events[c])[order] for c in ("kind", "a", "b")))
     texts = np.empty(len(distinct), dtype=object)
     texts[:] = [_json(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
                 for kind, a, b in distinct]
     columns["message"] = texts[which]
-    log = _Template({"timestamp": {"sec": _slot("sec"), "nsec": _slot("nsec")},
+    log = _Template({"timestamp": _slot("stamp"),
                      "level": _LOG_INFO, "message": _slot("message"), "name": _slot("name"),
                      "file": "", "line": 0})
     return step, log.render(columns, len(order))
