@@ -19,6 +19,7 @@ with the same bits.
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import socket
@@ -93,6 +94,23 @@ class ReductionFailed(RuntimeError):
     """A reduction raised; the segments it would have reduced stay committed."""
 
 
+_imports_frozen = False
+"""Whether this worker process has frozen what it held before its first segment."""
+
+
+def _freeze_imports() -> None:
+    """Take what the worker process holds before its first segment (its imports: Ray, pyarrow,
+    numba's compiled kernels; about 200,000 objects) out of the garbage collector's sight
+    (`gc.freeze`, after one collection): a full collection otherwise walks all of them each
+    time, measured here 0.45 s of a 12.7 s stretch of foraging learning trials (3.6 %), 0.06 s
+    frozen, the stretch 2 to 5 % faster. What the segments make is collected as before."""
+    global _imports_frozen
+    if not _imports_frozen:
+        gc.collect()
+        gc.freeze()
+        _imports_frozen = True
+
+
 @ray.remote(num_cpus=1, max_retries=TASK_RETRIES)
 def run_segment(
     batch: engine.Batch,
@@ -106,6 +124,7 @@ def run_segment(
     None for the first); returns its summary, its files as [(path relative to the store,
     content, rows or None)] and the pickled new state. Touches no shared folder: a pure function
     of its arguments, so Ray may run it again anywhere."""
+    _freeze_imports()
     started = time.perf_counter()
     runs = batch.runs
     with tempfile.TemporaryDirectory(prefix="balch-segment-") as scratch:

@@ -644,9 +644,11 @@ class _SphereLists:
         keys, starts = np.unique(group[order], return_index=True)
         bounds = [*starts.tolist(), len(order)]
         order = order.tolist()
+        joined = np.empty(len(keys), dtype=object)  # (a list of bytes would become an S array)
+        joined[:] = [b"[" + b",".join([built[p] for p in order[a:b]]) + b"]"
+                     for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         lists = np.full(n * kinds, b"[]", dtype=object)
-        lists[keys] = [b"[" + b",".join([built[p] for p in order[a:b]]) + b"]"
-                       for a, b in zip(bounds[:-1], bounds[1:], strict=False)]
+        lists[keys] = joined
         lists = lists.reshape(n, kinds)
         return {kind: lists[:, k] for k, kind in enumerate(self.kinds)}
 
