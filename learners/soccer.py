@@ -190,10 +190,20 @@ def reward_touch(ev, n_team: int, params) -> np.ndarray:
     engine's per-world reward parameters).
     """
     scale = 1000.0 if params.touch_time_unit == "ms" else 1.0
-    t = np.asarray(ev.since_touch_s, dtype=np.float64)[:, :n_team] * scale
-    with np.errstate(over="ignore", under="ignore"):
-        decay = np.power(np.asarray(params.touch_gamma, dtype=np.float64), t)
-    return reward_global(ev, n_team) * decay
+    gamma = np.asarray(params.touch_gamma, dtype=np.float64)
+    out = reward_global(ev, n_team)
+    # Only the worlds where a goal fell this cycle need gamma ** t (numpy's power is slow on
+    # these exponents: 4 % of a soccer cycle where every world was computed): elsewhere
+    # R_global is +0.0 and so is the product, gamma ** t being finite and >= 0 for gamma in
+    # [0, 1] (the parameter's bounds, SoccerParams) and t >= 0. The same elementwise power and
+    # product as over the whole batch, so the same bits.
+    rows = np.flatnonzero(np.asarray(ev.scored)) if ((gamma >= 0) & (gamma <= 1)).all() \
+        else np.arange(len(out))
+    if len(rows):
+        t = np.asarray(ev.since_touch_s, dtype=np.float64)[rows, :n_team] * scale
+        with np.errstate(over="ignore", under="ignore"):
+            out[rows] = out[rows] * np.power(gamma[rows] if gamma.ndim else gamma, t)
+    return out
 
 
 RewardFn = Callable[..., np.ndarray]
