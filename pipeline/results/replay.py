@@ -698,6 +698,7 @@ def summary(done: Rendered) -> str:
         f"{done.steps} steps, in {done.seconds:.1f} s.",
         f"MCAP replay: {done.mcap.resolve()}",
         "To explore it in Foxglove (app.foxglove.dev or the desktop app): Open local file, add "
-        "a 3D panel and show topics /layout and /scene; /robots (poses, behaviours, perceptual "
-        "states, rewards) suits plot panels and /events a log panel.",
+        "a 3D panel (display frame world) and show its scene topics (/layout, /tf, "
+        "/scene/robot/<i>, /objects, /scene); /robots (poses, behaviours, perceptual states, "
+        "rewards) suits plot panels and /events a log panel.",
     ])
