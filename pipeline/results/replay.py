@@ -336,8 +336,9 @@ def _posed(patches: list[Patch], segments: list[Segment],
     def at(px: float, py: float) -> tuple[float, float]:
         return x + c * px - s * py, y + s * px + c * py
 
-    moved = [replace(p, x=at(p.x, p.y)[0], y=at(p.x, p.y)[1], angle=p.angle + math.degrees(yaw))
-             for p in patches]
+    turn = math.degrees(yaw)
+    moved = [replace(p, x=px, y=py, angle=p.angle + turn)
+             for p in patches for px, py in [at(p.x, p.y)]]
     lines = [Segment(*at(g.x0, g.y0), *at(g.x1, g.y1), g.rgba) for g in segments]
     return moved, lines
 

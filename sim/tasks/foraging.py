@@ -628,7 +628,6 @@ class ForagingWorlds:
         return (self.status == DELIVERED).sum(-1)
 
 
-
 Worlds = ForagingWorlds
 """The task's batched worlds (the uniform task surface, `pipeline.tasks`)."""
 
