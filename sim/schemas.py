@@ -109,7 +109,13 @@ def command_one(total: complex, speed: float, vector_sum: int) -> complex:
 def avoid_term_one(total: complex, largest: float, away: complex, length: float,
                    mag: float) -> tuple[complex, float]:
     """One object's term of an array avoid: the running sum and largest magnitude after adding
-    the object's repulsion of magnitude `mag` along `away` (of length `length`)."""
+    the object's repulsion of magnitude `mag` along `away` (of length `length`).
+
+    An object out of range (mag 0) leaves both as they are: its term would add a signed zero,
+    which changes no sum that starts from 0j (x + 0 and x - 0 are x, and a sum starting from +0
+    is never -0), so the unit vector's two divisions are skipped for it."""
+    if mag == 0.0:
+        return total, largest
     return total + scale_one(unit_one(away, length), mag), max(largest, mag)
 
 

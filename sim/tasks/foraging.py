@@ -658,40 +658,53 @@ def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside, o
     """
     B, N = pos.shape
     M = attractors.shape[1]
-    beyond = (vision_range * (1.0 + 1e-9)) ** 2  # surely out of sight: skip the exact test
+    # each world's attractors on the floor, in index order: their coordinates, colour and side
+    # of the zone, then for one robot at a time their distances and whether each is in view
+    # (straight loops the compiler vectorises; ties still go to the lower index)
+    fx, fy, dist, ahead = np.empty(M), np.empty(M), np.empty(M), np.empty(M)
+    f_red, f_out = np.empty(M, dtype=np.bool_), np.empty(M, dtype=np.bool_)
     for b in range(B):
+        F = 0
         for m in range(M):
-            outside[b, m] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
+            out = schemas.length_one(attractors[b, m] - home) > home_zone_radius
+            outside[b, m] = out
+            if status[b, m] == ON_FLOOR:
+                fx[F] = attractors[b, m].real
+                fy[F] = attractors[b, m].imag
+                f_red[F] = is_red[b, m]
+                f_out[F] = out
+                F += 1
         for n in range(robots[b], N):
             state[b, n] = 0
         for n in range(robots[b]):
             here = pos[b, n]
             h = heading[b, n]
+            for f in range(F):
+                rx = fx[f] - here.real
+                ry = fy[f] - here.imag
+                dist[f] = np.sqrt(rx * rx + ry * ry)
+                ahead[f] = rx * h.real + ry * h.imag  # along the heading
             seen_red = seen_blue = red_outside = blue_outside = False
             best_red = best_blue = np.inf
             vec_red = vec_blue = 0j
-            for m in range(M):
-                if status[b, m] != ON_FLOOR:
+            for f in range(F):
+                d = dist[f]
+                if d > vision_range or ahead[f] < d * cos_half_fov:
                     continue
-                rel = attractors[b, m] - here
-                if rel.real * rel.real + rel.imag * rel.imag > beyond:
-                    continue
-                dist = schemas.length_one(rel)
-                ahead = rel.real * h.real + rel.imag * h.imag  # along the heading
-                if dist > vision_range or ahead < dist * cos_half_fov:
-                    continue
-                out = outside[b, m]
+                out = f_out[f]
                 target = _in_scope_one(outside_only[b, n], inside_only[b, n], out)
-                if is_red[b, m]:
+                if f_red[f]:
                     seen_red = True
                     red_outside |= out
-                    if target and dist < best_red:
-                        best_red, vec_red = dist, rel
+                    if target and d < best_red:
+                        best_red = d
+                        vec_red = complex(fx[f] - here.real, fy[f] - here.imag)
                 else:
                     seen_blue = True
                     blue_outside |= out
-                    if target and dist < best_blue:
-                        best_blue, vec_blue = dist, rel
+                    if target and d < best_blue:
+                        best_blue = d
+                        vec_blue = complex(fx[f] - here.real, fy[f] - here.imag)
             held = held_colour[b, n]
             bits = (seen_red, seen_blue, red_outside, blue_outside, held == RED, held == BLUE,
                     schemas.length_one(here - home) <= home_zone_radius,
@@ -716,12 +729,16 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
 
     robots (B,) each world's robots (its first columns); pos, noise, to_red, to_blue (B, N)
     complex; disc_centre (B, K) complex, disc_radius (B, K); behaviour (B, N) int; gains (6, 10).
-    Writes vectors (B, N, 10), static_gap (B, N, 4 + K) (robot surface to each wall and disc, np.inf
-    beyond sonar range) and fine (B,) (worlds where a robot is within `horizon` of a wall, disc or
-    robot); with steer, velocity (B, N) and the headings (B, N) of robots that move.
+    Writes vectors (B, N, 10) (with steer, the schemas the active assemblage gives no gain are
+    0j), static_gap (B, N, 4 + K) (robot surface to each wall and disc, np.inf beyond sonar
+    range) and fine (B,) (worlds where a robot is within `horizon` of a wall, disc or robot);
+    with steer, velocity (B, N) and the headings (B, N) of robots that move.
     """
     B = pos.shape[0]
     K = disc_centre.shape[1]
+    # another robot's centre farther than this neither repels (r > avoid_sphere) nor is a
+    # contact within `horizon`: surely so past it squared (the margin outweighs rounding)
+    apart = (max(avoid_sphere + radius, 2 * radius + horizon) * (1.0 + 1e-9)) ** 2
     for b in range(B):
         fine[b] = False
         N = robots[b]
@@ -750,6 +767,8 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
                 if j == n:
                     continue
                 between = here - pos[b, j]
+                if between.real * between.real + between.imag * between.imag > apart:
+                    continue
                 centres = schemas.length_one(between)
                 if centres - 2 * radius < horizon:
                     fine[b] = True
@@ -757,16 +776,18 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
                 total, largest = schemas.avoid_term_one(total, largest, between, centres, mag)
             vectors[b, n, 2] = schemas.clip_sum_one(total, largest)
             vectors[b, n, 0] = noise[b, n]
-            vectors[b, n, 3] = schemas.repel_one(here - home, home_sphere)
-            vectors[b, n, 4] = schemas.attract_one(home - here, home_controlled, home_dead)
-            vectors[b, n, 5] = schemas.repel_one(here - bins[0], delivered_sphere) + \
-                schemas.repel_one(here - bins[1], delivered_sphere)
-            vectors[b, n, 6] = schemas.attract_one(to_red[b, n], attractor_controlled,
-                                                   attractor_dead)
-            vectors[b, n, 7] = schemas.attract_one(to_blue[b, n], attractor_controlled,
-                                                   attractor_dead)
-            vectors[b, n, 8] = schemas.attract_one(bins[0] - here, bin_controlled, bin_dead)
-            vectors[b, n, 9] = schemas.attract_one(bins[1] - here, bin_controlled, bin_dead)
+            # steering, the schemas the active assemblage gives no gain are left at 0j (a zero
+            # gain's term adds a signed zero to the command, which changes nothing)
+            used = gains[behaviour[b, n]] if steer else gains[0]
+            for k in range(3, 10):
+                if not steer or used[k] != 0.0:
+                    vectors[b, n, k] = _schema_one(k, here, to_red[b, n], to_blue[b, n], home,
+                                                   bins, home_sphere, home_controlled,
+                                                   home_dead, delivered_sphere,
+                                                   attractor_controlled, attractor_dead,
+                                                   bin_controlled, bin_dead)
+                else:
+                    vectors[b, n, k] = 0j
             if steer:
                 v = schemas.assemblage_one(vectors[b, n], gains[behaviour[b, n]], speed,
                                            vector_sum)
@@ -774,6 +795,29 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
                 moving = schemas.length_one(v)
                 if moving > 0.0:
                     heading[b, n] = schemas.unit_one(v, moving)
+
+
+@njit(cache=True)
+def _schema_one(k, here, to_red, to_blue, home, bins, home_sphere, home_controlled, home_dead,
+                delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
+                bin_dead) -> complex:
+    """Schema k (3 to 9 of SCHEMAS: the zone, homebase, attractor and bin schemas of Table A.1)
+    for a robot at `here`; to_red, to_blue: its vectors to the nearest visible attractors (0j:
+    none)."""
+    if k == 3:
+        return schemas.repel_one(here - home, home_sphere)
+    if k == 4:
+        return schemas.attract_one(home - here, home_controlled, home_dead)
+    if k == 5:
+        return schemas.repel_one(here - bins[0], delivered_sphere) + \
+            schemas.repel_one(here - bins[1], delivered_sphere)
+    if k == 6:
+        return schemas.attract_one(to_red, attractor_controlled, attractor_dead)
+    if k == 7:
+        return schemas.attract_one(to_blue, attractor_controlled, attractor_dead)
+    if k == 8:
+        return schemas.attract_one(bins[0] - here, bin_controlled, bin_dead)
+    return schemas.attract_one(bins[1] - here, bin_controlled, bin_dead)
 
 
 @njit(cache=True)
