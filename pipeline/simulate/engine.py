@@ -432,12 +432,15 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
     cap_at = T  # the group's cycle at which the next running slot reaches T cycles
     aligned = True  # every slot at the group's cycle t, record id = slot (none has restarted)
     done = worlds.done
+    refresh = True  # the slots playing may have changed since `active` was taken
     for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
-        active = ~(done | idle)
-        count = np.count_nonzero(active)
-        if count == 0:
-            break
-        playing = None if count == BL else active  # None: no mask to apply this step
+        if refresh:  # (a task whose worlds never end early: only at the trials' ends)
+            active = ~(done | idle)
+            count = np.count_nonzero(active)
+            if count == 0:
+                break
+            playing = None if count == BL else active  # None: no mask to apply this step
+            refresh = False
         # each slot's cycle in its trial: t for all while no slot has restarted (aligned)
         step = t if aligned else played.copy()
         observed = worlds.observe()
@@ -486,6 +489,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         played += active
         done = worlds.done
         if t + 1 >= cap_at or done.any():
+            refresh = True
             ended = active & (done | (played == T))
             if ended.any():
                 finish(np.flatnonzero(ended))

@@ -469,7 +469,6 @@ class ForagingWorlds:
         self._velocity = np.zeros((B, N), dtype=np.complex128)
         self._no_behaviour = np.zeros((B, N), dtype=np.int64)
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
-        self._outside = np.zeros((B, self.M), dtype=bool)  # attractors outside the home zone
         self._never_done = np.zeros(B, dtype=bool)
         # the step's events, (B, N) arrays rewritten by every step (`_step_kernel`)
         self._events = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool),
@@ -495,7 +494,7 @@ class ForagingWorlds:
             p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
         self._observe_args = (
             self.robots, self.pos, self.heading, self.attractors, self.status, self._is_red,
-            self._outside, self.outside_only, self.inside_only, self.held_colour, self._home,
+            self.outside_only, self.inside_only, self.held_colour, self._home,
             self._bins, p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
 
     # --- perception -------------------------------------------------------------------------
@@ -644,17 +643,16 @@ def _in_scope_one(outside_only: bool, inside_only: bool, outside: bool) -> bool:
 
 
 @njit(cache=True)
-def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside, outside_only,
-                    inside_only, held_colour, home, bins, vision_range, cos_half_fov,
-                    home_zone_radius, close_to_bin, state, to_red, to_blue):
+def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside_only, inside_only,
+                    held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
+                    close_to_bin, state, to_red, to_blue):
     """`ForagingWorlds.observe` for the whole batch.
 
     robots (B,) each world's robots (state 0 past them); pos, heading (B, N) complex;
     attractors (B, M) complex; status (B, M) int8; is_red (B, M) bool; outside_only, inside_only
-    (B, N) bool; held_colour (B, N). Writes outside (B, M) (attractors outside the home zone),
-    state (B, N) (Table 6.2's bits) and to_red, to_blue (B, N), the vectors to the nearest
-    visible attractor of each colour the robot may go for (zero where none; ties go to the lower
-    index).
+    (B, N) bool; held_colour (B, N). Writes state (B, N) (Table 6.2's bits) and to_red, to_blue
+    (B, N), the vectors to the nearest visible attractor of each colour the robot may go for
+    (zero where none; ties go to the lower index).
     """
     B, N = pos.shape
     M = attractors.shape[1]
@@ -666,13 +664,11 @@ def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside, o
     for b in range(B):
         F = 0
         for m in range(M):
-            out = schemas.length_one(attractors[b, m] - home) > home_zone_radius
-            outside[b, m] = out
             if status[b, m] == ON_FLOOR:
                 fx[F] = attractors[b, m].real
                 fy[F] = attractors[b, m].imag
                 f_red[F] = is_red[b, m]
-                f_out[F] = out
+                f_out[F] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
                 F += 1
         for n in range(robots[b], N):
             state[b, n] = 0
