@@ -28,7 +28,9 @@ A simulation module provides:
     scene(p, layout) -> dict                    the fields of `pipeline.contract.Scene`
     Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
         n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
-        step_events(events) -> [(kind, world, robot, a, b)], performance() -> (B,),
+        step_events(events) -> [(kind, world, robot, a, b)] (kind: an EVENT_KINDS name, or
+        (names, (K,) each event's index into names) for a block of several kinds),
+        performance() -> (B,),
         trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
         trace_raw() -> arrays (B, ...) a traced step records, as they are (copied by the
         engine), trace_decode(raw: those of one world, (T, ...)) -> robot_xy (T, R, 2),

@@ -124,19 +124,29 @@ def visit_window(trials: int) -> int:
 class _EventLog:
     """Collects a trial's events for the whole batch as flat arrays, then splits per world.
 
-    parts: per `add`, its step (an int, or (K,) steps), kind code and (K,) world, robot and two
-    value arrays; the columns are joined once, in `per_world`."""
+    parts: per `add`, its step (an int, or (K,) steps), kind code (an int, or (K,) codes) and
+    (K,) world, robot and two value arrays; the columns are joined once, in `per_world`."""
 
     def __init__(self) -> None:
-        self.parts: list[tuple[Any, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.parts: list[tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._codes: dict[tuple[str, ...], np.ndarray] = {}  # names -> their EVENT_KINDS codes
 
     def add(
-        self, step: int | np.ndarray, kind: str, b: np.ndarray, n: np.ndarray, a: np.ndarray,
-        v: np.ndarray,
+        self, step: int | np.ndarray, kind: str | tuple[tuple[str, ...], np.ndarray],
+        b: np.ndarray, n: np.ndarray, a: np.ndarray, v: np.ndarray,
     ) -> None:
-        """Events of one kind at `step` (or one step per event, (K,))."""
-        if len(b):
+        """Events at `step` (or one step per event, (K,)), of one kind (its name) or of several
+        (names, (K,) each event's index into names: a task's block of events in one add)."""
+        if not len(b):
+            return
+        if isinstance(kind, str):
             self.parts.append((step, _KIND[kind], b, n, a, v))
+            return
+        names, index = kind
+        codes = self._codes.get(names)
+        if codes is None:
+            codes = self._codes[names] = np.array([_KIND[k] for k in names], dtype=np.int8)
+        self.parts.append((step, codes[index], b, n, a, v))
 
     def per_world(self, n_worlds: int) -> list[dict[str, np.ndarray]]:
         """Each world's events in the order they were added: step (int32), robot (int16), kind
@@ -151,7 +161,12 @@ class _EventLog:
             ends = np.cumsum(sizes)
             for k in stepwise:
                 step[ends[k] - sizes[k]: ends[k]] = self.parts[k][0]
+            blocks = [k for k, c in enumerate(kinds) if isinstance(c, np.ndarray)]
+            if blocks:
+                kinds = [-1 if isinstance(c, np.ndarray) else c for c in kinds]
             kind = np.repeat(np.array(kinds, np.int8), sizes)
+            for k in blocks:
+                kind[ends[k] - sizes[k]: ends[k]] = self.parts[k][1]
             b, n, a, v = (np.concatenate(column) for column in columns)
         else:
             step, kind, b, n, a, v = (

@@ -34,6 +34,7 @@ Array shapes: B worlds, N robots, M attractors, K obstacles (plus 4 walls).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -102,6 +103,10 @@ RED, BLUE = 0, 1
 COLOURS = ("red", "blue")
 
 ON_FLOOR, CARRIED, DELIVERED = 0, 1, 2
+
+EVENTS = ("pickup", "drop", "delivery")
+"""The kinds of the task's events (`ForagingWorlds.step_events`), in the order a cycle lists
+them."""
 
 
 @dataclass(frozen=True)
@@ -475,8 +480,7 @@ class ForagingWorlds:
                                   np.zeros((B, N), bool), np.full((B, N), -1, dtype=np.int64),
                                   np.zeros((B, N), dtype=np.int8))
         ev = self._events
-        self._found = np.empty((4, 3 * B * N), dtype=np.int64)  # `_events_kernel`'s output
-        self._ends = np.zeros(3, dtype=np.int64)
+        self._found = np.empty((5, 3 * B * N), dtype=np.int64)  # the events (`_events_kernel`)
         # `_step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
         # the parameters
         self._step_args = (
@@ -491,7 +495,7 @@ class ForagingWorlds:
             self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
             *self.physics.io.addresses(), self._last_bin_dist, self.outside_only,
             self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
-            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp)
+            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp, self._found)
         self._observe_args = (
             self.robots, self.pos, self.heading, self.attractors, self.status, self._is_red,
             self.outside_only, self.inside_only, self.held_colour, self._home,
@@ -590,18 +594,15 @@ class ForagingWorlds:
         """Per world, per-robot measures of the trial: none in foraging."""
         return [{} for _ in range(self.B)]
 
-    def step_events(self, ev: StepEvents) -> list[tuple[str, np.ndarray, np.ndarray,
+    def step_events(self, ev: StepEvents) -> list[tuple[Any, np.ndarray, np.ndarray,
                                                         np.ndarray, np.ndarray]]:
-        """The cycle's discrete events as (kind, world, robot, attractor, its colour) arrays."""
-        if ev.count == 0:  # the step kernel counted none
+        """The cycle's discrete events, as the step kernel listed them: one block of (kind,
+        world, robot, attractor, its colour) arrays, kind as (EVENTS, each event's index in it);
+        pickups, then drops, then deliveries, each in (world, robot) order."""
+        if ev.count == 0:
             return []
-        found, ends = self._found, self._ends
-        _events_kernel(ev.picked, ev.dropped, ev.delivered, ev.attractor, self.colours,
-                       self.robots, found, ends)
-        found = found[:, : ends[2]].copy()  # `_found` is written again next cycle
-        return [(kind, *found[:, lo:hi])
-                for kind, lo, hi in zip(("pickup", "drop", "delivery"), (0, *ends[:2]), ends,
-                                        strict=True) if hi > lo]
+        b, n, m, colour, kind = self._found[:, : ev.count].copy()  # rewritten next cycle
+        return [((EVENTS, kind), b, n, m, colour)]
 
     def trace_raw(self) -> tuple[np.ndarray, ...]:
         """What a traced step records, as it is (the engine copies it): robot positions and
@@ -825,12 +826,14 @@ def _step_kernel(behaviour, noise, robots, holding, held_colour, attractors, col
                  bin_dead, speed, vector_sum, vectors, static_gap, fine, velocity, heading, rows,
                  out, dt, substeps, worlds, spaces, sets, set_arrays, gets, get_arrays,
                  each_body, step, set_iterator, get_iterator, last_bin_dist, outside_only,
-                 inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim):
+                 inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim,
+                 found):
     """`ForagingWorlds.step` in one compiled call: grippers open (`_open_grippers_kernel`),
     schemas and commands (`_cycle_kernel`), the physics (`sim.physics.drive_read_kernel`, the
     new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`), with the
-    cycle's events (dropped, delivered, picked, attractor, progress (B, N)) reset first.
-    Returns the cycle's pickups, drops and deliveries in all."""
+    cycle's events (dropped, delivered, picked, attractor, progress (B, N)) reset first; then
+    the events as columns of found (`_events_kernel`). Returns the cycle's pickups, drops and
+    deliveries in all (the columns written)."""
     dropped[:] = False
     delivered[:] = False
     picked[:] = False
@@ -856,15 +859,17 @@ def _step_kernel(behaviour, noise, robots, holding, held_colour, attractors, col
     after = 0
     for b in range(counts.shape[0]):
         after += counts[b, 0] + counts[b, 1] + counts[b, 2]
-    return after - before
+    if after == before:
+        return 0
+    return _events_kernel(picked, dropped, delivered, attractor, colours, robots, found)
 
 
 @njit(cache=True)
-def _events_kernel(picked, dropped, delivered, attractor, colours, robots, found, ends):
+def _events_kernel(picked, dropped, delivered, attractor, colours, robots, found) -> int:
     """The cycle's pickups, then drops, then deliveries (masks (B, N)), each in (world, robot)
-    order (as np.nonzero gives them): world, robot, attractor (attractor (B, N)) and its colour
-    (colours (B, M)) into the columns of found (4, >= 3 B N); ends (3,): where each kind's
-    columns end. robots (B,): each world's robots (its first columns)."""
+    order (as np.nonzero gives them): world, robot, attractor (attractor (B, N)), its colour
+    (colours (B, M)) and the kind (its index in EVENTS) into the columns of found (5, >= 3 B N);
+    returns how many. robots (B,): each world's robots (its first columns)."""
     k = 0
     for kind in range(3):
         mask = picked if kind == 0 else (dropped if kind == 1 else delivered)
@@ -876,8 +881,9 @@ def _events_kernel(picked, dropped, delivered, attractor, colours, robots, found
                     found[1, k] = n
                     found[2, k] = m
                     found[3, k] = colours[b, m]
+                    found[4, k] = kind
                     k += 1
-        ends[kind] = k
+    return k
 
 
 @njit(cache=True)
