@@ -657,51 +657,42 @@ def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside_on
     """
     B, N = pos.shape
     M = attractors.shape[1]
-    # each world's attractors on the floor, in index order: their coordinates, colour and side
-    # of the zone, then for one robot at a time their distances and whether each is in view
-    # (straight loops the compiler vectorises; ties still go to the lower index)
-    fx, fy, dist, ahead = np.empty(M), np.empty(M), np.empty(M), np.empty(M)
-    f_red, f_out = np.empty(M, dtype=np.bool_), np.empty(M, dtype=np.bool_)
+    beyond = (vision_range * (1.0 + 1e-9)) ** 2  # surely out of sight: skip the exact test
+    outside = np.zeros(M, dtype=np.bool_)  # a world's attractors outside the home zone
     for b in range(B):
-        F = 0
         for m in range(M):
-            if status[b, m] == ON_FLOOR:
-                fx[F] = attractors[b, m].real
-                fy[F] = attractors[b, m].imag
-                f_red[F] = is_red[b, m]
-                f_out[F] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
-                F += 1
+            if status[b, m] == ON_FLOOR:  # (the others are not seen)
+                outside[m] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
         for n in range(robots[b], N):
             state[b, n] = 0
         for n in range(robots[b]):
             here = pos[b, n]
             h = heading[b, n]
-            for f in range(F):
-                rx = fx[f] - here.real
-                ry = fy[f] - here.imag
-                dist[f] = np.sqrt(rx * rx + ry * ry)
-                ahead[f] = rx * h.real + ry * h.imag  # along the heading
             seen_red = seen_blue = red_outside = blue_outside = False
             best_red = best_blue = np.inf
             vec_red = vec_blue = 0j
-            for f in range(F):
-                d = dist[f]
-                if d > vision_range or ahead[f] < d * cos_half_fov:
+            for m in range(M):
+                if status[b, m] != ON_FLOOR:
                     continue
-                out = f_out[f]
+                rel = attractors[b, m] - here
+                if rel.real * rel.real + rel.imag * rel.imag > beyond:
+                    continue
+                dist = schemas.length_one(rel)
+                ahead = rel.real * h.real + rel.imag * h.imag  # along the heading
+                if dist > vision_range or ahead < dist * cos_half_fov:
+                    continue
+                out = outside[m]
                 target = _in_scope_one(outside_only[b, n], inside_only[b, n], out)
-                if f_red[f]:
+                if is_red[b, m]:
                     seen_red = True
                     red_outside |= out
-                    if target and d < best_red:
-                        best_red = d
-                        vec_red = complex(fx[f] - here.real, fy[f] - here.imag)
+                    if target and dist < best_red:
+                        best_red, vec_red = dist, rel
                 else:
                     seen_blue = True
                     blue_outside |= out
-                    if target and d < best_blue:
-                        best_blue = d
-                        vec_blue = complex(fx[f] - here.real, fy[f] - here.imag)
+                    if target and dist < best_blue:
+                        best_blue, vec_blue = dist, rel
             held = held_colour[b, n]
             bits = (seen_red, seen_blue, red_outside, blue_outside, held == RED, held == BLUE,
                     schemas.length_one(here - home) <= home_zone_radius,
