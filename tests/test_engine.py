@@ -107,3 +107,34 @@ def test_four_local_learners_improve_over_100_trials():
     sink = go(runs("local", True, 4, [0], 100, steps=3000))
     perf = np.array([r.performance for r in sink.trials])
     assert perf[-20:].mean() > perf[:20].mean()
+
+
+def test_a_block_of_several_kinds_logs_as_its_kinds_one_by_one():
+    """A task's events of several kinds in one add ((names, index) kinds, foraging's step) give
+    each world the events, kinds and order that adding them kind by kind gives."""
+    from pipeline.simulate.engine import _EventLog
+
+    names = ("pickup", "drop", "delivery")
+    index = np.array([0, 0, 1, 2, 2])  # pickups, then drops, then deliveries
+    b, n = np.array([0, 2, 1, 0, 2]), np.array([3, 1, 0, 3, 4])
+    a, v = np.array([5, 6, 7, 5, 8]), np.array([0, 1, 0, 0, 1])
+    one, kind_by_kind = _EventLog(), _EventLog()
+    for log in (one, kind_by_kind):
+        log.add(4, "switch", np.array([1, 0]), np.array([2, 3]), np.array([0, 2]),
+                np.array([2, 4]))
+    one.add(4, (names, index), b, n, a, v)
+    for k, name in enumerate(names):
+        pick = index == k
+        kind_by_kind.add(4, name, b[pick], n[pick], a[pick], v[pick])
+    one.add(np.array([6, 7]), (names, np.array([2, 1])), np.array([2, 2]), np.array([0, 1]),
+            np.array([9, 9]), np.array([1, 0]))
+    kind_by_kind.add(np.array([6]), "delivery", np.array([2]), np.array([0]), np.array([9]),
+                     np.array([1]))
+    kind_by_kind.add(np.array([7]), "drop", np.array([2]), np.array([1]), np.array([9]),
+                     np.array([0]))
+    got, want = one.per_world(3), kind_by_kind.per_world(3)
+    for w in range(3):
+        for column in ("step", "robot", "kind", "a", "b"):
+            assert got[w][column].dtype == want[w][column].dtype
+            assert got[w][column].tolist() == want[w][column].tolist()
+    assert [EVENT_KINDS[k] for k in got[2]["kind"]] == ["pickup", "delivery", "delivery", "drop"]

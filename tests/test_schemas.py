@@ -115,3 +115,28 @@ def test_as_xy_is_a_copy_of_x_and_y_in_pairs():
     assert np.array_equal(xy[..., 0], flipped.real) and np.array_equal(xy[..., 1], flipped.imag)
     xy[0, 0, 0] = 99.0
     assert z[0, 1].real == -0.25  # a copy, not a view of the positions
+
+
+def test_a_term_out_of_range_is_skipped_without_changing_a_bit():
+    """avoid_term_one skips a zero-magnitude term: over random sums from 0j with exact
+    cancellations and signed zeros among the terms, skipping them gives the bits of adding
+    them in full (x + 0 and x - 0 are x, and a sum from +0 never becomes -0)."""
+    rng = np.random.default_rng(7)
+
+    def full(total, largest, away, length, mag):  # the term as it is when not skipped
+        return total + schemas.scale_one(schemas.unit_one(away, length), mag), max(largest, mag)
+
+    for _ in range(300):
+        total = skipped = 0j
+        largest = largest_skipped = 0.0
+        values = rng.choice([-1.0, -0.5, -0.0, 0.0, 0.5, 1.0], size=(12, 2))
+        for k, (x, y) in enumerate(values):
+            away = complex(x, y)
+            length = schemas.length_one(away)
+            mag = 0.0 if k % 3 else float(rng.choice([0.25, 0.5]))
+            total, largest = full(total, largest, away, length, mag)
+            skipped, largest_skipped = schemas.avoid_term_one(skipped, largest_skipped, away,
+                                                              length, mag)
+            assert np.array([total]).view(np.uint64).tolist() == \
+                np.array([skipped]).view(np.uint64).tolist()
+            assert largest == largest_skipped
