@@ -766,9 +766,8 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
             vectors[b, n, 0] = noise[b, n]
             # steering, the schemas the active assemblage gives no gain are left at 0j (a zero
             # gain's term adds a signed zero to the command, which changes nothing)
-            used = gains[behaviour[b, n]] if steer else gains[0]
             for k in range(3, 10):
-                if not steer or used[k] != 0.0:
+                if not steer or gains[behaviour[b, n], k] != 0.0:
                     vectors[b, n, k] = _schema_one(k, here, to_red[b, n], to_blue[b, n], home,
                                                    bins, home_sphere, home_controlled,
                                                    home_dead, delivered_sphere,
