@@ -154,19 +154,8 @@ class _EventLog:
         if self.parts:
             steps, kinds, *columns = zip(*self.parts, strict=True)
             sizes = np.fromiter(map(len, columns[0]), np.int64, len(kinds))
-            stepwise = [k for k, s in enumerate(steps) if isinstance(s, np.ndarray)]
-            if stepwise:
-                steps = [-1 if isinstance(s, np.ndarray) else s for s in steps]
-            step = np.repeat(np.array(steps, np.int32), sizes)
-            ends = np.cumsum(sizes)
-            for k in stepwise:
-                step[ends[k] - sizes[k]: ends[k]] = self.parts[k][0]
-            blocks = [k for k, c in enumerate(kinds) if isinstance(c, np.ndarray)]
-            if blocks:
-                kinds = [-1 if isinstance(c, np.ndarray) else c for c in kinds]
-            kind = np.repeat(np.array(kinds, np.int8), sizes)
-            for k in blocks:
-                kind[ends[k] - sizes[k]: ends[k]] = self.parts[k][1]
+            step = _per_event(steps, sizes, np.int32)
+            kind = _per_event(kinds, sizes, np.int8)
             b, n, a, v = (np.concatenate(column) for column in columns)
         else:
             step, kind, b, n, a, v = (
@@ -184,6 +173,18 @@ class _EventLog:
         return [{"step": step[lo:hi], "robot": robot[lo:hi], "kind": kind[lo:hi],
                  "a": first[lo:hi], "b": second[lo:hi]}
                 for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _per_event(values: tuple, sizes: np.ndarray, dtype: Any) -> np.ndarray:
+    """One column of the log's events: each part's value (one for all its events, or (K,) one
+    per event) over its sizes[k] events, in part order."""
+    arrays = [k for k, v in enumerate(values) if isinstance(v, np.ndarray)]
+    scalars = [-1 if isinstance(v, np.ndarray) else v for v in values] if arrays else values
+    out = np.repeat(np.array(scalars, dtype), sizes)
+    ends = np.cumsum(sizes)
+    for k in arrays:
+        out[ends[k] - sizes[k]: ends[k]] = values[k]
+    return out
 
 
 def _fresh_state(batch: Batch, n_states: int, n_actions: int,
