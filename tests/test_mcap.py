@@ -1,27 +1,26 @@
-"""MCAP replays: channels, schemas, message counts, timestamps and scene contents; the text of
-the messages (rendered from templates) is what json.dumps writes, and the same trial always
-gives the same bytes."""
+"""MCAP replays: channels, schemas, message counts, timestamps and scene contents; the per-step
+channels' protobuf messages decode from the file's own schemas to the canonical bytes, the JSON
+ones' text (rendered from templates) is what json.dumps writes, and the same trial always gives
+the same bytes."""
 
 from __future__ import annotations
 
 import dataclasses
 import io
 import json
-import math
 
 import numpy as np
 import pytest
 import record_factory as f
 import zstandard
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.reader import make_reader
 from mcap.records import Chunk, ChunkIndex, Message, MessageIndex
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from pipeline.contract import EVENT_KINDS, Scene
-from pipeline.store import mcap_writer
+from pipeline.store import mcap_writer, protobuf_messages
 from sim.tasks import foraging
 
 
@@ -38,6 +37,18 @@ def traced():
         messages.setdefault(channel.topic, []).append((schema, channel, message))
     buffer.seek(0)
     return record, counts, messages, make_reader(buffer)
+
+
+_DECODERS: dict = {}
+"""(schema name, schema data, message encoding) -> that channel's `dict_decoder`."""
+
+
+def _decoded(schema, channel, message) -> dict:
+    """A message's content (JSON-like), decoded by its channel's encoding from its schema."""
+    key = (schema.name, schema.data, channel.message_encoding)
+    if key not in _DECODERS:
+        _DECODERS[key] = protobuf_messages.dict_decoder(schema, channel.message_encoding)
+    return _DECODERS[key](message.data)
 
 
 def _robot_messages(behaviour: np.ndarray) -> list[int]:
@@ -66,12 +77,16 @@ def test_channels_schemas_and_counts(traced):
     names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
              for topic, m in messages.items()}
     scene = ("foxglove.SceneUpdate", "jsonschema", "json")
-    assert names == {"/layout": scene, "/tf": ("foxglove.FrameTransforms", "jsonschema", "json"),
-                     **dict.fromkeys(robots, scene), "/objects": scene, "/scene": scene,
-                     "/robots": ("balch.RobotStates", "jsonschema", "json"),
+    binary = ("foxglove.SceneUpdate", "protobuf", "protobuf")
+    assert names == {"/layout": scene, "/tf": ("foxglove.FrameTransforms", "protobuf", "protobuf"),
+                     **dict.fromkeys(robots, scene), "/objects": binary, "/scene": binary,
+                     "/robots": ("balch.RobotStates", "protobuf", "protobuf"),
                      "/events": ("foxglove.Log", "jsonschema", "json")}
-    assert json.loads(messages["/scene"][0][0].data)["title"] == "foxglove.SceneUpdate"
-    assert json.loads(messages["/tf"][0][0].data)["title"] == "foxglove.FrameTransforms"
+    assert json.loads(messages["/layout"][0][0].data)["title"] == "foxglove.SceneUpdate"
+    for topic in ("/tf", "/scene", "/robots"):  # a FileDescriptorSet naming the message's file
+        schema = messages[topic][0][0]
+        files = FileDescriptorSet.FromString(schema.data).file
+        assert schema.name.split(".")[1] + ".proto" in {p.name.split("/")[-1] for p in files}
     summary = reader.get_summary()
     assert summary.statistics.message_count == sum(counts.values())
     metadata = {m.name: m.metadata for m in reader.iter_metadata()}
@@ -103,13 +118,13 @@ def _shown_at(messages: dict, k: int) -> tuple[dict, dict]:
     t = (k + 1) * 200_000_000
     shown = {}
     for topic, listed in messages.items():
-        for schema, _, m in listed:
+        for schema, channel, m in listed:
             if schema.name != "foxglove.SceneUpdate" or m.log_time > t:
                 continue
             if topic == "/scene" and m.log_time != t:
                 continue
-            shown.update(((topic, e["id"]), e) for e in json.loads(m.data)["entities"])
-    transforms = json.loads(messages["/tf"][k][2].data)["transforms"]
+            shown.update(((topic, e["id"]), e) for e in _decoded(schema, channel, m)["entities"])
+    transforms = _decoded(*messages["/tf"][k])["transforms"]
     return shown, {f["child_frame_id"]: f for f in transforms}
 
 
@@ -126,7 +141,7 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     and `/scene` (moved this step)."""
     record, _, messages, _ = traced
     tr = record.trace
-    layout = {e["id"]: e for e in json.loads(messages["/layout"][0][2].data)["entities"]}
+    layout = {e["id"]: e for e in _decoded(*messages["/layout"][0])["entities"]}
     assert sorted(layout) == ["obstacles", "walls", "zones"]
     assert all(e["lifetime"] == {"sec": 0, "nsec": 0} for e in layout.values())
     assert len(layout["walls"]["cubes"]) == 4 and len(layout["obstacles"]["cubes"]) == 5
@@ -147,11 +162,9 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     assert {m["key"]: m["value"] for m in robot["metadata"]} == {"behaviour": behaviour}
     frame = frames["robot/2"]
     assert frame["parent_frame_id"] == "world"
-    assert (frame["translation"]["x"], frame["translation"]["y"]) == (
-        round(float(tr.robot_xy[k, 2, 0]), 4), round(float(tr.robot_xy[k, 2, 1]), 4))
+    assert (frame["translation"]["x"], frame["translation"]["y"]) == tuple(tr.robot_xy[k, 2])
     yaw = tr.robot_heading[k, 2]
-    assert frame["rotation"]["z"] == pytest.approx(np.sin(yaw / 2), abs=1e-6)
-    assert frame["rotation"]["w"] == pytest.approx(np.cos(yaw / 2), abs=1e-6)
+    assert (frame["rotation"]["z"], frame["rotation"]["w"]) == (np.sin(yaw / 2), np.cos(yaw / 2))
     # object j leaves play at step 10 (j + 1): at step 150, objects 15..39 remain
     active = np.flatnonzero(tr.object_active[k])
     assert active.tolist() == list(range(15, 40))
@@ -166,12 +179,16 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
 def test_robot_states_and_events(traced):
     record, _, messages, _ = traced
     tr = record.trace
-    state = json.loads(messages["/robots"][42][2].data)
-    assert state["step"] == 42 and state["timestamp"] == {"sec": 8, "nsec": 600_000_000}
+    schema, channel, message = messages["/robots"][42]
+    state = _decoded(schema, channel, message)
+    stamp = protobuf_messages.decoder(schema, channel.message_encoding)(message.data).timestamp
+    assert state["step"] == 42 and (stamp.seconds, stamp.nanos) == (8, 600_000_000)
     robot = state["robots"][3]
     assert robot["behaviour"] == tr.behaviour[42, 3]
     assert robot["behaviour_name"] == f.BEHAVIOURS[tr.behaviour[42, 3]]
     assert robot["state"] == tr.state[42, 3] and robot["reward"] == tr.reward[42, 3]
+    assert (robot["x"], robot["y"], robot["heading"]) == (*tr.robot_xy[42, 3],
+                                                          tr.robot_heading[42, 3])
     logs = [json.loads(m.data) for _, _, m in messages["/events"]]
     order = np.argsort(record.events["step"], kind="stable")
     kinds = [EVENT_KINDS[record.events["kind"][i]] for i in order]
@@ -182,9 +199,16 @@ def test_robot_states_and_events(traced):
 
 
 def test_messages_validate_against_their_schemas(traced):
-    jsonschema = pytest.importorskip("jsonschema")
+    """JSON messages against their JSON schema; every protobuf message decodes from the file's
+    own schema and serializes back to its own bytes (canonical protobuf)."""
     _, _, messages, _ = traced
-    for topic in ("/layout", "/tf", "/scene/robot/0", "/objects", "/scene", "/robots", "/events"):
+    for topic in ("/tf", "/objects", "/scene", "/robots"):
+        schema, channel, _ = messages[topic][0]
+        decode = protobuf_messages.decoder(schema, channel.message_encoding)
+        for _, _, message in messages[topic]:
+            assert decode(message.data).SerializeToString() == message.data, topic
+    jsonschema = pytest.importorskip("jsonschema")
+    for topic in ("/layout", "/scene/robot/0", "/events"):
         schema = json.loads(messages[topic][0][0].data)
         for _, _, message in messages[topic][:3]:
             jsonschema.validate(json.loads(message.data), schema)
@@ -220,7 +244,7 @@ def test_without_scene_draws_robots_with_fallback_radius():
     buffer = io.BytesIO()
     mcap_writer.write_trial(buffer, record)
     buffer.seek(0)
-    first = {channel.topic: json.loads(m.data) for _, channel, m in make_reader(
+    first = {channel.topic: _decoded(schema, channel, m) for schema, channel, m in make_reader(
         buffer).iter_messages(topics=["/objects", "/scene/robot/0"]) if m.log_time == 200_000_000}
     objects = {e["id"] for e in first["/objects"]["entities"]}
     assert "walls" not in objects and "objects/0" in objects
@@ -252,7 +276,7 @@ def _engine_replay(run) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = {}
     for schema, channel, m in make_reader(buffer).iter_messages():
         if schema.name == "foxglove.SceneUpdate":
-            out.setdefault(channel.topic, []).append(json.loads(m.data))
+            out.setdefault(channel.topic, []).append(_decoded(schema, channel, m))
     return out
 
 
@@ -299,16 +323,11 @@ def _compact(data: bytes) -> bytes:
 
 
 def test_messages_are_the_text_json_dumps_writes(traced):
-    """Rendered from templates, each message is byte for byte json.dumps of its content (same
-    keys in the same order, numbers as repr writes them), across the block boundaries too."""
+    """Rendered from templates, each JSON message is byte for byte json.dumps of its content
+    (same keys in the same order, numbers as repr writes them), across the block boundaries
+    too."""
     _, _, messages, _ = traced
-    block = mcap_writer.BLOCK_STEPS
-    steps = sorted({0, 1, block - 1, block, block + 1, 2 * block, 2999} | set(range(0, 3000, 97)))
-    for topic in ("/tf", "/scene", "/robots"):
-        for k in steps:
-            data = messages[topic][k][2].data
-            assert data == _compact(data), (topic, k)
-    for topic in ("/layout", "/objects", "/events", *(f"/scene/robot/{i}" for i in range(4))):
+    for topic in ("/layout", "/events", *(f"/scene/robot/{i}" for i in range(4))):
         for _, _, message in messages[topic]:
             assert message.data == _compact(message.data), topic
 
@@ -351,57 +370,15 @@ def test_objects_across_block_boundaries():
     for k in range(steps):
         shown, _ = _shown_at(messages, k)
         drawn = _spheres(shown, "objects/red") + _spheres(shown, "objects/blue")
-        expected = sorted((round(float(x), 4), round(float(y), 4)) for j in (0, 2)
-                          if active[k, j] for x, y in [xy[k, j]])
-        expected += [(round(float(x), 4), round(float(y), 4)) for x, y in [xy[k, 1]]
-                     if active[k, 1]]
+        expected = sorted((float(x), float(y)) for j in (0, 2) if active[k, j]
+                          for x, y in [xy[k, j]])
+        expected += [(float(x), float(y)) for x, y in [xy[k, 1]] if active[k, 1]]
         assert drawn == expected, k
         moving = [(s["pose"]["position"]["x"], s["pose"]["position"]["y"])
                   for s in shown["/scene", "objects/red"]["spheres"]]
-        assert moving == ([(round(float(xy[k, 0, 0]), 4), round(float(xy[k, 0, 1]), 4))]
+        assert moving == ([(float(xy[k, 0, 0]), float(xy[k, 0, 1]))]
                           if k and (xy[k, 0] != xy[k - 1, 0]).any() else []), k
     assert len(messages["/objects"]) < steps // 4  # written where what lies still changed
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.one_of(
-    st.floats(allow_nan=False, allow_infinity=False, min_value=-1e7, max_value=1e7),
-    st.builds(lambda n, e: (n + 0.5) / 10**4 + e, st.integers(-10**8, 10**8),
-              st.sampled_from([0.0, 1e-12, -1e-12, 5e-17, -5e-17])),
-    st.builds(lambda n: (n + 0.5) / 10**6, st.integers(-10**6, 10**6)),
-    st.floats(), st.sampled_from([0.0, -0.0, -0.00004, 0.00005, 1e300, 2.0**52 + 0.5]),
-))
-def test_rounding_and_numbers_as_python_writes_them(value):
-    """`_rounded` is round() exactly (near ties, signed zeros, huge and non-finite values
-    included) and `_texts` is json.dumps, number by number."""
-    values = np.array([value, -value])
-    for places in (4, 6):
-        expected = [json.dumps(round(v, places)).encode() for v in values.tolist()]
-        assert mcap_writer._texts(mcap_writer._rounded(values, places)).tolist() == expected
-    assert mcap_writer._texts(values).tolist() == [json.dumps(v).encode() for v in values.tolist()]
-    if math.isfinite(value):
-        assert mcap_writer._few_texts(values).tolist() == [
-            repr(v).encode() for v in values.tolist()]
-    ints = np.array([0, -3, 2**40], dtype=np.int64)
-    assert mcap_writer._texts(ints).tolist() == [b"0", b"-3", str(2**40).encode()]
-
-
-def test_numbers_in_bulk_as_python_writes_them():
-    """`_texts` of many floats at once is repr's text, one by one: random bit patterns (every
-    magnitude, the non-finite among them), values of the sizes the replays hold, and both
-    rounded as the scene rounds them."""
-    rng = np.random.default_rng(12)
-    values = np.concatenate((
-        rng.integers(0, 2**64, 100_000, dtype=np.uint64).view(float),
-        rng.uniform(-100, 100, 50_000), rng.uniform(-1e-3, 1e-3, 20_000),
-        10.0 ** rng.uniform(-8, 20, 20_000), [0.0, -0.0, 1e-4, -1e-4, 9.999999999999999e-05,
-                                             1e16, 9999999999999998.0, 5e-324, math.inf,
-                                             math.nan]))
-    for v in (values, mcap_writer._rounded(values, 4), mcap_writer._rounded(values, 6)):
-        assert mcap_writer._texts(v.reshape(-1, 10)).reshape(-1).tolist() == [
-            json.dumps(x).encode() for x in v.tolist()]
-    ints = rng.integers(-2**62, 2**62, 10_000)
-    assert mcap_writer._texts(ints).tolist() == [str(i).encode() for i in ints.tolist()]
 
 
 def _messages_of(traced) -> list[tuple[str, int, bytes]]:
@@ -422,15 +399,17 @@ def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
     it; times that go back (the last 50 messages repeat earlier ones) included."""
     messages = _messages_of(traced)[:1500]
     messages += messages[100:150]
-    schemas = {topic: (listed[0][0].name, listed[0][0].data)
+    schemas = {topic: (listed[0][0].name, listed[0][0].encoding, listed[0][0].data,
+                       listed[0][1].message_encoding)
                for topic, listed in sorted(traced[2].items(), key=lambda t: t[1][0][1].id)}
     metadata = {"run_id": "r", "trial": "3"}
     reference = io.BytesIO()
     writer = Writer(reference, chunk_size=chunk_size, compression=CompressionType.ZSTD)
     writer.start(profile="", library=mcap_writer.LIBRARY)
     writer.add_metadata("trial", metadata)
-    ids = {topic: writer.register_channel(topic, "json", writer.register_schema(
-        name, "jsonschema", data)) for topic, (name, data) in schemas.items()}
+    ids = {topic: writer.register_channel(topic, encoding, writer.register_schema(
+        name, schema_encoding, data))
+        for topic, (name, schema_encoding, data, encoding) in schemas.items()}
     sequence = dict.fromkeys(schemas, 0)
     for topic, t, data in messages:
         writer.add_message(ids[topic], t, data, t, sequence=sequence[topic])
@@ -441,8 +420,8 @@ def test_the_file_is_laid_out_as_the_mcap_library_writes_it(traced, chunk_size):
     mcap = mcap_writer._McapFile(ours, mcap_writer.LIBRARY, zstandard.compress, "zstd",
                                  chunk_crc=True, chunk_size=chunk_size)
     mcap.add_metadata("trial", metadata)
-    for topic, (name, data) in schemas.items():
-        mcap.register_channel(topic, "json", mcap.register_schema(name, "jsonschema", data))
+    for topic, (name, schema_encoding, data, encoding) in schemas.items():
+        mcap.register_channel(topic, encoding, mcap.register_schema(name, schema_encoding, data))
     start = 0
     for size in (1, 2, 300, 5, 10_000):
         batch = messages[start:start + size]

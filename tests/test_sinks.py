@@ -16,6 +16,7 @@ from mcap.reader import make_reader
 from pipeline.contract import EVENT_KINDS, RunSpec
 from pipeline.simulate import engine
 from pipeline.store import arrow_schemas
+from pipeline.store.protobuf_messages import dict_decoder
 from pipeline.store.sinks import ShardSink
 
 
@@ -190,8 +191,9 @@ def test_a_real_engine_batch_streams_into_the_store(tmp_path):
         counts = make_reader(stream).get_summary().statistics.channel_message_counts
     assert sorted(counts.values())[-2:] == [60, 60]
     with open(tmp_path / f"mcap/{runs[0].run_id}/trial-1.mcap", "rb") as stream:
-        first = {c.topic: json.loads(m.data) for _, c, m in make_reader(stream).iter_messages(
-            topics=["/layout", "/scene"]) if m.log_time == 200_000_000}
+        first = {c.topic: dict_decoder(s, c.message_encoding)(m.data)
+                 for s, c, m in make_reader(stream).iter_messages(topics=["/layout", "/scene"])
+                 if m.log_time == 200_000_000}
     ids = {topic: " ".join(e["id"] for e in scene["entities"]) for topic, scene in first.items()}
     assert "obstacles" in ids["/layout"] and "zones" in ids["/layout"]  # the world's layout
     assert "objects/red" in ids["/scene"]

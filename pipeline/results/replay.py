@@ -11,18 +11,18 @@ second, as in Foxglove), and movement's attachment sites as small markers.
 Everything is read from the scene channels (`foxglove.SceneUpdate`: `/layout`, what never
 moves, once; `/scene/robot/<i>` and `/objects`, written where they change; `/scene`, one
 complete picture a step of what else moves) and `/tf` (the robots' frames, a message a step),
-as Foxglove shows them at each step (`read_replay`), so the drawing is the Foxglove scene
-flattened onto the floor: a cube becomes a rectangle, a cylinder or sphere a disc, an
-arrow a line along its heading; labels become the legend. Long trials are subsampled: an
-animation draws every `every`-th step (by default as many as keep it within `MAX_FRAMES`
-frames), always ending on the last step; a strip draws `frames` steps evenly spaced from the
-first to the last.
+each decoded by its channel's encoding (JSON, or protobuf from the file's own schemas:
+`pipeline.store.protobuf_messages.dict_decoder`), as Foxglove shows them at each step
+(`read_replay`), so the drawing is the Foxglove scene flattened onto the floor: a cube becomes
+a rectangle, a cylinder or sphere a disc, an arrow a line along its heading; labels become the
+legend. Long trials are subsampled: an animation draws every `every`-th step (by default as
+many as keep it within `MAX_FRAMES` frames), always ending on the last step; a strip draws
+`frames` steps evenly spaced from the first to the last.
 """
 
 from __future__ import annotations
 
 import difflib
-import json
 import math
 import os
 import time
@@ -34,6 +34,7 @@ from typing import Any
 from mcap.reader import make_reader
 
 from pipeline.store import integrity
+from pipeline.store.protobuf_messages import dict_decoder
 
 SUFFIXES = (".gif", ".mp4", ".png")
 """Output kinds, chosen by the output file's suffix: animations, or a strip of key frames."""
@@ -343,10 +344,10 @@ def _posed(patches: list[Patch], segments: list[Segment],
     return moved, lines
 
 
-def _frame_poses(data: bytes) -> dict[str, tuple[float, float, float]]:
-    """Child frame -> (x, y, yaw) of a `/tf` message (foxglove.FrameTransforms)."""
+def _frame_poses(message: dict[str, Any]) -> dict[str, tuple[float, float, float]]:
+    """Child frame -> (x, y, yaw) of a `/tf` message (foxglove.FrameTransforms, decoded)."""
     out = {}
-    for t in json.loads(data)["transforms"]:
+    for t in message["transforms"]:
         q = t["rotation"]
         out[t["child_frame_id"]] = (t["translation"]["x"], t["translation"]["y"],
                                     2.0 * math.atan2(q["z"], q["w"]))
@@ -398,8 +399,15 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
         replay.frames.append(frame)
 
     step = -1
+    decoders: dict[int, Any] = {}  # channel id -> its messages' decoder (JSON or protobuf)
+
+    def decoded(schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
+        if channel.id not in decoders:
+            decoders[channel.id] = dict_decoder(schema, channel.message_encoding)
+        return decoders[channel.id](data)
+
     with open(path, "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+        for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
             at = round(message.log_time / dt_ns) - 1
             if at != step:
                 if step in wanted:
@@ -410,19 +418,19 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                 continue
             if topic == TF_TOPIC:
                 if at in wanted:
-                    now["poses"] = _frame_poses(message.data)
+                    now["poses"] = _frame_poses(decoded(schema, channel, message.data))
             elif topic == SCENE_TOPIC:
                 if at in wanted:
-                    now["scene"] = json.loads(message.data)["entities"]
+                    now["scene"] = decoded(schema, channel, message.data)["entities"]
                     for entity in now["scene"]:  # a file written before `/layout`
                         if entity["id"] in STATIC_IDS and not replay.frames:
                             replay.static += entity_shapes(entity)[0]
                     now["scene"] = [e for e in now["scene"] if e["id"] not in STATIC_IDS]
             elif topic == LAYOUT_TOPIC:
-                replay.static += [p for entity in json.loads(message.data)["entities"]
+                replay.static += [p for entity in decoded(schema, channel, message.data)["entities"]
                                   for p in entity_shapes(entity)[0]]
             else:  # entities that live until replaced
-                update = json.loads(message.data)
+                update = decoded(schema, channel, message.data)
                 mine = kept.setdefault(topic, {})
                 for gone in update.get("deletions", []):
                     if gone.get("type") == 1:  # foxglove.SceneEntityDeletion ALL

@@ -1,42 +1,46 @@
 """One MCAP file per traced trial, replayable in Foxglove (ARCHITECTURE.md, "Per-step streams").
 
-Channels (all JSON messages; schemas with encoding `jsonschema`):
+Channels. Those written every step, and `/objects`, are protobuf (schema encoding `protobuf`,
+the FileDescriptorSet in the schema record: `pipeline.store.protobuf_messages`, which encodes
+them); the few others are JSON (schema encoding `jsonschema`, the Foxglove schemas in
+`foxglove_schemas/`), readable as text:
 
-- `/layout`, `foxglove.SceneUpdate`, one message, at the first step (written only with a
+- `/layout`, `foxglove.SceneUpdate` (JSON), one message, at the first step (written only with a
   scene): what never moves, the arena walls (cubes) and obstacles (cylinders for disc
   obstacles, as foraging's gray circles of Figure 6.1; cubes for rectangles), the zones and bins
   (flat, translucent cylinders, or flat cubes for square zones such as foraging's delivery
   areas). Its entities live until replaced (lifetime 0), and Foxglove, seeking, shows each
   topic's latest message before the time sought: the one layout message.
-- `/tf`, `foxglove.FrameTransforms`, one message per step: each robot's frame `robot/<i>` in
-  `world` (its position, rounded to 0.1 mm, and heading as a turn about z).
-- `/scene/robot/<i>`, `foxglove.SceneUpdate`, one channel per robot: its entity `robot/<i>` in
-  its own frame, frame-locked (it follows the frame as `/tf` moves it): a cylinder of its radius
-  coloured by its active behaviour, an arrow along its heading, a label "robot: behaviour",
-  metadata its behaviour's name. Written at step 0 and at each step where the robot's behaviour
-  changed (a few hundred times a trial where `/scene` drew every robot 3000 times).
-- `/objects`, `foxglove.SceneUpdate` (where the trial has objects): the objects in play lying
-  where they lay the step before (at step 0 all of them), as spheres coloured by kind, one
-  entity `objects/<kind>` per kind; written at step 0 and at each step where that set changed
-  (an object picked up, put down, delivered, pushed).
-- `/scene`, `foxglove.SceneUpdate`, one message per step: the objects in play that moved that
-  step (a carried attractor, the ball; same entity ids as on `/objects`) and, where the trace
-  has them, each robot's target point (movement's attachment sites) as a small marker in the
-  robot's colour.
+- `/tf`, `foxglove.FrameTransforms` (protobuf), one message per step: each robot's frame
+  `robot/<i>` in `world` (its position and heading as a turn about z).
+- `/scene/robot/<i>`, `foxglove.SceneUpdate` (JSON), one channel per robot: its entity
+  `robot/<i>` in its own frame, frame-locked (it follows the frame as `/tf` moves it): a
+  cylinder of its radius coloured by its active behaviour, an arrow along its heading, a label
+  "robot: behaviour", metadata its behaviour's name. Written at step 0 and at each step where
+  the robot's behaviour changed (a few hundred times a trial where `/scene` drew every robot
+  3000 times).
+- `/objects`, `foxglove.SceneUpdate` (protobuf; where the trial has objects): the objects in
+  play lying where they lay the step before (at step 0 all of them), as spheres coloured by
+  kind, one entity `objects/<kind>` per kind; written at step 0 and at each step where that set
+  changed (an object picked up, put down, delivered, pushed).
+- `/scene`, `foxglove.SceneUpdate` (protobuf), one message per step: the objects in play that
+  moved that step (a carried attractor, the ball; same entity ids as on `/objects`) and, where
+  the trace has them, each robot's target point (movement's attachment sites) as a small marker
+  in the robot's colour.
 
 Each channel's latest message is its complete picture, and Foxglove, seeking, shows each
 topic's latest message before the time sought, so a seek shows the right scene at once; the
 scene at a step is the union of the channels' (`pipeline.results.replay` composes it so).
-- `/robots`, `balch.RobotStates` (schema below), one message per step: per robot its pose
-  (rounded as drawn: 0.1 mm, 1e-6 rad; the Parquet `steps` table holds it in full), behaviour
-  (index and name), perceptual state and reward, for Foxglove's plot and raw panels.
-- `/events`, `foxglove.Log`, one message per event (pickups, drops, deliveries, behaviour
-  switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
+- `/robots`, `balch.RobotStates` (protobuf, `protobuf_messages.ROBOT_STATES_PROTO`), one
+  message per step: per robot its pose, behaviour (index and name), perceptual state and
+  reward, for Foxglove's plot and raw panels.
+- `/events`, `foxglove.Log` (JSON), one message per event (pickups, drops, deliveries,
+  behaviour switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
 
 Everything but the robots is in frame `world` (metres, x right, y up; the arena's lower-left
 corner at the scene's `origin`). Where a world holds two teams (soccer) each robot's heading
 arrow and label carry its team: white arrows and the first team's name for one side, black for
-the other.
+the other. Positions and angles are written in full (the values of the Parquet `steps` table).
 Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds.
 
 The file: one indexed MCAP file, its chunks zstd-compressed (`ZSTD_LEVEL`, `ZSTD_WINDOW_LOG`),
@@ -47,21 +51,17 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: about 17,000 messages, 16 MB of
-JSON, 2.1 MB written; 0.07 s of CPU where drawing every robot and object on `/scene` every
-step took 0.1 s for 51 MB, and the `mcap` library's Writer 0.25 s): a fifth is zstd's pass over
-the JSON (it costs by what is new in the text more than by its bytes: 51 MB that repeated
-itself step after step took no longer than these 16), a sixth the messages' record headers and
-chunks, the rest turning the numbers into text, filling the templates and the objects' sphere
-lists; it grows with the number of values and pieces, not with per-message Python. Each
-message's fixed text is dumped once per trial into a template, and the values that change fill
-it from whole-trace numpy columns, BLOCK_STEPS steps at a time, turned into text by one orjson
-call per block and dtype (no per-robot dicts or json.dumps per step); the text is byte for
-byte what json.dumps writes for the same message. `_McapFile` takes a block's messages at once:
-their record headers packed with one struct call each, each chunk's records joined in one
-call, its message indexes built from numpy columns (none of the library's per-message record
-objects). Messages are written in time order, so the file never exists as a list of messages
-in memory (at most one block's and one chunk's).
+What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 8.7 MB of
+records, 2.0 MB written; 49 ms of CPU where the same channels all in JSON, rendered from
+templates, took 116 ms for 16 MB of text): a fifth is zstd's pass over the chunks, a fifth the
+compiled encoders of the per-step channels (`protobuf_messages`, a block of `BLOCK_STEPS` steps
+per call, straight from the trace's columns), the rest the JSON robot entities and events
+(templates whose slots are filled with the values' text), the messages' record headers and the
+chunks. `_McapFile` takes a block's messages at once: their record headers packed with one
+struct call each, each chunk's records joined in one call, its message indexes built from
+numpy columns (none of the library's per-message record objects). Messages are written in time
+order, so the file never exists as a list of messages in memory (at most one block's and one
+chunk's).
 """
 
 from __future__ import annotations
@@ -78,7 +78,6 @@ from itertools import repeat
 from typing import IO, Any
 
 import numpy as np
-import orjson
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -98,6 +97,7 @@ from mcap.records import (
 )
 
 from pipeline.contract import EVENT_KINDS, Scene, TrialRecord, TrialTrace
+from pipeline.store import protobuf_messages as protobuf
 
 FRAME = "world"
 """The one coordinate frame of every entity."""
@@ -138,36 +138,6 @@ NAMED_COLOURS = {
 }
 """Object colour by kind name; other kinds take BEHAVIOUR_COLOURS by kind index."""
 
-ROBOT_STATES_SCHEMA: dict[str, Any] = {
-    "title": "balch.RobotStates",
-    "description": "Every robot of the team at one control step",
-    "type": "object",
-    "properties": {
-        "timestamp": {
-            "type": "object",
-            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
-        },
-        "step": {"type": "integer"},
-        "robots": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {
-                    "robot": {"type": "integer"},
-                    "x": {"type": "number"},
-                    "y": {"type": "number"},
-                    "heading": {"type": "number", "description": "radians"},
-                    "behaviour": {"type": "integer"},
-                    "behaviour_name": {"type": "string"},
-                    "state": {"type": "integer", "description": "perceptual state"},
-                    "reward": {"type": "number"},
-                },
-            },
-        },
-    },
-}
-"""JSON schema of the `/robots` channel."""
-
 _LOG_INFO = 2
 """foxglove.LogLevel INFO."""
 
@@ -183,6 +153,15 @@ OBJECTS_TOPIC = "/objects"
 
 TF_TOPIC = "/tf"
 """The channel of the robots' frames (`foxglove.FrameTransforms`, one message a step)."""
+
+SCENE_TOPIC = "/scene"
+"""The channel of what moved this step (`foxglove.SceneUpdate`, one message a step)."""
+
+ROBOTS_TOPIC = "/robots"
+"""The channel of the robots' states (`balch.RobotStates`, one message a step)."""
+
+EVENTS_TOPIC = "/events"
+"""The channel of the events (`foxglove.Log`, one message an event)."""
 
 ROBOT_TOPIC_PREFIX = "/scene/robot/"
 """Robot i's entity is on channel `/scene/robot/<i>` (a message where its behaviour changes)."""
@@ -371,33 +350,25 @@ def _event_text(kind: str, a: int, b: int, behaviours: Sequence[str], kinds: Seq
     return f"{kind} a={a} b={b}"
 
 
-# --- per-step messages from templates ---------------------------------------------------------
+# --- JSON messages from templates -------------------------------------------------------------
 #
-# A message's fixed text (the layout, sizes, colours of teams, entity ids) is dumped once per
-# trial into a template; what changes from step to step fills its slots, taken from whole-trace
-# columns computed with numpy. The text is what json.dumps would give for the same message.
+# A JSON message's fixed text (entity ids, sizes, colours, a team's arrows) is dumped once per
+# trial into a template; what changes from message to message fills its slots. The text is what
+# json.dumps would give for the same message.
 
 _SLOT_MARK = "\x00"
-_INNER_MARK = "\x01"
-_SLOTS = re.compile(r'"\\u0000([\w.]+)\\u0000"|\\u0001([\w.]+)\\u0001')
-"""A slot as json.dumps writes it: a whole value (quotes included), or text inside a string."""
+_SLOTS = re.compile(r'"\\u0000(\w+)\\u0000"')
+"""A slot as json.dumps writes it (quotes included)."""
 
 
 def _slot(name: str) -> str:
-    """A template slot filled with a whole JSON value (a number, a string with its quotes, a
-    list): column `name` (one entry per step) or, as "name.i", entry i of column `name`."""
+    """A template slot filled with a whole JSON value (a number, a string with its quotes, an
+    object): entry k of column `name` in message k."""
     return f"{_SLOT_MARK}{name}{_SLOT_MARK}"
 
 
-def _inner(name: str) -> str:
-    """A template slot inside a JSON string, filled with the value's text as is (an int, a
-    float's repr: nothing that needs escaping); names as for `_slot`."""
-    return f"{_INNER_MARK}{name}{_INNER_MARK}"
-
-
 class _Template:
-    """A message as JSON text (bytes) with slots (`_slot`, `_inner`), rendered for many steps at
-    once.
+    """A message as JSON text (bytes) with slots (`_slot`), rendered for many messages at once.
 
     message: JSON-able data, slot strings among its values.
     """
@@ -407,8 +378,7 @@ class _Template:
         pieces, self.fields, last = [], [], 0
         for match in _SLOTS.finditer(text):
             pieces.append(text[last:match.start()].encode())
-            column, _, index = (match.group(1) or match.group(2)).partition(".")
-            self.fields.append((column, int(index) if index else None))
+            self.fields.append(match.group(1))
             last = match.end()
         pieces.append(text[last:].encode())
         self.pieces = pieces
@@ -419,98 +389,21 @@ class _Template:
         """The text with one %s per slot, in the order of `fields` (for a small template)."""
         return b"%s".join(piece.replace(b"%", b"%%") for piece in self.pieces)
 
-    def render(self, columns: dict[str, Any], steps: int) -> list[bytes]:
-        """The message of each of `steps` steps.
-
-        columns: name -> the JSON text (bytes) of each step: (steps,) or (steps, K) object arrays
-        (`_texts`), a list (steps,), or (flat, K): a list of the (steps, K) texts in row-major
-        order (`_texts_of`).
-        """
+    def render(self, columns: dict[str, Any], count: int) -> list[bytes]:
+        """`count` messages; columns: slot name -> the JSON text (bytes) of its value in each
+        message (a list or a (count,) object array)."""
         parts: list[Any] = []
-        for piece, (name, index) in zip(self.pieces, self.fields, strict=False):
+        for piece, name in zip(self.pieces, self.fields, strict=False):
             column = columns[name]
-            if isinstance(column, tuple):
-                values = column[0][index::column[1]]
-            elif isinstance(column, list):
-                values = column
-            else:
-                values = (column if index is None else column[:, index]).tolist()
-            parts += (repeat(piece, steps), values)
-        parts.append(repeat(self.pieces[-1], steps))
+            parts += (repeat(piece, count), column if isinstance(column, list) else column.tolist())
+        parts.append(repeat(self.pieces[-1], count))
         return list(map(b"".join, zip(*parts, strict=False)))
 
 
-def _rounded(values: np.ndarray, places: int) -> np.ndarray:
-    """round(v, places) of every value, as Python's round gives it (float array, same shape).
-
-    rint(v * 10**places) / 10**places is that value (the float nearest the exactly rounded
-    decimal) except where v * 10**places lies within a hair of a tie, where the product's own
-    rounding may pick the other side; those few (and non-finite or huge values) go through
-    round() itself.
-    """
-    values = np.asarray(values, dtype=float)
-    scale = 10.0**places
-    with np.errstate(over="ignore", invalid="ignore"):
-        scaled = values * scale
-        out = np.rint(scaled) / scale
-        near = ~(np.abs(scaled - np.floor(scaled) - 0.5) > 1e-6) | ~(np.abs(scaled) < 2.0**52)
-    flat, source = out.reshape(-1), values.reshape(-1)
-    for i in np.flatnonzero(near):
-        flat[i] = round(float(source[i]), places)
-    return out
-
-
-def _text_list(values: np.ndarray) -> list[bytes]:
-    """Each value as json.dumps writes it, in row-major order: ints in decimal, floats by their
-    repr, NaN and the infinities as `NaN`, `Infinity`, `-Infinity`.
-
-    orjson writes the whole array in one call: its ints, and its floats of magnitude in
-    [1e-4, 1e16) and zeros, are repr's text (the shortest that reads back, in positional
-    notation); the others (repr's exponent notation, which orjson writes differently, and the
-    non-finite, which it writes as null) are few and go through json.dumps itself.
-    """
-    values = np.asarray(values)
-    floats = values.dtype.kind == "f"
-    flat = np.ascontiguousarray(values.reshape(-1), dtype=np.float64 if floats else np.int64)
-    if not flat.size:
-        return []
-    out = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
-    if floats:
-        size = np.abs(flat)
-        with np.errstate(invalid="ignore"):
-            other = ~((size >= 1e-4) & (size < 1e16)) & (flat != 0)
-        for i in np.flatnonzero(other).tolist():
-            out[i] = json.dumps(flat[i].item()).encode()
-    return out
-
-
-def _texts(values: np.ndarray) -> np.ndarray:
-    """`_text_list` as an object array of values' shape."""
-    values = np.asarray(values)
-    out = np.empty(values.size, dtype=object)
-    out[:] = _text_list(values)
-    return out.reshape(values.shape)
-
-
-def _texts_of(arrays: dict[str, Any], dtype: Any) -> dict[str, Any]:
-    """`_text_list` of several 1-D or 2-D arrays, each cast to `dtype`, at once (one orjson
-    call): name -> the list of a (n,) array's texts, or (flat, K) for a (n, K) array (the
-    row-major list and K, as `_Template.render` takes them)."""
-    arrays = {name: np.asarray(a, dtype=dtype) for name, a in arrays.items()}
-    texts = _text_list(np.concatenate([a.reshape(-1) for a in arrays.values()]))
-    out, at = {}, 0
-    for name, a in arrays.items():
-        part, at = texts[at:at + a.size], at + a.size
-        out[name] = part if a.ndim == 1 else (part, a.shape[1])
-    return out
-
-
-def _few_texts(values: np.ndarray) -> np.ndarray:
-    """`_texts` of values that take few distinct values (rewards), each written once (told apart
-    by their bits, so 0.0 and -0.0 keep their own text)."""
-    values = np.ascontiguousarray(values, dtype=float)
-    unique, inverse = np.unique(values.reshape(-1).view(np.int64), return_inverse=True)
-    return _texts(unique.view(float))[inverse].reshape(values.shape)
+def _stamp_texts(ns: np.ndarray) -> list[bytes]:
+    """Each time's foxglove time {"sec": s, "nsec": n} (JSON) from nanoseconds (ints)."""
+    ns = np.asarray(ns, dtype=np.int64).tolist()
+    return [b'{"sec":%d,"nsec":%d}' % divmod(t, 1_000_000_000) for t in ns]
 
 
 def _lookup(codes: np.ndarray, text: Any) -> np.ndarray:
@@ -542,120 +435,11 @@ def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
     return list(zip(*(column[first].tolist() for column in ints), strict=True)), which
 
 
-def _stamps(sec: list[bytes], nsec: list[bytes]) -> list[bytes]:
-    """Each step's foxglove time {"sec": s, "nsec": n} (JSON) from the texts of its parts."""
-    return [b'{"sec":' + s + b',"nsec":' + n + b"}" for s, n in zip(sec, nsec, strict=True)]
-
-
-def _half_turns(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Quaternion z and w of each yaw (radians), as `_pose` writes them: round(sin(yaw / 2), 6)
-    and round(cos(yaw / 2), 6) (float arrays, heading's shape), with numpy's sin and cos (the
-    bits of math's for 2 million random yaws on this project's machine; a last-bit difference
-    would change a rounded value only within a bit of a tie of its 6th decimal)."""
-    halves = np.asarray(heading, dtype=float) / 2
-    return _rounded(np.sin(halves), 6), _rounded(np.cos(halves), 6)
-
-
-class _SphereLists:
-    """Each step's JSON list of spheres per object kind, of the objects a membership mask picks
-    (those lying still, or those that moved), carried from block to block.
-
-    An object's sphere is rebuilt at the steps where it is a member and has moved or has just
-    become one, and a kind's list only at the steps where one of its spheres was rebuilt or its
-    members changed; the other steps repeat the list before them.
-
-    spheres: kind -> the sphere's JSON with two %s (x, y); kinds: the kinds, sorted; kind_of:
-    (M,) each object's kind.
-    """
-
-    def __init__(self, spheres: dict[int, bytes], kinds: list[int], kind_of: np.ndarray) -> None:
-        self.spheres, self.kinds, self.kind_of = spheres, kinds, kind_of
-        self.slot_of = np.searchsorted(kinds, kind_of)
-        """(M,) each object's kind as its position in `kinds`."""
-        self.members = {kind: kind_of == kind for kind in kinds}
-        """(M,) bool: the objects of each kind."""
-        self.current: list[bytes] = [b""] * len(kind_of)
-        """Each object's sphere JSON as of the last step where it was rebuilt."""
-        self.listed: dict[int, list[int]] = {kind: [] for kind in kinds}
-        self.joined = dict.fromkeys(kinds, b"[]")
-        """Each kind's members and their JSON list, as of the last step rendered."""
-        self.before = np.zeros(len(kind_of), dtype=bool)
-        """(M,) the members at the step before the next block."""
-
-    def lists(self, xy: np.ndarray, moved: np.ndarray,
-              member: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
-        """(kind -> (n,) JSON lists, (n,) bool: steps where some kind's members changed) of n
-        steps. xy: (n, M, 2) positions; moved: (n, M) bool, moved since the step before;
-        member: (n, M) bool."""
-        n = len(member)
-        toggled = member != np.concatenate((self.before[None], member[:-1]))
-        fresh = member & (moved | toggled)
-        rows, objects = np.nonzero(fresh)  # row-major: by step
-        x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
-        y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
-        built = [self.spheres[kind] % (a, b)
-                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
-        starts = np.searchsorted(rows, np.arange(n + 1)).tolist()
-        # (n, K): the kinds whose members changed, and those whose list is rebuilt
-        changed = np.zeros((n, len(self.kinds)), dtype=bool)
-        toggle_rows, toggle_objects = np.nonzero(toggled)
-        changed[toggle_rows, self.slot_of[toggle_objects]] = True
-        dirty = changed.copy()
-        dirty[rows, self.slot_of[objects]] = True
-        dirty_rows, dirty_kinds = np.nonzero(dirty)  # by step, then kind
-        objects = objects.tolist()
-        current, listed = self.current, self.listed
-        lists = [[self.joined[kind]] for kind in self.kinds]
-        """Each kind's lists: as the block starts, then as rebuilt, in step order."""
-        updated = -1
-        for r, k, again in zip(dirty_rows.tolist(), dirty_kinds.tolist(),
-                               changed[dirty_rows, dirty_kinds].tolist(), strict=True):
-            if r != updated:
-                for p in range(starts[r], starts[r + 1]):
-                    current[objects[p]] = built[p]
-                updated = r
-            kind = self.kinds[k]
-            if again:
-                listed[kind] = np.flatnonzero(member[r] & self.members[kind]).tolist()
-            lists[k].append(b"[" + b",".join([current[j] for j in listed[kind]]) + b"]")
-        versions = np.cumsum(dirty, axis=0)  # (n, K): the list each step shows
-        columns = {}
-        for k, kind in enumerate(self.kinds):
-            table = np.empty(len(lists[k]), dtype=object)
-            table[:] = lists[k]
-            columns[kind] = table[versions[:, k]]
-            self.joined[kind] = lists[k][-1]
-        if n:
-            self.before = member[-1].copy()
-        return columns, changed.any(axis=1)
-
-    def each_step(self, xy: np.ndarray, member: np.ndarray) -> dict[int, np.ndarray]:
-        """kind -> (n,) JSON lists of the spheres of `member` ((n, M) bool) at each of n steps,
-        every sphere built afresh (for objects that move: their spheres change every step);
-        xy: (n, M, 2). Leaves the lists carried between blocks as they are."""
-        n, kinds = len(member), len(self.kinds)
-        rows, objects = np.nonzero(member)  # by step, then object
-        x = _texts(_rounded(xy[rows, objects, 0], 4)).tolist()
-        y = _texts(_rounded(xy[rows, objects, 1], 4)).tolist()
-        built = [self.spheres[kind] % (a, b)
-                 for kind, a, b in zip(self.kind_of[objects].tolist(), x, y, strict=True)]
-        group = rows * kinds + self.slot_of[objects]
-        order = np.argsort(group, kind="stable")  # by step, kind, then object
-        keys, starts = np.unique(group[order], return_index=True)
-        bounds = [*starts.tolist(), len(order)]
-        order = order.tolist()
-        joined = np.empty(len(keys), dtype=object)  # (a list of bytes would become an S array)
-        joined[:] = [b"[" + b",".join([built[p] for p in order[a:b]]) + b"]"
-                     for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-        lists = np.full(n * kinds, b"[]", dtype=object)
-        lists[keys] = joined
-        lists = lists.reshape(n, kinds)
-        return {kind: lists[:, k] for k, kind in enumerate(self.kinds)}
-
-
 class _Messages:
-    """The per-step messages of a traced trial (`/tf`, `/scene`, `/robots`) and those written
-    when what they draw changes (`/scene/robot/<i>`, `/objects`), a block of steps at a time.
+    """The messages of a traced trial, a block of steps at a time: one a step on `/tf`,
+    `/robots` and `/scene`, and `/objects` where what lies still changes, all protobuf
+    (`pipeline.store.protobuf_messages`); each robot's entity on `/scene/robot/<i>` (JSON, from
+    a template per robot) where its behaviour changes.
 
     trace: the TrialTrace (shapes there: T steps, N robots, M objects). scene: the layout (None:
     none drawn, fallback radii). behaviour_names: names of the behaviour indices. dt_ns: the step.
@@ -676,30 +460,24 @@ class _Messages:
         teams += [0] * (robots - len(teams))
         behaviour = np.asarray(trace.behaviour)
         played, played_at = np.unique(behaviour, return_inverse=True)
-        played_at = played_at.reshape(behaviour.shape)
+        self.played_at = played_at.reshape(behaviour.shape)
+        """(T, N) each robot's behaviour at each step as its row in `played`."""
 
         def name(b: int) -> str:
             return _behaviour_name(b, behaviour_names)
 
-        def by_behaviour(text: Callable[[int], Any]) -> np.ndarray:
-            """_json(text(b)) of each behaviour played, as an object array indexed by
-            `played_at`."""
-            table = np.empty(len(played), dtype=object)
-            table[:] = [_json(text(b)) for b in played.tolist()]
-            return table
+        self.names = protobuf.strings([name(b) for b in played.tolist()])
+        """The names of the behaviours played, in the order of `played`."""
+        self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots))])
+        self.world = protobuf.strings([FRAME])
 
-        self.name = by_behaviour(name)[played_at]
-        """(T, N) each robot's behaviour name (JSON) at each step."""
-        self.target_colour = (None if trace.robot_target is None else by_behaviour(
-            lambda b: _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], alpha=0.8)
-        )[played_at])
         stamp = _slot("stamp")  # the step's {"sec": ..., "nsec": ...}
         self.robot_entities = []
         """Per robot: its `/scene/robot/<i>` message with a %s per slot, and the slots' names."""
         for i in range(robots):
             entity = _Template({"deletions": [], "entities": [_robot_entity(
                 i, stamp, teams[i], robot_r, _slot("name"), _slot("label"), _slot("colour"))]})
-            self.robot_entities.append((entity.format, [name for name, _ in entity.fields]))
+            self.robot_entities.append((entity.format, list(entity.fields)))
         self.looks = {b: {"name": _json(name(b)),
                           "colour": _json(_colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)]))}
                       for b in played.tolist()}
@@ -710,127 +488,121 @@ class _Messages:
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
         self.kinds = sorted(set(object_kind.tolist()))
-        spheres = {kind: _Template({
-            "pose": _pose_of(_slot("x"), _slot("y"), round(object_r, 4)),
-            "size": _size(2 * object_r, 2 * object_r, 2 * object_r),
-            "color": _colour(_object_colour(kind, kind_names)),
-        }).format for kind in self.kinds}
-        self.still = _SphereLists(spheres, self.kinds, object_kind)
-        """The objects in play lying where they lay the step before (`/objects`)."""
-        self.marker = _Template({
-            "pose": _pose_of(_slot("x"), _slot("y"), 0.02),
-            "size": _size(0.4 * robot_r, 0.4 * robot_r, 0.04),
-            "color": _slot("colour"),
-        })
+        self.slot_of = np.searchsorted(self.kinds, object_kind)
+        """(M,) each object's kind as its position in `kinds` (its entity, its look)."""
+        ids = [f"objects/{kind_names[kind] if kind < len(kind_names) else kind}"
+               for kind in self.kinds]
+        self.object_ids = protobuf.strings(ids)
+        self.scene_ids = protobuf.strings(
+            ids + (["targets"] if trace.robot_target is not None else []))
+        # looks: a sphere of each object kind, then a target marker in each played behaviour's
+        # colour (K + P rows)
+        d, marker = round(2 * object_r, 4), round(0.4 * robot_r, 4)
+        self.look_z = np.array([round(object_r, 4)] * len(self.kinds) + [0.02] * len(played))
+        self.look_size = np.array([(d, d, d)] * len(self.kinds)
+                                  + [(marker, marker, 0.04)] * len(played), dtype=float)
+        self.look_colour = np.array(
+            [_rgba(_object_colour(kind, kind_names)) for kind in self.kinds]
+            + [_rgba(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], 0.8) for b in played.tolist()],
+            dtype=float).reshape(-1, 4)
 
         self.layout = None if scene is None else _json(
             {"deletions": [], "entities": static_entities(scene, dt_ns)})
         """The `/layout` message (JSON), None without a scene."""
-        object_entities = [
-            _entity(f"objects/{kind_names[kind] if kind < len(kind_names) else kind}", stamp,
-                    spheres=_slot(f"spheres_{kind}")) for kind in self.kinds]
-        self.objects = _Template({"deletions": [], "entities": object_entities})
-        entities = list(object_entities)
-        if trace.robot_target is not None:
-            entities.append(_entity("targets", stamp, spheres=_slot("targets")))
-        self.scene = _Template({"deletions": [], "entities": entities})
-        self.tf = _Template({"transforms": [{
-            "timestamp": stamp, "parent_frame_id": FRAME, "child_frame_id": f"robot/{i}",
-            "translation": {"x": _slot(f"x4.{i}"), "y": _slot(f"y4.{i}"), "z": 0.0},
-            "rotation": {"x": 0.0, "y": 0.0, "z": _slot(f"qz.{i}"), "w": _slot(f"qw.{i}")},
-        } for i in range(robots)]})
-        self.robots = _Template({"timestamp": stamp, "step": _slot("step"), "robots": [
-            {"robot": i, "x": _slot(f"x4.{i}"), "y": _slot(f"y4.{i}"),
-             "heading": _slot(f"heading6.{i}"), "behaviour": _slot(f"behaviour.{i}"),
-             "behaviour_name": _slot(f"name.{i}"), "state": _slot(f"state.{i}"),
-             "reward": _slot(f"reward.{i}")} for i in range(robots)]})
 
     def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, list[bytes]]]:
         """Topic -> (the steps of its messages, the messages) of steps [start, stop): one a step
         on `/tf`, `/scene` and `/robots`; on `/scene/robot/<i>` at step 0 and where robot i's
         behaviour changed; on `/objects` (where the trial has objects) at step 0 and where the
         objects lying still changed."""
-        n = stop - start
-        columns, still_changed = self._columns(start, stop)
+        trace, steps = self.trace, slice(start, stop)
         every = np.arange(start, stop)
-        out = {"/tf": (every, self.tf.render(columns, n)),
-               "/scene": (every, self.scene.render(columns, n)),
-               "/robots": (every, self.robots.render(columns, n))}
+        ns = (every + 1) * self.dt_ns
+        xy = np.asarray(trace.robot_xy[steps], dtype=float)
+        heading = np.asarray(trace.robot_heading[steps], dtype=float)
+        out = {
+            TF_TOPIC: (every, protobuf.frame_transforms(ns, xy, heading, self.frames)),
+            SCENE_TOPIC: (every, self._moving(start, stop, ns)),
+            ROBOTS_TOPIC: (every, protobuf.robot_states(
+                ns, every, xy, heading, trace.behaviour[steps], self.names,
+                self.played_at[steps], trace.state[steps], trace.reward[steps])),
+        }
         if self.kinds:
-            rows = np.flatnonzero(still_changed | (every == 0))
-            picked = {f"spheres_{kind}": columns[f"still_{kind}"][rows] for kind in self.kinds}
-            picked["stamp"] = [columns["stamp"][r] for r in rows.tolist()]
-            out["/objects"] = (every[rows], self.objects.render(picked, len(rows)))
-        behaviour = np.asarray(self.trace.behaviour)
+            rows, messages = self._still(start, stop, ns)
+            out[OBJECTS_TOPIC] = (every[rows], messages)
+        behaviour = np.asarray(trace.behaviour)
         before = behaviour[start - 1] if start else np.full(behaviour.shape[1], -1)
         now = behaviour[start:stop]
         switched = now != np.concatenate((before[None], now[:-1]))
         for i in range(self.robot_count):
-            rows = np.flatnonzero(switched[:, i]).tolist()
+            rows = np.flatnonzero(switched[:, i])
             form, slots = self.robot_entities[i]
             messages = []
-            for r, b in zip(rows, now[rows, i].tolist(), strict=True):
-                values = {"stamp": columns["stamp"][r], "label": self.labels[i, b], **self.looks[b]}
+            for stamp, b in zip(_stamp_texts(ns[rows]), now[rows, i].tolist(), strict=True):
+                values = {"stamp": stamp, "label": self.labels[i, b], **self.looks[b]}
                 messages.append(form % tuple(values[name] for name in slots))
             out[robot_topic(i)] = (every[rows], messages)
         return out
 
-    def _columns(self, start: int, stop: int) -> tuple[dict[str, Any], np.ndarray]:
-        """The slot values of steps [start, stop) ((n,) per step, (n, N) per robot) and (n,)
-        bool: the steps where the objects lying still changed."""
-        trace, steps = self.trace, slice(start, stop)
-        ns = (np.arange(start, stop, dtype=np.int64) + 1) * self.dt_ns
-        xy = np.asarray(trace.robot_xy[steps], dtype=float)
-        heading = np.asarray(trace.robot_heading[steps], dtype=float)
-        qz, qw = _half_turns(heading)
-        floats = {"x4": _rounded(xy[..., 0], 4), "y4": _rounded(xy[..., 1], 4),
-                  "heading6": _rounded(heading, 6), "qz": qz, "qw": qw}
-        ints = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000,
-                "step": np.arange(start, stop), "behaviour": trace.behaviour[steps],
-                "state": trace.state[steps]}
-        columns = {**_texts_of(floats, float), **_texts_of(ints, np.int64),
-                   "reward": _few_texts(trace.reward[steps]), "name": self.name[steps]}
-        columns["stamp"] = _stamps(columns.pop("sec"), columns.pop("nsec"))
-        still_changed = np.zeros(stop - start, dtype=bool)
-        if self.kinds:
-            still, moving, still_changed = self._objects(start, stop)
-            columns |= {f"spheres_{kind}": lists for kind, lists in moving.items()}
-            columns |= {f"still_{kind}": lists for kind, lists in still.items()}
-        if trace.robot_target is not None:
-            columns["targets"] = self._targets(start, stop)
-        return columns, still_changed
-
-    def _objects(self, start: int, stop: int) -> tuple[dict, dict, np.ndarray]:
-        """(kind -> (n,) sphere lists of the objects lying still, the same of those that moved,
-        (n,) bool: the steps where the still ones changed) of steps [start, stop). An object in
-        play has moved at step k > 0 where it is not where it was at step k - 1; at step 0 every
-        object lies still."""
+    def _objects(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xy (n, M, 2), in play (n, M) bool, moved (n, M) bool) of steps [start, stop): an
+        object has moved at step k > 0 where it is not where it was at step k - 1; at step 0
+        every object lies still."""
         trace = self.trace
-        xy = np.asarray(trace.object_xy[start:stop], dtype=float)  # (n, M, 2)
-        active = np.asarray(trace.object_active[start:stop], dtype=bool)  # (n, M)
-        if start == 0:
-            before = xy[:1]  # step 0: nothing has moved
-        else:
-            before = np.asarray(trace.object_xy[start - 1:start], dtype=float)
+        xy = np.asarray(trace.object_xy[start:stop], dtype=float)
+        active = np.asarray(trace.object_active[start:stop], dtype=bool)
+        before = xy[:1] if start == 0 else np.asarray(trace.object_xy[start - 1:start],
+                                                       dtype=float)
         previous = np.concatenate((before, xy[:-1]))
         moved = (xy[..., 0] != previous[..., 0]) | (xy[..., 1] != previous[..., 1])
-        still, still_changed = self.still.lists(xy, moved, active & ~moved)
-        return still, self.still.each_step(xy, active & moved), still_changed
+        return xy, active, moved
 
-    def _targets(self, start: int, stop: int) -> np.ndarray:
-        """(n,) JSON lists of the target markers: one per robot with a finite target, in robot
-        order, in its behaviour colour."""
-        target = np.asarray(self.trace.robot_target[start:stop], dtype=float)  # (n, N, 2)
-        rows, robots = np.nonzero(np.isfinite(target).all(-1))  # by step, then robot
-        columns = _texts_of({"x": _rounded(target[rows, robots, 0], 4),
-                             "y": _rounded(target[rows, robots, 1], 4)}, float)
-        columns["colour"] = self.target_colour[start:stop][rows, robots]
-        marks = self.marker.render(columns, len(rows))
-        bounds = np.searchsorted(rows, np.arange(stop - start + 1)).tolist()
-        out = np.empty(stop - start, dtype=object)
-        out[:] = [b"[" + b",".join(marks[a:b]) + b"]"
-                  for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-        return out
+    def _spheres(self, xy: np.ndarray, member: np.ndarray,
+                 entities: int) -> tuple[np.ndarray, ...]:
+        """(entity, x, y, look) of the spheres of the objects `member` ((U, M) bool) picks in U
+        messages of `entities` entities each, the objects of kind slot j in entity j, each
+        object's sphere in its kind's look. xy: (U, M, 2)."""
+        rows, objects = np.nonzero(member)  # by message, then object
+        slot = self.slot_of[objects]
+        return rows * entities + slot, xy[rows, objects, 0], xy[rows, objects, 1], slot
+
+    def _moving(self, start: int, stop: int, ns: np.ndarray) -> list[bytes]:
+        """Each step's `/scene`: the objects in play that moved that step, one entity per kind,
+        and (where the trace has them) a `targets` entity with a marker at each robot's finite
+        target point, in robot order, in its behaviour's colour."""
+        kinds, entities = len(self.kinds), len(self.scene_ids[1]) - 1
+        xy, active, moved = self._objects(start, stop)
+        entity, x, y, look = self._spheres(xy, active & moved, entities)
+        if self.trace.robot_target is not None:
+            target = np.asarray(self.trace.robot_target[start:stop], dtype=float)  # (n, N, 2)
+            rows, robots = np.nonzero(np.isfinite(target).all(-1))  # by step, then robot
+            entity = np.concatenate((entity, rows * entities + kinds))
+            x = np.concatenate((x, target[rows, robots, 0]))
+            y = np.concatenate((y, target[rows, robots, 1]))
+            look = np.concatenate((look, kinds + self.played_at[start:stop][rows, robots]))
+        return protobuf.sphere_updates(ns, self.scene_ids, self.world, entity, x, y, look,
+                                       self.look_z, self.look_size, self.look_colour)
+
+    def _still(self, start: int, stop: int, ns: np.ndarray) -> tuple[np.ndarray, list[bytes]]:
+        """(rows, messages): the `/objects` message at each step of [start, stop) where the set
+        of objects lying still (in play, not moved) changed, and at step 0: every one of them,
+        one entity per kind."""
+        first = max(start - 1, 0)
+        xy, active, moved = self._objects(first, stop)
+        still = active & ~moved
+        changed = (still != np.concatenate((still[:1], still[:-1]))).any(axis=1)
+        changed[0] = first == 0
+        rows = np.flatnonzero(changed[start - first:])
+        picked = rows + start - first
+        entity, x, y, look = self._spheres(xy[picked], still[picked], len(self.kinds))
+        return rows, protobuf.sphere_updates(ns[rows], self.object_ids, self.world, entity, x, y,
+                                             look, self.look_z, self.look_size, self.look_colour)
+
+
+def _rgba(rgb: Sequence[float], alpha: float = 1.0) -> tuple[float, float, float, float]:
+    """(r, g, b, a) of a colour given as (r, g, b) or (r, g, b, a); alpha used if it has none."""
+    colour = _colour(rgb, alpha)
+    return colour["r"], colour["g"], colour["b"], colour["a"]
 
 
 def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequence[str],
@@ -840,8 +612,7 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
     step = np.asarray(events["step"], dtype=np.int64)
     order = np.argsort(step, kind="stable")
     step = step[order]
-    columns = {"stamp": _stamps(_text_list((step + 1) * dt_ns // 1_000_000_000),
-                                _text_list((step + 1) * dt_ns % 1_000_000_000)),
+    columns = {"stamp": _stamp_texts((step + 1) * dt_ns),
                "name": _lookup(np.asarray(events["robot"])[order], lambda r: _json(f"robot/{r}"))}
     distinct, which = _distinct(*(np.asarray(events[c])[order] for c in ("kind", "a", "b")))
     texts = np.empty(len(distinct), dtype=object)
@@ -1141,19 +912,26 @@ def write_trial(
             "dt": repr(float(trace.dt)),
         },
     )
-    schemas = {name: mcap.register_schema(name, "jsonschema", data) for name, data in (
-        ("foxglove.SceneUpdate", _packaged_schema("SceneUpdate")),
-        ("foxglove.FrameTransforms", _packaged_schema("FrameTransforms")),
-        ("balch.RobotStates", json.dumps(ROBOT_STATES_SCHEMA).encode()),
-        ("foxglove.Log", _packaged_schema("Log")))}
+    binary = protobuf.MESSAGE_ENCODING
+    schemas = {(name, encoding): mcap.register_schema(name, schema_encoding, data)
+               for name, encoding, schema_encoding, data in (
+        ("foxglove.SceneUpdate", "json", "jsonschema", _packaged_schema("SceneUpdate")),
+        ("foxglove.SceneUpdate", binary, protobuf.SCHEMA_ENCODING,
+         protobuf.schema_data("foxglove.SceneUpdate")),
+        ("foxglove.FrameTransforms", binary, protobuf.SCHEMA_ENCODING,
+         protobuf.schema_data("foxglove.FrameTransforms")),
+        ("balch.RobotStates", binary, protobuf.SCHEMA_ENCODING,
+         protobuf.schema_data("balch.RobotStates")),
+        ("foxglove.Log", "json", "jsonschema", _packaged_schema("Log")))}
     scene = "foxglove.SceneUpdate"
-    topics = {LAYOUT_TOPIC: scene} if messages.layout is not None else {}
-    topics |= {TF_TOPIC: "foxglove.FrameTransforms"}
-    topics |= {robot_topic(i): scene for i in range(messages.robot_count)}
-    topics |= {OBJECTS_TOPIC: scene} if messages.kinds else {}
-    topics |= {"/scene": scene, "/robots": "balch.RobotStates", "/events": "foxglove.Log"}
-    ids = {topic: mcap.register_channel(topic, "json", schemas[name])
-           for topic, name in topics.items()}
+    topics = {LAYOUT_TOPIC: (scene, "json")} if messages.layout is not None else {}
+    topics |= {TF_TOPIC: ("foxglove.FrameTransforms", binary)}
+    topics |= {robot_topic(i): (scene, "json") for i in range(messages.robot_count)}
+    topics |= {OBJECTS_TOPIC: (scene, binary)} if messages.kinds else {}
+    topics |= {SCENE_TOPIC: (scene, binary), ROBOTS_TOPIC: ("balch.RobotStates", binary),
+               EVENTS_TOPIC: ("foxglove.Log", "json")}
+    ids = {topic: mcap.register_channel(topic, key[1], schemas[key])
+           for topic, key in topics.items()}
     """Channel ids in the order a step's messages are written."""
     counts = dict.fromkeys(topics, 0)
     if messages.layout is not None:  # first, at step 0's time
@@ -1163,7 +941,7 @@ def write_trial(
         stop = min(start + BLOCK_STEPS, steps)
         block = messages.block(start, stop)
         first, last = np.searchsorted(event_steps, (start, stop))
-        block["/events"] = (event_steps[first:last], event_logs[first:last])
+        block[EVENTS_TOPIC] = (event_steps[first:last], event_logs[first:last])
         # by step, then channel (the order of `ids`), each channel's messages in their order
         at = np.concatenate([block[topic][0] for topic in block]).astype(np.int64)
         channel = np.concatenate([np.full(len(block[topic][0]), ids[topic], dtype=np.int64)

@@ -1,0 +1,433 @@
+"""The replay's binary channels: protobuf schemas and compiled encoders (ARCHITECTURE.md,
+"Per-step streams"; issue 12, "fast replays").
+
+The channels written at every step (`/tf`, `/robots`, `/scene`) and the objects lying still
+(`/objects`) are protobuf messages: `foxglove.FrameTransforms` and `foxglove.SceneUpdate` as the
+Foxglove SDK's schemas define them (`foxglove-schemas-protobuf`, the ecosystem's own), and
+`balch.RobotStates` (`ROBOT_STATES_PROTO`, below). Each channel's schema record carries its
+FileDescriptorSet (schema encoding `protobuf`), so Foxglove and the `mcap` readers decode the
+messages from the file alone (`decoder`).
+
+The messages are encoded by numba kernels a block of steps at a time, straight from the trace's
+numpy columns: no message objects, no text. Each message is written backwards (its last field
+first, a nested message's length prefixed once its content is written, as upb encodes), so that
+every length is known when it is written. The bytes are what the protobuf library's
+`SerializeToString` gives for the same values (fields in number order, a scalar equal to its
+default left out, every nested message present): tests/test_protobuf_messages.py checks it
+value for value. Doubles are written in full (the Parquet `steps` table holds the same values);
+a double enters a kernel as its bit pattern (uint64), so +0.0 (bits 0) is the one left out.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf import (
+    descriptor_pb2,
+    descriptor_pool,
+    json_format,
+    message_factory,
+    timestamp_pb2,
+)
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.schema import build_file_descriptor_set
+from numba import njit
+
+SCHEMA_ENCODING = "protobuf"
+MESSAGE_ENCODING = "protobuf"
+
+ROBOT_STATES_PROTO = """\
+syntax = "proto3";
+package balch;
+import "google/protobuf/timestamp.proto";
+
+// One robot at one control step.
+message RobotState {
+  uint32 robot = 1;
+  double x = 2;               // m, in frame world
+  double y = 3;
+  double heading = 4;         // radians
+  int32 behaviour = 5;        // index of the active behaviour (assemblage)
+  string behaviour_name = 6;
+  int32 state = 7;            // perceptual state
+  double reward = 8;
+}
+
+// Every robot of the team at one control step.
+message RobotStates {
+  google.protobuf.Timestamp timestamp = 1;
+  uint32 step = 2;
+  repeated RobotState robots = 3;
+}
+"""
+"""The `/robots` schema, as .proto text (the descriptor `_robot_states_file` builds)."""
+
+_U64 = np.uint64
+
+
+def _robot_states_file() -> descriptor_pb2.FileDescriptorProto:
+    """`ROBOT_STATES_PROTO` as a FileDescriptorProto."""
+    f = descriptor_pb2.FieldDescriptorProto
+    file = descriptor_pb2.FileDescriptorProto(
+        name="balch/RobotStates.proto", package="balch", syntax="proto3",
+        dependency=["google/protobuf/timestamp.proto"])
+    state = file.message_type.add(name="RobotState")
+    for number, (name, kind) in enumerate((
+            ("robot", f.TYPE_UINT32), ("x", f.TYPE_DOUBLE), ("y", f.TYPE_DOUBLE),
+            ("heading", f.TYPE_DOUBLE), ("behaviour", f.TYPE_INT32),
+            ("behaviour_name", f.TYPE_STRING), ("state", f.TYPE_INT32),
+            ("reward", f.TYPE_DOUBLE)), start=1):
+        state.field.add(name=name, number=number, type=kind, label=f.LABEL_OPTIONAL,
+                        json_name=name)
+    states = file.message_type.add(name="RobotStates")
+    states.field.add(name="timestamp", number=1, type=f.TYPE_MESSAGE, label=f.LABEL_OPTIONAL,
+                     type_name=".google.protobuf.Timestamp", json_name="timestamp")
+    states.field.add(name="step", number=2, type=f.TYPE_UINT32, label=f.LABEL_OPTIONAL,
+                     json_name="step")
+    states.field.add(name="robots", number=3, type=f.TYPE_MESSAGE, label=f.LABEL_REPEATED,
+                     type_name=".balch.RobotState", json_name="robots")
+    return file
+
+
+@functools.cache
+def robot_states_class() -> type:
+    """The generated message class of `balch.RobotStates` (its own descriptor pool)."""
+    pool = descriptor_pool.DescriptorPool()
+    timestamp = descriptor_pb2.FileDescriptorProto()
+    timestamp_pb2.DESCRIPTOR.CopyToProto(timestamp)
+    pool.Add(timestamp)
+    pool.Add(_robot_states_file())
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName("balch.RobotStates"))
+
+
+@functools.cache
+def schema_data(name: str) -> bytes:
+    """The FileDescriptorSet (serialised) of message `name`: foxglove.FrameTransforms,
+    foxglove.SceneUpdate or balch.RobotStates, with every file it imports."""
+    classes = {"foxglove.FrameTransforms": FrameTransforms, "foxglove.SceneUpdate": SceneUpdate}
+    if name in classes:
+        return build_file_descriptor_set(classes[name]).SerializeToString()
+    if name == "balch.RobotStates":
+        return build_file_descriptor_set(robot_states_class()).SerializeToString()
+    raise KeyError(f"no protobuf schema named {name!r}")
+
+
+def decoder(schema: Any, message_encoding: str) -> Callable[[bytes], Any] | None:
+    """A function from a message's bytes to its decoded protobuf message, built from the schema
+    record alone (as any MCAP reader does); None where the channel is not protobuf."""
+    return DecoderFactory().decoder_for(message_encoding, schema)
+
+
+def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[str, Any]]:
+    """A function from a message's bytes to its content as JSON-like data, for a channel of
+    either encoding: a JSON message as json.loads reads it; a protobuf one with its fields'
+    proto names and every field, a default-valued scalar and an empty list included
+    (`MessageToDict`; times are its RFC 3339 text)."""
+    if message_encoding == "json":
+        return json.loads
+    decode = decoder(schema, message_encoding)
+    if decode is None:
+        raise ValueError(f"cannot decode messages encoded {message_encoding!r}")
+
+    def to_dict(data: bytes) -> dict[str, Any]:
+        return json_format.MessageToDict(decode(data), preserving_proto_field_name=True,
+                                         always_print_fields_with_no_presence=True)
+
+    return to_dict
+
+
+# --- the backward writer's primitives (numba) ------------------------------------------------
+#
+# Each takes the buffer and the position where what it writes must end, and returns where it
+# starts: the next field (the one before it in the message) is written ending there.
+
+
+@njit(cache=True)
+def _varint(buf: np.ndarray, pos: int, value: np.uint64) -> int:
+    """`value` as a varint ending at pos."""
+    n = 1
+    rest = value >> _U64(7)
+    while rest:
+        n += 1
+        rest >>= _U64(7)
+    pos -= n
+    for i in range(n - 1):
+        buf[pos + i] = (value & _U64(0x7F)) | _U64(0x80)
+        value >>= _U64(7)
+    buf[pos + n - 1] = value
+    return pos
+
+
+@njit(cache=True)
+def _uint(buf: np.ndarray, pos: int, field: int, value: np.uint64) -> int:
+    """A varint field (uint32, int32, int64, enum), left out where 0 (its default)."""
+    if value == 0:
+        return pos
+    pos = _varint(buf, pos, value)
+    return _varint(buf, pos, _U64(field << 3))
+
+
+@njit(cache=True)
+def _double(buf: np.ndarray, pos: int, field: int, bits: np.uint64) -> int:
+    """A double field from its bit pattern, left out where +0.0 (bits 0, its default)."""
+    if bits == 0:
+        return pos
+    pos -= 8
+    for i in range(8):
+        buf[pos + i] = (bits >> _U64(8 * i)) & _U64(0xFF)
+    return _varint(buf, pos, _U64((field << 3) | 1))
+
+
+@njit(cache=True)
+def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarray,
+          k: int) -> int:
+    """A string field: entry k of a table of strings (their UTF-8 bytes `table`, entry k's
+    being table[at[k]:at[k + 1]]), left out where empty."""
+    n = at[k + 1] - at[k]
+    if n == 0:
+        return pos
+    pos -= n
+    buf[pos:pos + n] = table[at[k]:at[k + 1]]
+    pos = _varint(buf, pos, _U64(n))
+    return _varint(buf, pos, _U64((field << 3) | 2))
+
+
+@njit(cache=True)
+def _nested(buf: np.ndarray, pos: int, field: int, end: int) -> int:
+    """The length prefix and tag of a nested message whose content lies in [pos, end)."""
+    pos = _varint(buf, pos, _U64(end - pos))
+    return _varint(buf, pos, _U64((field << 3) | 2))
+
+
+@njit(cache=True)
+def _time(buf: np.ndarray, pos: int, field: int, sec: np.uint64, nsec: np.uint64) -> int:
+    """A google.protobuf.Timestamp (or Duration) field {seconds = 1, nanos = 2}, present even
+    where both are 0."""
+    end = pos
+    pos = _uint(buf, pos, 2, nsec)
+    pos = _uint(buf, pos, 1, sec)
+    return _nested(buf, pos, field, end)
+
+
+# --- the messages ------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.ndarray,
+                      y: np.ndarray, qz: np.ndarray, qw: np.ndarray, frames: np.ndarray,
+                      frames_at: np.ndarray, starts: np.ndarray) -> int:
+    """foxglove.FrameTransforms of n steps, written backwards ending at len(buf); returns where
+    the first begins (message s is buf[starts[s]:starts[s + 1]]).
+
+    sec, nsec: (n,) each step's time; x, y, qz, qw: (n, N) bits of each robot's position and
+    heading quaternion (0, 0, qz, qw); frames: the parent frame (entry 0) and robot i's frame
+    (entry i + 1), as `_text` tables them.
+    FrameTransform: timestamp 1, parent_frame_id 2, child_frame_id 3, translation 4 (Vector3
+    x 1, y 2, z 3), rotation 5 (Quaternion x 1, y 2, z 3, w 4).
+    """
+    pos = len(buf)
+    n, robots = x.shape
+    starts[n] = pos
+    for s in range(n - 1, -1, -1):
+        for i in range(robots - 1, -1, -1):
+            transform = pos
+            end = pos
+            pos = _double(buf, pos, 4, qw[s, i])
+            pos = _double(buf, pos, 3, qz[s, i])
+            pos = _nested(buf, pos, 5, end)
+            end = pos
+            pos = _double(buf, pos, 2, y[s, i])
+            pos = _double(buf, pos, 1, x[s, i])
+            pos = _nested(buf, pos, 4, end)
+            pos = _text(buf, pos, 3, frames, frames_at, i + 1)
+            pos = _text(buf, pos, 2, frames, frames_at, 0)
+            pos = _time(buf, pos, 1, sec[s], nsec[s])
+            pos = _nested(buf, pos, 1, transform)
+        starts[s] = pos
+    return pos
+
+
+@njit(cache=True)
+def _robot_states(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, step: np.ndarray,
+                  x: np.ndarray, y: np.ndarray, heading: np.ndarray, behaviour: np.ndarray,
+                  names: np.ndarray, names_at: np.ndarray, name_row: np.ndarray,
+                  state: np.ndarray, reward: np.ndarray, starts: np.ndarray) -> int:
+    """balch.RobotStates (`ROBOT_STATES_PROTO`) of n steps, written as `_frame_transforms`
+    writes. sec, nsec, step: (n,); x, y, heading, reward: (n, N) bits; behaviour, state:
+    (n, N) as uint64 (an int32 below 0 is written sign-extended, as protobuf writes it);
+    name_row: (n, N) the row of the behaviour's name in the `names` table."""
+    pos = len(buf)
+    n, robots = x.shape
+    starts[n] = pos
+    for s in range(n - 1, -1, -1):
+        for i in range(robots - 1, -1, -1):
+            end = pos
+            pos = _double(buf, pos, 8, reward[s, i])
+            pos = _uint(buf, pos, 7, state[s, i])
+            pos = _text(buf, pos, 6, names, names_at, name_row[s, i])
+            pos = _uint(buf, pos, 5, behaviour[s, i])
+            pos = _double(buf, pos, 4, heading[s, i])
+            pos = _double(buf, pos, 3, y[s, i])
+            pos = _double(buf, pos, 2, x[s, i])
+            pos = _uint(buf, pos, 1, _U64(i))
+            pos = _nested(buf, pos, 3, end)
+        pos = _uint(buf, pos, 2, step[s])
+        pos = _time(buf, pos, 1, sec[s], nsec[s])
+        starts[s] = pos
+    return pos
+
+
+@njit(cache=True)
+def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.ndarray,
+                    ids_at: np.ndarray, frame: np.ndarray, frame_at: np.ndarray,
+                    spheres_at: np.ndarray, x: np.ndarray, y: np.ndarray, look: np.ndarray,
+                    z: np.ndarray, size: np.ndarray, colour: np.ndarray,
+                    starts: np.ndarray) -> int:
+    """foxglove.SceneUpdate messages of E entities each, every entity a list of spheres, written
+    as `_frame_transforms` writes.
+
+    sec, nsec: (U,) each message's time (also its entities' timestamp); ids: entity j's id
+    (a `_text` table of E); frame: the entities' frame (a table of one); spheres_at: (U E + 1,)
+    entity j of message u holds spheres spheres_at[u E + j] to spheres_at[u E + j + 1]; x, y:
+    (S,) bits of each sphere's centre; look: (S,) its row of z (L,), size (L, 3) and colour
+    (L, 4) (bits). Every entity lives until replaced (lifetime present, 0), is not frame-locked
+    and has no metadata. SceneEntity: timestamp 1, frame_id 2, id 3, lifetime 4, spheres 9;
+    SpherePrimitive: pose 1 (Pose: position 1, orientation 2), size 2, color 3 (r 1, g 2, b 3,
+    a 4); the orientation is the identity (w = 1).
+    """
+    one = _U64(0x3FF0000000000000)  # 1.0
+    pos = len(buf)
+    count = len(sec)
+    entities = len(ids_at) - 1
+    starts[count] = pos
+    for u in range(count - 1, -1, -1):
+        for j in range(entities - 1, -1, -1):
+            entity = pos
+            e = u * entities + j
+            for p in range(spheres_at[e + 1] - 1, spheres_at[e] - 1, -1):
+                sphere = pos
+                k = look[p]
+                end = pos
+                for c in range(3, -1, -1):
+                    pos = _double(buf, pos, c + 1, colour[k, c])
+                pos = _nested(buf, pos, 3, end)
+                end = pos
+                for c in range(2, -1, -1):
+                    pos = _double(buf, pos, c + 1, size[k, c])
+                pos = _nested(buf, pos, 2, end)
+                pose = pos
+                end = pos
+                pos = _double(buf, pos, 4, one)
+                pos = _nested(buf, pos, 2, end)
+                end = pos
+                pos = _double(buf, pos, 3, z[k])
+                pos = _double(buf, pos, 2, y[p])
+                pos = _double(buf, pos, 1, x[p])
+                pos = _nested(buf, pos, 1, end)
+                pos = _nested(buf, pos, 1, pose)
+                pos = _nested(buf, pos, 9, sphere)
+            pos = _time(buf, pos, 4, _U64(0), _U64(0))
+            pos = _text(buf, pos, 3, ids, ids_at, j)
+            pos = _text(buf, pos, 2, frame, frame_at, 0)
+            pos = _time(buf, pos, 1, sec[u], nsec[u])
+            pos = _nested(buf, pos, 2, entity)
+        starts[u] = pos
+    return pos
+
+
+# --- from numpy columns to messages ------------------------------------------------------------
+
+
+def strings(texts: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """A table of strings as the kernels take it: their UTF-8 bytes joined, (K + 1,) bounds."""
+    encoded = [t.encode() for t in texts]
+    at = np.zeros(len(encoded) + 1, dtype=np.int64)
+    at[1:] = np.cumsum([len(e) for e in encoded])
+    return np.frombuffer(b"".join(encoded), dtype=np.uint8).copy(), at
+
+
+def bits(values: Any) -> np.ndarray:
+    """Doubles as the kernels take them: their bit patterns (uint64, same shape)."""
+    return np.ascontiguousarray(values, dtype=np.float64).view(np.uint64)
+
+
+def _signed(values: Any) -> np.ndarray:
+    """Ints as the kernels take them: as uint64, a negative one sign-extended (two's
+    complement), as protobuf writes an int32 or int64."""
+    return np.asarray(values, dtype=np.int64).astype(np.uint64)
+
+
+def _split(buf: np.ndarray, first: int, starts: np.ndarray) -> list[bytes]:
+    """The messages the kernel wrote backwards into buf from `first` to its end."""
+    data = buf[first:].tobytes()
+    bounds = (starts - first).tolist()
+    return [data[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _times(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(seconds, nanoseconds) of times in ns, as uint64."""
+    ns = np.asarray(ns, dtype=np.int64)
+    return (ns // 1_000_000_000).astype(np.uint64), (ns % 1_000_000_000).astype(np.uint64)
+
+
+def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
+                     frames: tuple[np.ndarray, np.ndarray]) -> list[bytes]:
+    """Each step's foxglove.FrameTransforms: robot i's frame (`frames` entry i + 1) in the
+    parent frame (entry 0) at its position, turned by its heading about z. ns: (n,) the steps'
+    times; xy: (n, N, 2); heading: (n, N) radians."""
+    n, robots = heading.shape
+    half = np.asarray(heading, dtype=float) / 2
+    sec, nsec = _times(ns)
+    buf = np.empty(n * (robots * (80 + len(frames[0])) + 16) + 64, dtype=np.uint8)
+    starts = np.empty(n + 1, dtype=np.int64)
+    xy = np.asarray(xy, dtype=float)
+    first = _frame_transforms(buf, sec, nsec, bits(xy[..., 0]), bits(xy[..., 1]),
+                              bits(np.sin(half)), bits(np.cos(half)), *frames, starts)
+    return _split(buf, first, starts)
+
+
+def robot_states(ns: np.ndarray, step: np.ndarray, xy: np.ndarray, heading: np.ndarray,
+                 behaviour: np.ndarray, names: tuple[np.ndarray, np.ndarray],
+                 name_row: np.ndarray, state: np.ndarray, reward: np.ndarray) -> list[bytes]:
+    """Each step's balch.RobotStates. ns, step: (n,); xy: (n, N, 2); heading, behaviour,
+    state, reward: (n, N); names: a `strings` table, robot i's behaviour name at step s its
+    entry name_row[s, i]."""
+    n, robots = np.shape(heading)
+    sec, nsec = _times(ns)
+    longest = int(np.diff(names[1]).max()) if len(names[1]) > 1 else 0
+    buf = np.empty(n * (robots * (80 + longest) + 40) + 64, dtype=np.uint8)
+    starts = np.empty(n + 1, dtype=np.int64)
+    xy = np.asarray(xy, dtype=float)
+    first = _robot_states(buf, sec, nsec, np.asarray(step, dtype=np.uint64), bits(xy[..., 0]),
+                          bits(xy[..., 1]), bits(heading), _signed(behaviour), *names,
+                          np.asarray(name_row, dtype=np.int64), _signed(state), bits(reward),
+                          starts)
+    return _split(buf, first, starts)
+
+
+def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
+                   frame: tuple[np.ndarray, np.ndarray], entity: np.ndarray, x: np.ndarray,
+                   y: np.ndarray, look: np.ndarray, z: np.ndarray, size: np.ndarray,
+                   colour: np.ndarray) -> list[bytes]:
+    """foxglove.SceneUpdate messages, one at each of U times `ns`, each with entities ids (E:
+    `strings`) in `frame`, entity j of message u holding the spheres whose `entity` is u E + j
+    in their given order (S spheres: (S,) entity, centre x, y, look; a look's z (L,), size
+    (L, 3) and colour (L, 4) rgba)."""
+    count, entities = len(ns), len(ids[1]) - 1
+    entity = np.asarray(entity, dtype=np.int64)
+    order = np.argsort(entity, kind="stable")
+    spheres_at = np.searchsorted(entity[order], np.arange(count * entities + 1))
+    sec, nsec = _times(ns)
+    tail = len(ids[0]) + entities * (48 + len(frame[0]))
+    buf = np.empty(len(entity) * 140 + count * (tail + 8) + 64, dtype=np.uint8)
+    starts = np.empty(count + 1, dtype=np.int64)
+    first = _sphere_updates(buf, sec, nsec, *ids, *frame, spheres_at, bits(np.asarray(x)[order]),
+                            bits(np.asarray(y)[order]), np.asarray(look, dtype=np.int64)[order],
+                            bits(z), bits(size), bits(colour), starts)
+    return _split(buf, first, starts)

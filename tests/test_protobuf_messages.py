@@ -1,0 +1,129 @@
+"""The replay's binary channels: the compiled encoders give the bytes the protobuf library's
+own serializer gives for the same values (signed zeros, negative states, empty lists, times at
+0 and past a second included), and the schemas decode them from the file's schema alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.records import Schema
+
+from pipeline.store import protobuf_messages as pb
+
+
+def _values(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Doubles with the cases a serializer treats apart: +0.0 (left out), -0.0 (written),
+    integers, tiny and large values."""
+    pool = np.array([0.0, -0.0, 1.0, -2.5, 1e-300, 3.7e12, np.pi])
+    out = rng.normal(0, 5, shape)
+    pick = rng.random(shape) < 0.3
+    out[pick] = rng.choice(pool, int(pick.sum()))
+    return out
+
+
+def _stamp(message, ns: int) -> None:
+    message.seconds, message.nanos = ns // 10**9, ns % 10**9
+
+
+def test_frame_transforms_are_what_protobuf_serializes():
+    rng = np.random.default_rng(1)
+    n, robots = 40, 5
+    ns = np.concatenate(([0, 999_999_999, 10**9], rng.integers(0, 10**13, n - 3)))
+    xy, heading = _values(rng, (n, robots, 2)), _values(rng, (n, robots))
+    frames = pb.strings(["world", *(f"robot/{i}" for i in range(robots))])
+    ours = pb.frame_transforms(ns, xy, heading, frames)
+    assert len(ours) == n
+    for s in range(n):
+        expected = FrameTransforms()
+        for i in range(robots):
+            t = expected.transforms.add()
+            _stamp(t.timestamp, int(ns[s]))
+            t.parent_frame_id, t.child_frame_id = "world", f"robot/{i}"
+            t.translation.x, t.translation.y = xy[s, i]
+            t.rotation.z, t.rotation.w = np.sin(heading[s, i] / 2), np.cos(heading[s, i] / 2)
+        assert ours[s] == expected.SerializeToString(), s
+
+
+def test_robot_states_are_what_protobuf_serializes():
+    rng = np.random.default_rng(2)
+    n, robots = 30, 4
+    names = ["", "wander", "acquire_red", "deliver_blue"]
+    ns = rng.integers(0, 10**12, n)
+    step = np.arange(n)
+    xy, heading, reward = _values(rng, (n, robots, 2)), _values(rng, (n, robots)), _values(
+        rng, (n, robots))
+    behaviour = rng.integers(-1, len(names) - 1, (n, robots))  # -1: none (named "")
+    state = rng.integers(-3, 200, (n, robots))
+    ours = pb.robot_states(ns, step, xy, heading, behaviour, pb.strings(names), behaviour + 1,
+                           state, reward)
+    cls = pb.robot_states_class()
+    for s in range(n):
+        expected = cls()
+        _stamp(expected.timestamp, int(ns[s]))
+        expected.step = s
+        for i in range(robots):
+            r = expected.robots.add()
+            r.robot, (r.x, r.y), r.heading = i, xy[s, i], heading[s, i]
+            r.behaviour, r.behaviour_name = behaviour[s, i], names[behaviour[s, i] + 1]
+            r.state, r.reward = state[s, i], reward[s, i]
+        assert ours[s] == expected.SerializeToString(), s
+        assert cls.FromString(ours[s]).robots[3].state == state[s, 3]
+
+
+def test_sphere_updates_are_what_protobuf_serializes():
+    rng = np.random.default_rng(3)
+    count, ids = 25, ["objects/red", "objects/blue", "targets"]
+    spheres = 200
+    entity = rng.integers(0, count * len(ids), spheres)
+    entity[:5] = 0  # several in one entity; many entities stay empty
+    x, y = _values(rng, spheres), _values(rng, spheres)
+    look = rng.integers(0, 3, spheres)
+    z, size, colour = _values(rng, 3), _values(rng, (3, 3)), rng.random((3, 4))
+    ns = rng.integers(1, 10**12, count)
+    ours = pb.sphere_updates(ns, pb.strings(ids), pb.strings(["world"]), entity, x, y, look, z,
+                             size, colour)
+    for u in range(count):
+        expected = SceneUpdate()
+        for j, name in enumerate(ids):
+            e = expected.entities.add()
+            _stamp(e.timestamp, int(ns[u]))
+            e.frame_id, e.id = "world", name
+            e.lifetime.SetInParent()  # present, 0: lives until replaced
+            for p in np.flatnonzero(entity == u * len(ids) + j):  # in their given order
+                s, k = e.spheres.add(), look[p]
+                s.pose.position.x, s.pose.position.y, s.pose.position.z = x[p], y[p], z[k]
+                s.pose.orientation.w = 1.0
+                s.size.x, s.size.y, s.size.z = size[k]
+                s.color.r, s.color.g, s.color.b, s.color.a = colour[k]
+        assert ours[u] == expected.SerializeToString(), u
+
+
+@pytest.mark.parametrize("name", ["foxglove.FrameTransforms", "foxglove.SceneUpdate",
+                                  "balch.RobotStates"])
+def test_a_schema_record_alone_decodes_its_messages(name):
+    """The reader's decoder is built from the schema record's FileDescriptorSet only."""
+    frames = pb.strings(["world", "robot/0"])
+    data = {
+        "foxglove.FrameTransforms": lambda: pb.frame_transforms(
+            np.array([5]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]), frames)[0],
+        "foxglove.SceneUpdate": lambda: pb.sphere_updates(
+            np.array([5]), pb.strings(["a"]), pb.strings(["world"]), np.array([0]),
+            np.array([1.5]), np.array([2.0]), np.array([0]), np.array([0.1]), np.ones((1, 3)),
+            np.ones((1, 4)))[0],
+        "balch.RobotStates": lambda: pb.robot_states(
+            np.array([5]), np.array([7]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]),
+            np.array([[0]]), pb.strings(["wander"]), np.array([[0]]), np.array([[-1]]),
+            np.array([[0.5]]))[0],
+    }[name]()
+    schema = Schema(id=1, name=name, encoding=pb.SCHEMA_ENCODING, data=pb.schema_data(name))
+    decoded = pb.decoder(schema, pb.MESSAGE_ENCODING)(data)
+    assert decoded.DESCRIPTOR.full_name == name
+    if name == "balch.RobotStates":
+        assert (decoded.step, decoded.robots[0].behaviour_name, decoded.robots[0].state) == (
+            7, "wander", -1)
+    elif name == "foxglove.FrameTransforms":
+        assert decoded.transforms[0].translation.x == 1.5
+    else:
+        assert decoded.entities[0].spheres[0].pose.position.y == 2.0
