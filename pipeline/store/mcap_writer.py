@@ -384,11 +384,6 @@ class _Template:
         self.pieces = pieces
         """The fixed text around the slots: len(fields) + 1 pieces."""
 
-    @property
-    def format(self) -> bytes:
-        """The text with one %s per slot, in the order of `fields` (for a small template)."""
-        return b"%s".join(piece.replace(b"%", b"%%") for piece in self.pieces)
-
     def render(self, columns: dict[str, Any], count: int) -> list[bytes]:
         """`count` messages; columns: slot name -> the JSON text (bytes) of its value in each
         message (a list or a (count,) object array)."""
@@ -471,20 +466,16 @@ class _Messages:
         self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots))])
         self.world = protobuf.strings([FRAME])
 
-        stamp = _slot("stamp")  # the step's {"sec": ..., "nsec": ...}
-        self.robot_entities = []
-        """Per robot: its `/scene/robot/<i>` message with a %s per slot, and the slots' names."""
+        self.robot_entities = {}
+        """(robot i, behaviour b) -> the text of i's `/scene/robot/<i>` message showing b before
+        and after its timestamp, the one value that changes from message to message."""
         for i in range(robots):
-            entity = _Template({"deletions": [], "entities": [_robot_entity(
-                i, stamp, teams[i], robot_r, _slot("name"), _slot("label"), _slot("colour"))]})
-            self.robot_entities.append((entity.format, list(entity.fields)))
-        self.looks = {b: {"name": _json(name(b)),
-                          "colour": _json(_colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)]))}
-                      for b in played.tolist()}
-        """Behaviour -> the JSON of its name and robot colour."""
-        self.labels = {(i, b): _json(f"{prefix[teams[i]]}{i}: {name(b)}")
-                       for i in range(robots) for b in np.unique(behaviour[:, i]).tolist()}
-        """(robot, behaviour) -> the JSON of the robot's label."""
+            for b in np.unique(behaviour[:, i]).tolist():
+                colour = _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)])
+                label = f"{prefix[teams[i]]}{i}: {name(b)}"
+                entity = _Template({"deletions": [], "entities": [_robot_entity(
+                    i, _slot("stamp"), teams[i], robot_r, name(b), label, colour)]})
+                self.robot_entities[i, b] = tuple(entity.pieces)
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
         self.kinds = sorted(set(object_kind.tolist()))
@@ -536,12 +527,10 @@ class _Messages:
         switched = now != np.concatenate((before[None], now[:-1]))
         for i in range(self.robot_count):
             rows = np.flatnonzero(switched[:, i])
-            form, slots = self.robot_entities[i]
-            messages = []
-            for stamp, b in zip(_stamp_texts(ns[rows]), now[rows, i].tolist(), strict=True):
-                values = {"stamp": stamp, "label": self.labels[i, b], **self.looks[b]}
-                messages.append(form % tuple(values[name] for name in slots))
-            out[robot_topic(i)] = (every[rows], messages)
+            texts = self.robot_entities
+            out[robot_topic(i)] = (every[rows], [
+                texts[i, b][0] + stamp + texts[i, b][1]
+                for stamp, b in zip(_stamp_texts(ns[rows]), now[rows, i].tolist(), strict=True)])
         return out
 
     def _objects(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -667,9 +656,10 @@ def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, beha
 # --- the MCAP file ----------------------------------------------------------------------------
 
 _MAGIC = b"\x89MCAP0\r\n"
-_MESSAGE = struct.Struct("<BQHIQQ")
-"""A Message record's opcode, length and fixed fields (channel, sequence, log and publish time);
-its data follows."""
+_MESSAGE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                     ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+"""A Message record's opcode, length and fixed fields (channel, sequence, log and publish time),
+packed (31 bytes); its data follows."""
 _MESSAGE_INDEX = struct.Struct("<BQHI")
 """A MessageIndex record's opcode, length, channel and the byte length of its (time, offset)
 pairs, which follow."""
@@ -777,10 +767,13 @@ class _McapFile:
         self._end_time = max(self._end_time, high)
         self._messages += k
         lengths = np.fromiter(map(len, datas), dtype=np.int64, count=k)
-        clock = times.tolist()
-        headers = list(map(_MESSAGE.pack, repeat(Opcode.MESSAGE, k), (lengths + 22).tolist(),
-                           channels.tolist(), sequence.tolist(), clock, clock))
-        ends = np.cumsum(lengths + _MESSAGE.size)
+        packed = np.empty(k, dtype=_MESSAGE)
+        packed["opcode"], packed["length"] = Opcode.MESSAGE, lengths + (_MESSAGE.itemsize - 9)
+        packed["channel"], packed["sequence"] = channels, sequence
+        packed["log_time"] = packed["publish_time"] = times
+        blob, size = packed.tobytes(), _MESSAGE.itemsize
+        headers = [blob[at:at + size] for at in range(0, k * size, size)]
+        ends = np.cumsum(lengths + size)
         i = 0
         while i < k:
             # messages i..j-1 join the open chunk: it closes after the one that takes it past
@@ -791,7 +784,7 @@ class _McapFile:
             parts = [b""] * (2 * (j - i))
             parts[0::2], parts[1::2] = headers[i:j], datas[i:j]
             self._parts += parts
-            offsets = base + ends[i:j] - lengths[i:j] - _MESSAGE.size
+            offsets = base + ends[i:j] - lengths[i:j] - size
             mine, at = channels[i:j], times[i:j]
             present, first = np.unique(mine, return_index=True)
             for c in present[np.argsort(first)].tolist():
