@@ -1,13 +1,11 @@
-"""MCAP replays: channels, schemas, message counts, timestamps and scene contents; the per-step
-channels' protobuf messages decode from the file's own schemas to the canonical bytes, the JSON
-ones' text (rendered from templates) is what json.dumps writes, and the same trial always gives
-the same bytes."""
+"""MCAP replays: channels, schemas, message counts, timestamps and scene contents; every
+message decodes from the file's own protobuf schemas and serializes back to its own bytes
+(canonical protobuf), and the same trial always gives the same bytes."""
 
 from __future__ import annotations
 
 import dataclasses
 import io
-import json
 
 import numpy as np
 import pytest
@@ -76,14 +74,13 @@ def test_channels_schemas_and_counts(traced):
     assert {topic: len(m) for topic, m in messages.items()} == counts
     names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
              for topic, m in messages.items()}
-    scene = ("foxglove.SceneUpdate", "jsonschema", "json")
-    binary = ("foxglove.SceneUpdate", "protobuf", "protobuf")
+    scene = ("foxglove.SceneUpdate", "protobuf", "protobuf")
     assert names == {"/layout": scene, "/tf": ("foxglove.FrameTransforms", "protobuf", "protobuf"),
-                     **dict.fromkeys(robots, scene), "/objects": binary, "/scene": binary,
+                     **dict.fromkeys(robots, scene), "/objects": scene, "/scene": scene,
                      "/robots": ("balch.RobotStates", "protobuf", "protobuf"),
-                     "/events": ("foxglove.Log", "jsonschema", "json")}
-    assert json.loads(messages["/layout"][0][0].data)["title"] == "foxglove.SceneUpdate"
-    for topic in ("/tf", "/scene", "/robots"):  # a FileDescriptorSet naming the message's file
+                     "/events": ("foxglove.Log", "protobuf", "protobuf")}
+    for topic in ("/tf", "/scene", "/robots", "/events"):  # a FileDescriptorSet naming the
+        # message's own file
         schema = messages[topic][0][0]
         files = FileDescriptorSet.FromString(schema.data).file
         assert schema.name.split(".")[1] + ".proto" in {p.name.split("/")[-1] for p in files}
@@ -104,9 +101,10 @@ def test_timestamps_are_step_plus_one_times_dt(traced):
     behaviour = record.trace.behaviour[:, 1]
     changed = [0, *(np.flatnonzero(behaviour[1:] != behaviour[:-1]) + 1).tolist()]
     assert [m.log_time for _, _, m in messages["/scene/robot/1"]] == [times[k] for k in changed]
+    schema, channel, _ = messages["/scene/robot/1"][0]
+    decode = protobuf_messages.decoder(schema, channel.message_encoding)
     for _, _, m in messages["/scene/robot/1"]:  # the entity's own stamp is its message's time
-        stamp = json.loads(m.data)["entities"][0]["timestamp"]
-        assert stamp["sec"] * 10**9 + stamp["nsec"] == m.log_time
+        assert decode(m.data).entities[0].timestamp.ToNanoseconds() == m.log_time
     expected = sorted((int(s) + 1) * 200_000_000 for s in record.events["step"])
     assert [m.log_time for _, _, m in messages["/events"]] == expected
 
@@ -143,7 +141,7 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     tr = record.trace
     layout = {e["id"]: e for e in _decoded(*messages["/layout"][0])["entities"]}
     assert sorted(layout) == ["obstacles", "walls", "zones"]
-    assert all(e["lifetime"] == {"sec": 0, "nsec": 0} for e in layout.values())
+    assert all(e["lifetime"] == "0s" for e in layout.values())
     assert len(layout["walls"]["cubes"]) == 4 and len(layout["obstacles"]["cubes"]) == 5
     assert layout["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
     assert [c["size"]["x"] for c in layout["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
@@ -160,6 +158,8 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     behaviour = f.BEHAVIOURS[tr.behaviour[k, 2]]
     assert robot["texts"][0]["text"] == f"2: {behaviour}"
     assert {m["key"]: m["value"] for m in robot["metadata"]} == {"behaviour": behaviour}
+    rgb = mcap_writer.BEHAVIOUR_COLOURS[tr.behaviour[k, 2] % len(mcap_writer.BEHAVIOUR_COLOURS)]
+    assert robot["cylinders"][0]["color"] == dict(zip("rgba", (*rgb, 1.0), strict=True))
     frame = frames["robot/2"]
     assert frame["parent_frame_id"] == "world"
     assert (frame["translation"]["x"], frame["translation"]["y"]) == tuple(tr.robot_xy[k, 2])
@@ -189,29 +189,27 @@ def test_robot_states_and_events(traced):
     assert robot["state"] == tr.state[42, 3] and robot["reward"] == tr.reward[42, 3]
     assert (robot["x"], robot["y"], robot["heading"]) == (*tr.robot_xy[42, 3],
                                                           tr.robot_heading[42, 3])
-    logs = [json.loads(m.data) for _, _, m in messages["/events"]]
+    logs = [_decoded(*listed) for listed in messages["/events"]]
     order = np.argsort(record.events["step"], kind="stable")
     kinds = [EVENT_KINDS[record.events["kind"][i]] for i in order]
     assert [log["message"].split()[0] for log in logs] == [
         "policy" if k == "policy_change" else k for k in kinds]
-    assert {log["level"] for log in logs} == {2}
+    assert {log["level"] for log in logs} == {"INFO"}
     assert logs[0]["name"] == f"robot/{record.events['robot'][order[0]]}"
 
 
-def test_messages_validate_against_their_schemas(traced):
-    """JSON messages against their JSON schema; every protobuf message decodes from the file's
-    own schema and serializes back to its own bytes (canonical protobuf)."""
+def test_messages_decode_from_their_schemas(traced):
+    """Every message decodes from the file's own schema (a message of another type, or bytes
+    that do not parse, would fail) and serializes back to its own bytes (canonical protobuf:
+    fields in order, defaults left out)."""
     _, _, messages, _ = traced
-    for topic in ("/tf", "/objects", "/scene", "/robots"):
-        schema, channel, _ = messages[topic][0]
+    for topic, listed in messages.items():
+        schema, channel, _ = listed[0]
         decode = protobuf_messages.decoder(schema, channel.message_encoding)
-        for _, _, message in messages[topic]:
-            assert decode(message.data).SerializeToString() == message.data, topic
-    jsonschema = pytest.importorskip("jsonschema")
-    for topic in ("/layout", "/scene/robot/0", "/events"):
-        schema = json.loads(messages[topic][0][0].data)
-        for _, _, message in messages[topic][:3]:
-            jsonschema.validate(json.loads(message.data), schema)
+        for _, _, message in listed:
+            decoded = decode(message.data)
+            assert decoded.DESCRIPTOR.full_name == schema.name, topic
+            assert decoded.SerializeToString() == message.data, topic
 
 
 def test_replay_draws_figure_6_1_shapes():
@@ -234,9 +232,8 @@ def test_replay_draws_figure_6_1_shapes():
     squares = entities["zones"]["cubes"]
     assert [(c["size"]["x"], c["size"]["y"]) for c in squares] == [(1.0, 1.0), (1.0, 1.0)]
     assert [c["pose"]["position"]["x"] for c in squares] == [4.25, 5.75]
-    jsonschema = pytest.importorskip("jsonschema")
-    schema = json.loads(mcap_writer._packaged_schema("SceneUpdate"))
-    jsonschema.validate({"deletions": [], "entities": list(entities.values())}, schema)
+    for entity in entities.values():  # every field a foxglove.SceneEntity's, of its type
+        assert mcap_writer._scene_entity(entity).id == entity["id"]
 
 
 def test_without_scene_draws_robots_with_fallback_radius():
@@ -315,21 +312,6 @@ def test_a_movement_replay_marks_each_robots_attachment_site():
     column = last_scene("column", 3)
     assert len(column["targets"]["spheres"]) == 3
     assert not last_scene("no_formation", 1)["targets"]["spheres"]
-
-
-def _compact(data: bytes) -> bytes:
-    """The message as json.dumps writes it (compact), from its decoded content."""
-    return json.dumps(json.loads(data), separators=(",", ":")).encode()
-
-
-def test_messages_are_the_text_json_dumps_writes(traced):
-    """Rendered from templates, each JSON message is byte for byte json.dumps of its content
-    (same keys in the same order, numbers as repr writes them), across the block boundaries
-    too."""
-    _, _, messages, _ = traced
-    for topic in ("/layout", "/events", *(f"/scene/robot/{i}" for i in range(4))):
-        for _, _, message in messages[topic]:
-            assert message.data == _compact(message.data), topic
 
 
 def test_the_same_trial_gives_the_same_bytes(traced):

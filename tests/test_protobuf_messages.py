@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.records import Schema
 
@@ -98,6 +99,31 @@ def test_sphere_updates_are_what_protobuf_serializes():
                 s.size.x, s.size.y, s.size.z = size[k]
                 s.color.r, s.color.g, s.color.b, s.color.a = colour[k]
         assert ours[u] == expected.SerializeToString(), u
+
+
+def test_stamped_messages_are_what_protobuf_serializes():
+    """A message whose field 1 is its time, the rest serialized once: foxglove.Log as is, and
+    a SceneEntity wrapped as a SceneUpdate's one entity."""
+    rng = np.random.default_rng(4)
+    logs = [Log(level=2, message=f"pickup object {k}", name=f"robot/{k}") for k in range(3)]
+    entities = [SceneUpdate().entities.add(id=f"robot/{k}", frame_id="world") for k in range(3)]
+    ns = np.concatenate(([0, 10**9], rng.integers(0, 10**13, 20)))
+    rows = rng.integers(0, 3, len(ns))
+    ours_logs = pb.stamped(ns, rows, pb.strings([m.SerializeToString() for m in logs]))
+    ours_updates = pb.stamped(ns, rows, pb.strings([e.SerializeToString() for e in entities]),
+                              wrap=2)
+    for u, t in enumerate(ns.tolist()):
+        log = Log()
+        log.CopyFrom(logs[rows[u]])
+        _stamp(log.timestamp, t)
+        log.timestamp.SetInParent()
+        assert ours_logs[u] == log.SerializeToString(), u
+        update = SceneUpdate()
+        entity = update.entities.add()
+        entity.CopyFrom(entities[rows[u]])
+        _stamp(entity.timestamp, t)
+        entity.timestamp.SetInParent()
+        assert ours_updates[u] == update.SerializeToString(), u
 
 
 @pytest.mark.parametrize("name", ["foxglove.FrameTransforms", "foxglove.SceneUpdate",

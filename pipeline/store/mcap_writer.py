@@ -66,19 +66,18 @@ chunk's).
 
 from __future__ import annotations
 
-import functools
-import json
 import math
-import re
 import struct
 import zlib
 from collections.abc import Callable, Sequence
-from importlib import resources
-from itertools import repeat
 from typing import IO, Any
 
 import numpy as np
 import zstandard
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf import json_format
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -188,22 +187,6 @@ def _compressor() -> Callable[[bytes], bytes]:
     parameters = zstandard.ZstdCompressionParameters.from_level(
         ZSTD_LEVEL, window_log=ZSTD_WINDOW_LOG, write_content_size=True)
     return zstandard.ZstdCompressor(compression_params=parameters).compress
-
-
-@functools.cache
-def _packaged_schema(name: str) -> bytes:
-    """A Foxglove JSON schema shipped in `pipeline/store/foxglove_schemas/` (read once)."""
-    return (resources.files("pipeline.store") / "foxglove_schemas" / f"{name}.json").read_bytes()
-
-
-def _dumps(value: Any) -> str:
-    """Compact JSON, as every message is written."""
-    return json.dumps(value, separators=(",", ":"))
-
-
-def _json(value: Any) -> bytes:
-    """`_dumps` as bytes (ASCII: json.dumps escapes everything else)."""
-    return _dumps(value).encode()
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -327,6 +310,19 @@ def static_entities(scene: Scene, ns: int) -> list[dict[str, Any]]:
     ]
 
 
+def _scene_entity(entity: dict[str, Any]) -> SceneEntity:
+    """An entity as `_entity` gives it (foxglove's JSON form, times as {sec, nsec}) as a
+    protobuf foxglove.SceneEntity, its timestamp and lifetime present."""
+    message = json_format.ParseDict(
+        {key: value for key, value in entity.items() if key not in ("timestamp", "lifetime")},
+        SceneEntity())
+    for field in ("timestamp", "lifetime"):
+        time = getattr(message, field)
+        time.SetInParent()
+        time.seconds, time.nanos = entity[field]["sec"], entity[field]["nsec"]
+    return message
+
+
 def _object_colour(kind: int, kind_names: Sequence[str]) -> tuple[float, ...]:
     """Colour of an object kind: by name where known, else by index."""
     name = kind_names[kind] if kind < len(kind_names) else ""
@@ -348,67 +344,6 @@ def _event_text(kind: str, a: int, b: int, behaviours: Sequence[str], kinds: Seq
     if kind == "policy_change":
         return f"policy change: state {a} -> {_behaviour_name(b, behaviours)}"
     return f"{kind} a={a} b={b}"
-
-
-# --- JSON messages from templates -------------------------------------------------------------
-#
-# A JSON message's fixed text (entity ids, sizes, colours, a team's arrows) is dumped once per
-# trial into a template; what changes from message to message fills its slots. The text is what
-# json.dumps would give for the same message.
-
-_SLOT_MARK = "\x00"
-_SLOTS = re.compile(r'"\\u0000(\w+)\\u0000"')
-"""A slot as json.dumps writes it (quotes included)."""
-
-
-def _slot(name: str) -> str:
-    """A template slot filled with a whole JSON value (a number, a string with its quotes, an
-    object): entry k of column `name` in message k."""
-    return f"{_SLOT_MARK}{name}{_SLOT_MARK}"
-
-
-class _Template:
-    """A message as JSON text (bytes) with slots (`_slot`), rendered for many messages at once.
-
-    message: JSON-able data, slot strings among its values.
-    """
-
-    def __init__(self, message: Any) -> None:
-        text = _dumps(message)
-        pieces, self.fields, last = [], [], 0
-        for match in _SLOTS.finditer(text):
-            pieces.append(text[last:match.start()].encode())
-            self.fields.append(match.group(1))
-            last = match.end()
-        pieces.append(text[last:].encode())
-        self.pieces = pieces
-        """The fixed text around the slots: len(fields) + 1 pieces."""
-
-    def render(self, columns: dict[str, Any], count: int) -> list[bytes]:
-        """`count` messages; columns: slot name -> the JSON text (bytes) of its value in each
-        message (a list or a (count,) object array)."""
-        parts: list[Any] = []
-        for piece, name in zip(self.pieces, self.fields, strict=False):
-            column = columns[name]
-            parts += (repeat(piece, count), column if isinstance(column, list) else column.tolist())
-        parts.append(repeat(self.pieces[-1], count))
-        return list(map(b"".join, zip(*parts, strict=False)))
-
-
-def _stamp_texts(ns: np.ndarray) -> list[bytes]:
-    """Each time's foxglove time {"sec": s, "nsec": n} (JSON) from nanoseconds (ints)."""
-    ns = np.asarray(ns, dtype=np.int64).tolist()
-    return [b'{"sec":%d,"nsec":%d}' % divmod(t, 1_000_000_000) for t in ns]
-
-
-def _lookup(codes: np.ndarray, text: Any) -> np.ndarray:
-    """text(code) for every entry of an int array (JSON as bytes), computed once per distinct
-    code (object array, same shape)."""
-    codes = np.asarray(codes)
-    distinct, which = _distinct(codes)
-    table = np.empty(len(distinct), dtype=object)
-    table[:] = [text(c) for (c,) in distinct]
-    return table[which.reshape(codes.shape)]
 
 
 def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
@@ -466,16 +401,24 @@ class _Messages:
         self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots))])
         self.world = protobuf.strings([FRAME])
 
-        self.robot_entities = {}
-        """(robot i, behaviour b) -> the text of i's `/scene/robot/<i>` message showing b before
-        and after its timestamp, the one value that changes from message to message."""
+        entities, self.robot_rest_row = [], np.full((robots, len(played)), -1, dtype=np.int64)
+        """(N, P) row in `robot_rest` of robot i showing behaviour played[p] (-1: never)."""
+        team_entity: dict[int, SceneEntity] = {}
         for i in range(robots):
-            for b in np.unique(behaviour[:, i]).tolist():
-                colour = _colour(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)])
-                label = f"{prefix[teams[i]]}{i}: {name(b)}"
-                entity = _Template({"deletions": [], "entities": [_robot_entity(
-                    i, _slot("stamp"), teams[i], robot_r, name(b), label, colour)]})
-                self.robot_entities[i, b] = tuple(entity.pieces)
+            for p in np.unique(self.played_at[:, i]).tolist():
+                b = int(played[p])
+                if teams[i] not in team_entity:  # parsed once a team, then only what differs
+                    team_entity[teams[i]] = _scene_entity(_robot_entity(
+                        0, _time(0), teams[i], robot_r, "", "", _colour((0.0, 0.0, 0.0))))
+                entity = SceneEntity()
+                entity.CopyFrom(team_entity[teams[i]])
+                _show(entity, i, name(b), f"{prefix[teams[i]]}{i}: {name(b)}",
+                      BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)])
+                entity.ClearField("timestamp")  # field 1, written with each message
+                self.robot_rest_row[i, p] = len(entities)
+                entities.append(entity.SerializeToString())
+        self.robot_rest = protobuf.strings(entities)
+        """Each (robot, behaviour) entity's fields but its timestamp, serialized."""
 
         object_kind = np.asarray(trace.object_kind, dtype=int)
         self.kinds = sorted(set(object_kind.tolist()))
@@ -497,9 +440,9 @@ class _Messages:
             + [_rgba(BEHAVIOUR_COLOURS[b % len(BEHAVIOUR_COLOURS)], 0.8) for b in played.tolist()],
             dtype=float).reshape(-1, 4)
 
-        self.layout = None if scene is None else _json(
-            {"deletions": [], "entities": static_entities(scene, dt_ns)})
-        """The `/layout` message (JSON), None without a scene."""
+        self.layout = None if scene is None else SceneUpdate(entities=[
+            _scene_entity(e) for e in static_entities(scene, dt_ns)]).SerializeToString()
+        """The `/layout` message, None without a scene."""
 
     def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, list[bytes]]]:
         """Topic -> (the steps of its messages, the messages) of steps [start, stop): one a step
@@ -527,10 +470,9 @@ class _Messages:
         switched = now != np.concatenate((before[None], now[:-1]))
         for i in range(self.robot_count):
             rows = np.flatnonzero(switched[:, i])
-            texts = self.robot_entities
-            out[robot_topic(i)] = (every[rows], [
-                texts[i, b][0] + stamp + texts[i, b][1]
-                for stamp, b in zip(_stamp_texts(ns[rows]), now[rows, i].tolist(), strict=True)])
+            shown = self.robot_rest_row[i, self.played_at[start:stop, i][rows]]
+            out[robot_topic(i)] = (every[rows], protobuf.stamped(ns[rows], shown,
+                                                                 self.robot_rest, wrap=2))
         return out
 
     def _objects(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -596,22 +538,18 @@ def _rgba(rgb: Sequence[float], alpha: float = 1.0) -> tuple[float, float, float
 
 def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequence[str],
                 kind_names: Sequence[str]) -> tuple[np.ndarray, list[bytes]]:
-    """(step, foxglove.Log JSON) of every event, stably sorted by step; each logged at
-    (step + 1) * dt_ns by robot `robot/<robot>`. events: columns as in TrialRecord.events."""
+    """(step, foxglove.Log) of every event, stably sorted by step; each logged at
+    (step + 1) * dt_ns by robot `robot/<robot>`, at level INFO. events: columns as in
+    TrialRecord.events."""
     step = np.asarray(events["step"], dtype=np.int64)
     order = np.argsort(step, kind="stable")
     step = step[order]
-    columns = {"stamp": _stamp_texts((step + 1) * dt_ns),
-               "name": _lookup(np.asarray(events["robot"])[order], lambda r: _json(f"robot/{r}"))}
-    distinct, which = _distinct(*(np.asarray(events[c])[order] for c in ("kind", "a", "b")))
-    texts = np.empty(len(distinct), dtype=object)
-    texts[:] = [_json(_event_text(EVENT_KINDS[kind], a, b, behaviour_names, kind_names))
-                for kind, a, b in distinct]
-    columns["message"] = texts[which]
-    log = _Template({"timestamp": _slot("stamp"),
-                     "level": _LOG_INFO, "message": _slot("message"), "name": _slot("name"),
-                     "file": "", "line": 0})
-    return step, log.render(columns, len(order))
+    distinct, which = _distinct(*(np.asarray(events[c])[order]
+                                  for c in ("kind", "a", "b", "robot")))
+    logs = [Log(level=_LOG_INFO, name=f"robot/{robot}", message=_event_text(
+        EVENT_KINDS[kind], a, b, behaviour_names, kind_names)).SerializeToString()
+        for kind, a, b, robot in distinct]
+    return step, protobuf.stamped((step + 1) * dt_ns, which, protobuf.strings(logs))
 
 
 def robot_topic(i: int) -> str:
@@ -651,6 +589,18 @@ def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, beha
             "color": _colour((0.0, 0.0, 0.0)), "text": label,
         }],
     )
+
+
+def _show(entity: SceneEntity, i: int, behaviour: str, label: str,
+          rgb: Sequence[float]) -> None:
+    """Make an entity of `_robot_entity` robot i's, showing `behaviour` (its metadata), `label`
+    and its cylinder in colour rgb: the fields by which one robot's entity differs from
+    another's of the same team."""
+    entity.id = entity.frame_id = f"robot/{i}"
+    entity.metadata[0].value = behaviour
+    entity.texts[0].text = label
+    colour = entity.cylinders[0].color
+    colour.r, colour.g, colour.b, colour.a = _rgba(rgb)
 
 
 # --- the MCAP file ----------------------------------------------------------------------------
@@ -905,26 +855,18 @@ def write_trial(
             "dt": repr(float(trace.dt)),
         },
     )
-    binary = protobuf.MESSAGE_ENCODING
-    schemas = {(name, encoding): mcap.register_schema(name, schema_encoding, data)
-               for name, encoding, schema_encoding, data in (
-        ("foxglove.SceneUpdate", "json", "jsonschema", _packaged_schema("SceneUpdate")),
-        ("foxglove.SceneUpdate", binary, protobuf.SCHEMA_ENCODING,
-         protobuf.schema_data("foxglove.SceneUpdate")),
-        ("foxglove.FrameTransforms", binary, protobuf.SCHEMA_ENCODING,
-         protobuf.schema_data("foxglove.FrameTransforms")),
-        ("balch.RobotStates", binary, protobuf.SCHEMA_ENCODING,
-         protobuf.schema_data("balch.RobotStates")),
-        ("foxglove.Log", "json", "jsonschema", _packaged_schema("Log")))}
+    schemas = {name: mcap.register_schema(name, protobuf.SCHEMA_ENCODING,
+                                          protobuf.schema_data(name))
+               for name in ("foxglove.SceneUpdate", "foxglove.FrameTransforms",
+                            "balch.RobotStates", "foxglove.Log")}
     scene = "foxglove.SceneUpdate"
-    topics = {LAYOUT_TOPIC: (scene, "json")} if messages.layout is not None else {}
-    topics |= {TF_TOPIC: ("foxglove.FrameTransforms", binary)}
-    topics |= {robot_topic(i): (scene, "json") for i in range(messages.robot_count)}
-    topics |= {OBJECTS_TOPIC: (scene, binary)} if messages.kinds else {}
-    topics |= {SCENE_TOPIC: (scene, binary), ROBOTS_TOPIC: ("balch.RobotStates", binary),
-               EVENTS_TOPIC: ("foxglove.Log", "json")}
-    ids = {topic: mcap.register_channel(topic, key[1], schemas[key])
-           for topic, key in topics.items()}
+    topics = {LAYOUT_TOPIC: scene} if messages.layout is not None else {}
+    topics |= {TF_TOPIC: "foxglove.FrameTransforms"}
+    topics |= {robot_topic(i): scene for i in range(messages.robot_count)}
+    topics |= {OBJECTS_TOPIC: scene} if messages.kinds else {}
+    topics |= {SCENE_TOPIC: scene, ROBOTS_TOPIC: "balch.RobotStates", EVENTS_TOPIC: "foxglove.Log"}
+    ids = {topic: mcap.register_channel(topic, protobuf.MESSAGE_ENCODING, schemas[name])
+           for topic, name in topics.items()}
     """Channel ids in the order a step's messages are written."""
     counts = dict.fromkeys(topics, 0)
     if messages.layout is not None:  # first, at step 0's time

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import (
     descriptor_pb2,
@@ -109,8 +110,9 @@ def robot_states_class() -> type:
 @functools.cache
 def schema_data(name: str) -> bytes:
     """The FileDescriptorSet (serialised) of message `name`: foxglove.FrameTransforms,
-    foxglove.SceneUpdate or balch.RobotStates, with every file it imports."""
-    classes = {"foxglove.FrameTransforms": FrameTransforms, "foxglove.SceneUpdate": SceneUpdate}
+    foxglove.SceneUpdate, foxglove.Log or balch.RobotStates, with every file it imports."""
+    classes = {"foxglove.FrameTransforms": FrameTransforms, "foxglove.SceneUpdate": SceneUpdate,
+               "foxglove.Log": Log}
     if name in classes:
         return build_file_descriptor_set(classes[name]).SerializeToString()
     if name == "balch.RobotStates":
@@ -341,12 +343,36 @@ def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.
     return pos
 
 
+@njit(cache=True)
+def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarray,
+             table: np.ndarray, table_at: np.ndarray, wrap: int, starts: np.ndarray) -> int:
+    """Messages whose first field is a timestamp, written as `_frame_transforms` writes: message
+    u is field 1, a google.protobuf.Timestamp (sec[u], nsec[u]), followed by entry rows[u] of a
+    table of the other fields already serialized (as `_text` tables them); where wrap > 0, it is
+    itself field `wrap` of an outer message with no other field (a SceneUpdate's one entity)."""
+    pos = len(buf)
+    count = len(sec)
+    starts[count] = pos
+    for u in range(count - 1, -1, -1):
+        end = pos
+        k = rows[u]
+        size = table_at[k + 1] - table_at[k]
+        pos -= size
+        buf[pos:pos + size] = table[table_at[k]:table_at[k + 1]]
+        pos = _time(buf, pos, 1, sec[u], nsec[u])
+        if wrap > 0:
+            pos = _nested(buf, pos, wrap, end)
+        starts[u] = pos
+    return pos
+
+
 # --- from numpy columns to messages ------------------------------------------------------------
 
 
-def strings(texts: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """A table of strings as the kernels take it: their UTF-8 bytes joined, (K + 1,) bounds."""
-    encoded = [t.encode() for t in texts]
+def strings(texts: list[str] | list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """A table of strings (or of bytes) as the kernels take it: their (UTF-8) bytes joined,
+    (K + 1,) bounds."""
+    encoded = [t.encode() if isinstance(t, str) else t for t in texts]
     at = np.zeros(len(encoded) + 1, dtype=np.int64)
     at[1:] = np.cumsum([len(e) for e in encoded])
     return np.frombuffer(b"".join(encoded), dtype=np.uint8).copy(), at
@@ -430,4 +456,20 @@ def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
     first = _sphere_updates(buf, sec, nsec, *ids, *frame, spheres_at, bits(np.asarray(x)[order]),
                             bits(np.asarray(y)[order]), np.asarray(look, dtype=np.int64)[order],
                             bits(z), bits(size), bits(colour), starts)
+    return _split(buf, first, starts)
+
+
+def stamped(ns: np.ndarray, rows: np.ndarray, rest: tuple[np.ndarray, np.ndarray],
+            wrap: int = 0) -> list[bytes]:
+    """Messages of a type whose field 1 is its timestamp (foxglove.Log, a SceneEntity), each
+    the time ns[u] followed by entry rows[u] of `rest` (a `strings` table of the messages'
+    other fields, serialized once per distinct message); wrapped as field `wrap` of an outer
+    message where wrap > 0 (2: a SceneUpdate of that one entity)."""
+    count = len(ns)
+    sec, nsec = _times(ns)
+    rows = np.asarray(rows, dtype=np.int64)
+    longest = int(np.diff(rest[1]).max()) if len(rest[1]) > 1 else 0
+    buf = np.empty(count * (longest + 40) + 64, dtype=np.uint8)
+    starts = np.empty(count + 1, dtype=np.int64)
+    first = _stamped(buf, sec, nsec, rows, *rest, wrap, starts)
     return _split(buf, first, starts)
