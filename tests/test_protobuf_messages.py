@@ -34,7 +34,7 @@ def test_frame_transforms_are_what_protobuf_serializes():
     ns = np.concatenate(([0, 999_999_999, 10**9], rng.integers(0, 10**13, n - 3)))
     xy, heading = _values(rng, (n, robots, 2)), _values(rng, (n, robots))
     frames = pb.strings(["world", *(f"robot/{i}" for i in range(robots))])
-    ours = pb.frame_transforms(ns, xy, heading, frames)
+    ours = pb.frame_transforms(ns, xy, heading, frames).messages()
     assert len(ours) == n
     for s in range(n):
         expected = FrameTransforms()
@@ -58,7 +58,7 @@ def test_robot_states_are_what_protobuf_serializes():
     behaviour = rng.integers(-1, len(names) - 1, (n, robots))  # -1: none (named "")
     state = rng.integers(-3, 200, (n, robots))
     ours = pb.robot_states(ns, step, xy, heading, behaviour, pb.strings(names), behaviour + 1,
-                           state, reward)
+                           state, reward).messages()
     cls = pb.robot_states_class()
     for s in range(n):
         expected = cls()
@@ -84,7 +84,7 @@ def test_sphere_updates_are_what_protobuf_serializes():
     z, size, colour = _values(rng, 3), _values(rng, (3, 3)), rng.random((3, 4))
     ns = rng.integers(1, 10**12, count)
     ours = pb.sphere_updates(ns, pb.strings(ids), pb.strings(["world"]), entity, x, y, look, z,
-                             size, colour)
+                             size, colour).messages()
     for u in range(count):
         expected = SceneUpdate()
         for j, name in enumerate(ids):
@@ -109,9 +109,9 @@ def test_stamped_messages_are_what_protobuf_serializes():
     entities = [SceneUpdate().entities.add(id=f"robot/{k}", frame_id="world") for k in range(3)]
     ns = np.concatenate(([0, 10**9], rng.integers(0, 10**13, 20)))
     rows = rng.integers(0, 3, len(ns))
-    ours_logs = pb.stamped(ns, rows, pb.strings([m.SerializeToString() for m in logs]))
+    ours_logs = pb.stamped(ns, rows, pb.strings([m.SerializeToString() for m in logs])).messages()
     ours_updates = pb.stamped(ns, rows, pb.strings([e.SerializeToString() for e in entities]),
-                              wrap=2)
+                              wrap=2).messages()
     for u, t in enumerate(ns.tolist()):
         log = Log()
         log.CopyFrom(logs[rows[u]])
@@ -133,15 +133,15 @@ def test_a_schema_record_alone_decodes_its_messages(name):
     frames = pb.strings(["world", "robot/0"])
     data = {
         "foxglove.FrameTransforms": lambda: pb.frame_transforms(
-            np.array([5]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]), frames)[0],
+            np.array([5]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]), frames).messages()[0],
         "foxglove.SceneUpdate": lambda: pb.sphere_updates(
             np.array([5]), pb.strings(["a"]), pb.strings(["world"]), np.array([0]),
             np.array([1.5]), np.array([2.0]), np.array([0]), np.array([0.1]), np.ones((1, 3)),
-            np.ones((1, 4)))[0],
+            np.ones((1, 4))).messages()[0],
         "balch.RobotStates": lambda: pb.robot_states(
             np.array([5]), np.array([7]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]),
             np.array([[0]]), pb.strings(["wander"]), np.array([[0]]), np.array([[-1]]),
-            np.array([[0.5]]))[0],
+            np.array([[0.5]])).messages()[0],
     }[name]()
     schema = Schema(id=1, name=name, encoding=pb.SCHEMA_ENCODING, data=pb.schema_data(name))
     decoded = pb.decoder(schema, pb.MESSAGE_ENCODING)(data)

@@ -94,6 +94,7 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from numba import njit
 
 from pipeline.contract import EVENT_KINDS, Scene, TrialRecord, TrialTrace
 from pipeline.store import protobuf_messages as protobuf
@@ -444,7 +445,7 @@ class _Messages:
             _scene_entity(e) for e in static_entities(scene, dt_ns)]).SerializeToString()
         """The `/layout` message, None without a scene."""
 
-    def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, list[bytes]]]:
+    def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, protobuf.Packed]]:
         """Topic -> (the steps of its messages, the messages) of steps [start, stop): one a step
         on `/tf`, `/scene` and `/robots`; on `/scene/robot/<i>` at step 0 and where robot i's
         behaviour changed; on `/objects` (where the trial has objects) at step 0 and where the
@@ -497,7 +498,7 @@ class _Messages:
         slot = self.slot_of[objects]
         return rows * entities + slot, xy[rows, objects, 0], xy[rows, objects, 1], slot
 
-    def _moving(self, start: int, stop: int, ns: np.ndarray) -> list[bytes]:
+    def _moving(self, start: int, stop: int, ns: np.ndarray) -> protobuf.Packed:
         """Each step's `/scene`: the objects in play that moved that step, one entity per kind,
         and (where the trace has them) a `targets` entity with a marker at each robot's finite
         target point, in robot order, in its behaviour's colour."""
@@ -514,7 +515,7 @@ class _Messages:
         return protobuf.sphere_updates(ns, self.scene_ids, self.world, entity, x, y, look,
                                        self.look_z, self.look_size, self.look_colour)
 
-    def _still(self, start: int, stop: int, ns: np.ndarray) -> tuple[np.ndarray, list[bytes]]:
+    def _still(self, start: int, stop: int, ns: np.ndarray) -> tuple[np.ndarray, protobuf.Packed]:
         """(rows, messages): the `/objects` message at each step of [start, stop) where the set
         of objects lying still (in play, not moved) changed, and at step 0: every one of them,
         one entity per kind."""
@@ -537,7 +538,7 @@ def _rgba(rgb: Sequence[float], alpha: float = 1.0) -> tuple[float, float, float
 
 
 def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequence[str],
-                kind_names: Sequence[str]) -> tuple[np.ndarray, list[bytes]]:
+                kind_names: Sequence[str]) -> tuple[np.ndarray, protobuf.Packed]:
     """(step, foxglove.Log) of every event, stably sorted by step; each logged at
     (step + 1) * dt_ns by robot `robot/<robot>`, at level INFO. events: columns as in
     TrialRecord.events."""
@@ -615,6 +616,20 @@ _MESSAGE_INDEX = struct.Struct("<BQHI")
 pairs, which follow."""
 
 
+@njit(cache=True)
+def _message_records(headers: np.ndarray, data: np.ndarray, starts: np.ndarray,
+                     lengths: np.ndarray, out: np.ndarray) -> None:
+    """Message records one after another into `out`: message p's header (headers[p], (K, 31)
+    bytes) then its data, data[starts[p]:starts[p] + lengths[p]]."""
+    at = 0
+    size = headers.shape[1]
+    for p in range(len(starts)):
+        out[at:at + size] = headers[p]
+        at += size
+        out[at:at + lengths[p]] = data[starts[p]:starts[p] + lengths[p]]
+        at += lengths[p]
+
+
 def _record(record: McapRecord) -> bytes:
     """One record as the `mcap` library serialises it."""
     builder = RecordBuilder()
@@ -657,7 +672,7 @@ class _McapFile:
         self._messages = 0
         # the open chunk: its records, their bytes, its messages and their (time, offset) pairs
         # per channel, in the order of each channel's first message in it
-        self._parts: list[bytes] = []
+        self._parts: list[bytes | memoryview] = []
         self._size = 0
         self._held = 0
         self._chunk_start = self._chunk_end = 0
@@ -699,7 +714,14 @@ class _McapFile:
     def add_messages(self, channels: np.ndarray, times: np.ndarray, datas: list[bytes]) -> None:
         """Messages in the order given (each channel's sequence counts its messages from 0; log
         and publish time alike). channels, times: (K,) ints; datas: K messages."""
-        k = len(datas)
+        packed = protobuf.Packed.of(datas)
+        self.add_packed(channels, times, packed.data, packed.bounds[:-1], np.diff(packed.bounds))
+
+    def add_packed(self, channels: np.ndarray, times: np.ndarray, data: np.ndarray,
+                   starts: np.ndarray, lengths: np.ndarray) -> None:
+        """`add_messages` of K messages lying in one buffer: message p is
+        data[starts[p]:starts[p] + lengths[p]] (data: uint8; the others (K,) ints)."""
+        k = len(starts)
         if not k:
             return
         channels = np.asarray(channels, dtype=np.int64)
@@ -716,14 +738,17 @@ class _McapFile:
         self._start_time = min(self._start_time, low) if self._messages else low
         self._end_time = max(self._end_time, high)
         self._messages += k
-        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=k)
-        packed = np.empty(k, dtype=_MESSAGE)
-        packed["opcode"], packed["length"] = Opcode.MESSAGE, lengths + (_MESSAGE.itemsize - 9)
-        packed["channel"], packed["sequence"] = channels, sequence
-        packed["log_time"] = packed["publish_time"] = times
-        blob, size = packed.tobytes(), _MESSAGE.itemsize
-        headers = [blob[at:at + size] for at in range(0, k * size, size)]
+        lengths = np.asarray(lengths, dtype=np.int64)
+        headers = np.empty(k, dtype=_MESSAGE)
+        headers["opcode"], headers["length"] = Opcode.MESSAGE, lengths + (_MESSAGE.itemsize - 9)
+        headers["channel"], headers["sequence"] = channels, sequence
+        headers["log_time"] = headers["publish_time"] = times
+        size = _MESSAGE.itemsize
         ends = np.cumsum(lengths + size)
+        records = np.empty(int(ends[-1]), dtype=np.uint8)
+        _message_records(headers.view(np.uint8).reshape(k, size), data,
+                         np.asarray(starts, dtype=np.int64), lengths, records)
+        records = memoryview(records)
         i = 0
         while i < k:
             # messages i..j-1 join the open chunk: it closes after the one that takes it past
@@ -731,9 +756,7 @@ class _McapFile:
             base = self._size - (int(ends[i - 1]) if i else 0)
             j = min(k, i + 1 + int(np.searchsorted(ends[i:], self._chunk_size - base,
                                                    side="right")))
-            parts = [b""] * (2 * (j - i))
-            parts[0::2], parts[1::2] = headers[i:j], datas[i:j]
-            self._parts += parts
+            self._parts.append(records[(int(ends[i - 1]) if i else 0):int(ends[j - 1])])
             offsets = base + ends[i:j] - lengths[i:j] - size
             mine, at = channels[i:j], times[i:j]
             present, first = np.unique(mine, return_index=True)
@@ -876,16 +899,20 @@ def write_trial(
         stop = min(start + BLOCK_STEPS, steps)
         block = messages.block(start, stop)
         first, last = np.searchsorted(event_steps, (start, stop))
-        block[EVENTS_TOPIC] = (event_steps[first:last], event_logs[first:last])
+        block[EVENTS_TOPIC] = (event_steps[first:last], event_logs.part(first, last))
         # by step, then channel (the order of `ids`), each channel's messages in their order
         at = np.concatenate([block[topic][0] for topic in block]).astype(np.int64)
         channel = np.concatenate([np.full(len(block[topic][0]), ids[topic], dtype=np.int64)
                                   for topic in block])
-        datas = [data for topic in block for data in block[topic][1]]
+        offset = np.cumsum([0] + [len(block[topic][1].data) for topic in block])
+        starts = np.concatenate([block[topic][1].bounds[:-1] + base
+                                 for topic, base in zip(block, offset.tolist(), strict=False)])
+        lengths = np.concatenate([np.diff(block[topic][1].bounds) for topic in block])
+        data = np.concatenate([block[topic][1].data for topic in block])
         order = np.lexsort((channel, at))  # stable: a channel's messages keep their order
         for topic in block:
             counts[topic] += len(block[topic][1])
-        mcap.add_messages(channel[order], (at[order] + 1) * dt_ns,
-                          [datas[i] for i in order.tolist()])
+        mcap.add_packed(channel[order], (at[order] + 1) * dt_ns, data, starts[order],
+                        lengths[order])
     mcap.finish()
     return counts

@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
@@ -389,11 +389,39 @@ def _signed(values: Any) -> np.ndarray:
     return np.asarray(values, dtype=np.int64).astype(np.uint64)
 
 
-def _split(buf: np.ndarray, first: int, starts: np.ndarray) -> list[bytes]:
-    """The messages the kernel wrote backwards into buf from `first` to its end."""
-    data = buf[first:].tobytes()
-    bounds = (starts - first).tolist()
-    return [data[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+class Packed(NamedTuple):
+    """Messages laid end to end: message p is data[bounds[p]:bounds[p + 1]].
+
+    data: (bytes,) uint8; bounds: (K + 1,) int64, from 0 to len(data).
+    """
+
+    data: np.ndarray
+    bounds: np.ndarray
+
+    @classmethod
+    def of(cls, messages: list[bytes]) -> Packed:
+        """Messages given one by one, packed."""
+        bounds = np.zeros(len(messages) + 1, dtype=np.int64)
+        bounds[1:] = np.cumsum([len(m) for m in messages])
+        return cls(np.frombuffer(b"".join(messages), dtype=np.uint8), bounds)
+
+    def __len__(self) -> int:
+        return len(self.bounds) - 1
+
+    def part(self, first: int, last: int) -> Packed:
+        """Messages first to last - 1."""
+        low = int(self.bounds[first])
+        return Packed(self.data[low:int(self.bounds[last])], self.bounds[first:last + 1] - low)
+
+    def messages(self) -> list[bytes]:
+        """The messages one by one."""
+        data, bounds = self.data.tobytes(), self.bounds.tolist()
+        return [data[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _packed(buf: np.ndarray, first: int, starts: np.ndarray) -> Packed:
+    """The messages a kernel wrote backwards into buf from `first` to its end."""
+    return Packed(buf[first:], starts - first)
 
 
 def _times(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -403,7 +431,7 @@ def _times(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
-                     frames: tuple[np.ndarray, np.ndarray]) -> list[bytes]:
+                     frames: tuple[np.ndarray, np.ndarray]) -> Packed:
     """Each step's foxglove.FrameTransforms: robot i's frame (`frames` entry i + 1) in the
     parent frame (entry 0) at its position, turned by its heading about z. ns: (n,) the steps'
     times; xy: (n, N, 2); heading: (n, N) radians."""
@@ -415,12 +443,12 @@ def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
     xy = np.asarray(xy, dtype=float)
     first = _frame_transforms(buf, sec, nsec, bits(xy[..., 0]), bits(xy[..., 1]),
                               bits(np.sin(half)), bits(np.cos(half)), *frames, starts)
-    return _split(buf, first, starts)
+    return _packed(buf, first, starts)
 
 
 def robot_states(ns: np.ndarray, step: np.ndarray, xy: np.ndarray, heading: np.ndarray,
                  behaviour: np.ndarray, names: tuple[np.ndarray, np.ndarray],
-                 name_row: np.ndarray, state: np.ndarray, reward: np.ndarray) -> list[bytes]:
+                 name_row: np.ndarray, state: np.ndarray, reward: np.ndarray) -> Packed:
     """Each step's balch.RobotStates. ns, step: (n,); xy: (n, N, 2); heading, behaviour,
     state, reward: (n, N); names: a `strings` table, robot i's behaviour name at step s its
     entry name_row[s, i]."""
@@ -434,13 +462,13 @@ def robot_states(ns: np.ndarray, step: np.ndarray, xy: np.ndarray, heading: np.n
                           bits(xy[..., 1]), bits(heading), _signed(behaviour), *names,
                           np.asarray(name_row, dtype=np.int64), _signed(state), bits(reward),
                           starts)
-    return _split(buf, first, starts)
+    return _packed(buf, first, starts)
 
 
 def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
                    frame: tuple[np.ndarray, np.ndarray], entity: np.ndarray, x: np.ndarray,
                    y: np.ndarray, look: np.ndarray, z: np.ndarray, size: np.ndarray,
-                   colour: np.ndarray) -> list[bytes]:
+                   colour: np.ndarray) -> Packed:
     """foxglove.SceneUpdate messages, one at each of U times `ns`, each with entities ids (E:
     `strings`) in `frame`, entity j of message u holding the spheres whose `entity` is u E + j
     in their given order (S spheres: (S,) entity, centre x, y, look; a look's z (L,), size
@@ -456,11 +484,11 @@ def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
     first = _sphere_updates(buf, sec, nsec, *ids, *frame, spheres_at, bits(np.asarray(x)[order]),
                             bits(np.asarray(y)[order]), np.asarray(look, dtype=np.int64)[order],
                             bits(z), bits(size), bits(colour), starts)
-    return _split(buf, first, starts)
+    return _packed(buf, first, starts)
 
 
 def stamped(ns: np.ndarray, rows: np.ndarray, rest: tuple[np.ndarray, np.ndarray],
-            wrap: int = 0) -> list[bytes]:
+            wrap: int = 0) -> Packed:
     """Messages of a type whose field 1 is its timestamp (foxglove.Log, a SceneEntity), each
     the time ns[u] followed by entry rows[u] of `rest` (a `strings` table of the messages'
     other fields, serialized once per distinct message); wrapped as field `wrap` of an outer
@@ -472,4 +500,4 @@ def stamped(ns: np.ndarray, rows: np.ndarray, rest: tuple[np.ndarray, np.ndarray
     buf = np.empty(count * (longest + 40) + 64, dtype=np.uint8)
     starts = np.empty(count + 1, dtype=np.int64)
     first = _stamped(buf, sec, nsec, rows, *rest, wrap, starts)
-    return _split(buf, first, starts)
+    return _packed(buf, first, starts)
