@@ -141,7 +141,7 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     tr = record.trace
     layout = {e["id"]: e for e in _decoded(*messages["/layout"][0])["entities"]}
     assert sorted(layout) == ["obstacles", "walls", "zones"]
-    assert all(e["lifetime"] == "0s" for e in layout.values())
+    assert all(e["lifetime"] == {"seconds": 0, "nanos": 0} for e in layout.values())
     assert len(layout["walls"]["cubes"]) == 4 and len(layout["obstacles"]["cubes"]) == 5
     assert layout["obstacles"]["cubes"][4]["pose"]["position"]["x"] == 5.0
     assert [c["size"]["x"] for c in layout["zones"]["cylinders"]] == [6.0, 1.0, 1.0]
@@ -194,7 +194,7 @@ def test_robot_states_and_events(traced):
     kinds = [EVENT_KINDS[record.events["kind"][i]] for i in order]
     assert [log["message"].split()[0] for log in logs] == [
         "policy" if k == "policy_change" else k for k in kinds]
-    assert {log["level"] for log in logs} == {"INFO"}
+    assert {log["level"] for log in logs} == {2}  # foxglove.LogLevel INFO
     assert logs[0]["name"] == f"robot/{record.events['robot'][order[0]]}"
 
 

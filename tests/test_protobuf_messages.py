@@ -153,3 +153,25 @@ def test_a_schema_record_alone_decodes_its_messages(name):
         assert decoded.transforms[0].translation.x == 1.5
     else:
         assert decoded.entities[0].spheres[0].pose.position.y == 2.0
+
+
+def test_as_dict_gives_every_field_by_its_proto_name():
+    """As `json_format.MessageToDict` with proto names and default-valued fields, but times as
+    {seconds, nanos}, enums as numbers and a nested message never set as its defaults."""
+    from google.protobuf import json_format
+
+    update = SceneUpdate()
+    entity = update.entities.add(id="a", frame_id="world")
+    entity.spheres.add().pose.position.x = 1.5
+    entity.timestamp.SetInParent()
+    ours = pb.as_dict(update)
+    theirs = json_format.MessageToDict(update, preserving_proto_field_name=True,
+                                       always_print_fields_with_no_presence=True)
+    assert ours["entities"][0]["timestamp"] == {"seconds": 0, "nanos": 0}
+    for got in (ours, theirs):
+        sphere = got["entities"][0]["spheres"][0]
+        assert sphere["pose"]["position"] == {"x": 1.5, "y": 0.0, "z": 0.0}
+        assert got["entities"][0]["cubes"] == [] and got["deletions"] == []
+    assert set(ours["entities"][0]) == set(theirs["entities"][0]) | {"lifetime"}
+    assert ours["entities"][0]["lifetime"] == {"seconds": 0, "nanos": 0}
+    assert pb.as_dict(Log(level=2))["level"] == 2

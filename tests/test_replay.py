@@ -240,6 +240,7 @@ def test_a_replay_written_before_tf_is_drawn_from_its_scene_messages(tmp_path):
         writer.add_metadata("trial", {"run_id": "old.run", "trial": "0", "dt": "0.1"})
         schema = writer.register_schema("foxglove.SceneUpdate", "jsonschema", b"{}")
         scene = writer.register_channel("/scene", "json", schema)
+        kept = writer.register_channel("/objects", "json", schema)
         robots = writer.register_channel("/robots", "json", writer.register_schema(
             "balch.RobotStates", "jsonschema", b"{}"))
         for k in range(3):
@@ -253,13 +254,18 @@ def test_a_replay_written_before_tf_is_drawn_from_its_scene_messages(tmp_path):
                 "x": 0.1, "y": 0.1, "z": 0.1}, "color": colour}])
             writer.add_message(scene, t, json.dumps(
                 {"deletions": [], "entities": [walls, robot, ball]}).encode(), t)
+            if k == 1:  # a JSON channel of entities that live until replaced
+                marker = entity("marker", spheres=[{"pose": pose(7.0, 7.0), "size": {
+                    "x": 0.2, "y": 0.2, "z": 0.1}, "color": colour}])
+                writer.add_message(kept, t, json.dumps(
+                    {"deletions": [], "entities": [marker]}).encode(), t)
             writer.add_message(robots, t, b"{}", t)
         writer.finish()
     shown = replay.read_replay(path, ".png", frames=3)
     assert shown.steps == 3 and [f.step for f in shown.frames] == [0, 1, 2]
     assert len(shown.static) == 1 and shown.static[0].width == 10.0
     for k, frame in enumerate(shown.frames):
-        assert sorted(frame.patches) == ["objects/ball", "robot/0"]
+        assert sorted(frame.patches) == sorted(["objects/ball", "robot/0"] + ["marker"] * (k > 0))
         assert [(p.x, p.y) for p in frame.patches["robot/0"]] == [(1.0 + k, 2.0)]
         assert [(p.x, p.y) for p in frame.patches["objects/ball"]] == [(5.0, 5.0 - k)]
     assert shown.behaviours == {"wander": (0.5, 0.5, 0.5, 1.0)}

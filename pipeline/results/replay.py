@@ -34,7 +34,7 @@ from typing import Any
 from mcap.reader import make_reader
 
 from pipeline.store import integrity
-from pipeline.store.protobuf_messages import dict_decoder
+from pipeline.store.protobuf_messages import as_dict, message_decoder
 
 SUFFIXES = (".gif", ".mp4", ".png")
 """Output kinds, chosen by the output file's suffix: animations, or a strip of key frames."""
@@ -367,6 +367,39 @@ def _legend_entries(replay: Replay, entity: dict[str, Any]) -> None:
             replay.teams.setdefault(label[0], _rgba(entity["arrows"][0]["color"]))
 
 
+class _Entity:
+    """A SceneEntity as a message left it: the JSON data, or the protobuf message, turned into
+    the same data the first time it is drawn (most robot entities and objects are replaced
+    before they are: a 3000-step trial writes thousands, a GIF draws 200 steps)."""
+
+    def __init__(self, entity: Any) -> None:
+        self._entity, self._data = entity, entity if isinstance(entity, dict) else None
+
+    def data(self) -> dict[str, Any]:
+        if self._data is None:
+            self._data = as_dict(self._entity)
+        return self._data
+
+
+class _Update:
+    """A foxglove.SceneUpdate message, JSON (a dict) or protobuf."""
+
+    def __init__(self, update: Any) -> None:
+        self._update = update
+
+    def deletions(self) -> list[tuple[int, str]]:
+        """(type, id) of each deletion."""
+        if isinstance(self._update, dict):
+            return [(d.get("type"), d.get("id")) for d in self._update.get("deletions", [])]
+        return [(d.type, d.id) for d in self._update.deletions]
+
+    def entities(self) -> list[tuple[str, _Entity]]:
+        """(id, entity) of each entity."""
+        if isinstance(self._update, dict):
+            return [(e["id"], _Entity(e)) for e in self._update["entities"]]
+        return [(e.id, _Entity(e)) for e in self._update.entities]
+
+
 def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                 frames: int = KEY_FRAMES) -> Replay:
     """The trial in MCAP file `path`, with the frames `steps_to_draw(kind, every, frames)` picks.
@@ -383,12 +416,12 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
     total, dt_ns = _step_clock(path, dict(metadata))
     wanted = set(steps_to_draw(total, kind, every, frames))
     replay = Replay(path, dict(metadata), total, [], [])
-    kept: dict[str, dict[str, dict[str, Any]]] = {}  # topic -> entity id -> entity
+    kept: dict[str, dict[str, _Entity]] = {}  # topic -> entity id -> entity
     now: dict[str, Any] = {"poses": {}, "scene": []}  # as of the step being read
 
     def draw(step: int) -> None:
         frame = Frame(step, (step + 1) * dt_ns / 1e9, {}, {})
-        entities = [e for topic in kept.values() for e in topic.values()] + now["scene"]
+        entities = [e.data() for topic in kept.values() for e in topic.values()] + now["scene"]
         for entity in entities:
             patches, segments = entity_shapes(entity)
             if entity["frame_id"] in now["poses"]:
@@ -401,10 +434,16 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
     step = -1
     decoders: dict[int, Any] = {}  # channel id -> its messages' decoder (JSON or protobuf)
 
-    def decoded(schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
+    def read(schema: Any, channel: Any, data: bytes) -> Any:
+        """The message decoded: a dict (JSON), or a protobuf message."""
         if channel.id not in decoders:
-            decoders[channel.id] = dict_decoder(schema, channel.message_encoding)
+            decoders[channel.id] = message_decoder(schema, channel.message_encoding)
         return decoders[channel.id](data)
+
+    def decoded(schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
+        """The message's content as JSON-like data."""
+        found = read(schema, channel, data)
+        return found if isinstance(found, dict) else as_dict(found)
 
     with open(path, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
@@ -429,14 +468,14 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
             elif topic == LAYOUT_TOPIC:
                 replay.static += [p for entity in decoded(schema, channel, message.data)["entities"]
                                   for p in entity_shapes(entity)[0]]
-            else:  # entities that live until replaced
-                update = decoded(schema, channel, message.data)
+            else:  # entities that live until replaced (turned into data only where drawn)
+                update = _Update(read(schema, channel, message.data))
                 mine = kept.setdefault(topic, {})
-                for gone in update.get("deletions", []):
-                    if gone.get("type") == 1:  # foxglove.SceneEntityDeletion ALL
+                for kind, gone in update.deletions():
+                    if kind == 1:  # foxglove.SceneEntityDeletion ALL
                         mine.clear()
-                    mine.pop(gone.get("id"), None)
-                mine.update((e["id"], e) for e in update["entities"])
+                    mine.pop(gone, None)
+                mine.update(update.entities())
     if step in wanted:
         draw(step)
     if len(replay.teams) < 2:

@@ -1,29 +1,27 @@
 """One MCAP file per traced trial, replayable in Foxglove (ARCHITECTURE.md, "Per-step streams").
 
-Channels. Those written every step, and `/objects`, are protobuf (schema encoding `protobuf`,
-the FileDescriptorSet in the schema record: `pipeline.store.protobuf_messages`, which encodes
-them); the few others are JSON (schema encoding `jsonschema`, the Foxglove schemas in
-`foxglove_schemas/`), readable as text:
+Channels, every one protobuf (message and schema encoding `protobuf`, each schema record the
+FileDescriptorSet of its message: `pipeline.store.protobuf_messages`, which encodes them):
 
-- `/layout`, `foxglove.SceneUpdate` (JSON), one message, at the first step (written only with a
+- `/layout`, `foxglove.SceneUpdate`, one message, at the first step (written only with a
   scene): what never moves, the arena walls (cubes) and obstacles (cylinders for disc
   obstacles, as foraging's gray circles of Figure 6.1; cubes for rectangles), the zones and bins
   (flat, translucent cylinders, or flat cubes for square zones such as foraging's delivery
   areas). Its entities live until replaced (lifetime 0), and Foxglove, seeking, shows each
   topic's latest message before the time sought: the one layout message.
-- `/tf`, `foxglove.FrameTransforms` (protobuf), one message per step: each robot's frame
+- `/tf`, `foxglove.FrameTransforms`, one message per step: each robot's frame
   `robot/<i>` in `world` (its position and heading as a turn about z).
-- `/scene/robot/<i>`, `foxglove.SceneUpdate` (JSON), one channel per robot: its entity
+- `/scene/robot/<i>`, `foxglove.SceneUpdate`, one channel per robot: its entity
   `robot/<i>` in its own frame, frame-locked (it follows the frame as `/tf` moves it): a
   cylinder of its radius coloured by its active behaviour, an arrow along its heading, a label
   "robot: behaviour", metadata its behaviour's name. Written at step 0 and at each step where
   the robot's behaviour changed (a few hundred times a trial where `/scene` drew every robot
   3000 times).
-- `/objects`, `foxglove.SceneUpdate` (protobuf; where the trial has objects): the objects in
+- `/objects`, `foxglove.SceneUpdate` (where the trial has objects): the objects in
   play lying where they lay the step before (at step 0 all of them), as spheres coloured by
   kind, one entity `objects/<kind>` per kind; written at step 0 and at each step where that set
   changed (an object picked up, put down, delivered, pushed).
-- `/scene`, `foxglove.SceneUpdate` (protobuf), one message per step: the objects in play that
+- `/scene`, `foxglove.SceneUpdate`, one message per step: the objects in play that
   moved that step (a carried attractor, the ball; same entity ids as on `/objects`) and, where
   the trace has them, each robot's target point (movement's attachment sites) as a small marker
   in the robot's colour.
@@ -31,10 +29,10 @@ them); the few others are JSON (schema encoding `jsonschema`, the Foxglove schem
 Each channel's latest message is its complete picture, and Foxglove, seeking, shows each
 topic's latest message before the time sought, so a seek shows the right scene at once; the
 scene at a step is the union of the channels' (`pipeline.results.replay` composes it so).
-- `/robots`, `balch.RobotStates` (protobuf, `protobuf_messages.ROBOT_STATES_PROTO`), one
+- `/robots`, `balch.RobotStates` (`protobuf_messages.ROBOT_STATES_PROTO`), one
   message per step: per robot its pose, behaviour (index and name), perceptual state and
   reward, for Foxglove's plot and raw panels.
-- `/events`, `foxglove.Log` (JSON), one message per event (pickups, drops, deliveries,
+- `/events`, `foxglove.Log` (level INFO), one message per event (pickups, drops, deliveries,
   behaviour switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
 
 Everything but the robots is in frame `world` (metres, x right, y up; the arena's lower-left
@@ -51,15 +49,16 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 8.7 MB of
-records, 2.0 MB written; 49 ms of CPU where the same channels all in JSON, rendered from
-templates, took 116 ms for 16 MB of text): a fifth is zstd's pass over the chunks, a fifth the
-compiled encoders of the per-step channels (`protobuf_messages`, a block of `BLOCK_STEPS` steps
-per call, straight from the trace's columns), the rest the JSON robot entities and events
-(templates whose slots are filled with the values' text), the messages' record headers and the
-chunks. `_McapFile` takes a block's messages at once: their record headers packed with one
-struct call each, each chunk's records joined in one call, its message indexes built from
-numpy columns (none of the library's per-message record objects). Messages are written in time
+What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 8.5 MB of
+records, 1.9 MB written; 43 ms of CPU where the same channels in JSON, rendered from templates,
+took 75 ms for 16 MB of text): a quarter is zstd's pass over the chunks, a fifth the compiled
+encoders (`protobuf_messages`: the per-step channels and `/objects` a block of `BLOCK_STEPS`
+steps a call, straight from the trace's columns; a robot's entity and an event's log serialized
+once per distinct message, then only their timestamps written), the rest copying the records
+into the chunks, the blocks' numpy glue and the chunks' message indexes. `_McapFile` takes a
+block's messages at once, packed in one buffer: their record headers one numpy record array,
+the records copied into the chunk by one compiled call, its message indexes built from numpy
+columns (none of the library's per-message record objects). Messages are written in time
 order, so the file never exists as a list of messages in memory (at most one block's and one
 chunk's).
 """
@@ -367,10 +366,10 @@ def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
 
 
 class _Messages:
-    """The messages of a traced trial, a block of steps at a time: one a step on `/tf`,
-    `/robots` and `/scene`, and `/objects` where what lies still changes, all protobuf
-    (`pipeline.store.protobuf_messages`); each robot's entity on `/scene/robot/<i>` (JSON, from
-    a template per robot) where its behaviour changes.
+    """The messages of a traced trial, a block of steps at a time (`pipeline.store.
+    protobuf_messages` encodes them): one a step on `/tf`, `/robots` and `/scene`, `/objects`
+    where what lies still changes, and each robot's entity on `/scene/robot/<i>` where its
+    behaviour changes (serialized once per behaviour it shows, then only its timestamp written).
 
     trace: the TrialTrace (shapes there: T steps, N robots, M objects). scene: the layout (None:
     none drawn, fallback radii). behaviour_names: names of the behaviour indices. dt_ns: the step.

@@ -1,21 +1,25 @@
-"""The replay's binary channels: protobuf schemas and compiled encoders (ARCHITECTURE.md,
-"Per-step streams"; issue 12, "fast replays").
+"""The replays' messages: protobuf schemas and compiled encoders (ARCHITECTURE.md, "Per-step
+streams"; issue 12, "fast replays").
 
-The channels written at every step (`/tf`, `/robots`, `/scene`) and the objects lying still
-(`/objects`) are protobuf messages: `foxglove.FrameTransforms` and `foxglove.SceneUpdate` as the
-Foxglove SDK's schemas define them (`foxglove-schemas-protobuf`, the ecosystem's own), and
+Every channel of a replay is protobuf: `foxglove.FrameTransforms`, `foxglove.SceneUpdate` and
+`foxglove.Log` as Foxglove defines them (`foxglove-schemas-protobuf`, the ecosystem's own), and
 `balch.RobotStates` (`ROBOT_STATES_PROTO`, below). Each channel's schema record carries its
 FileDescriptorSet (schema encoding `protobuf`), so Foxglove and the `mcap` readers decode the
-messages from the file alone (`decoder`).
+messages from the file alone (`decoder`, `dict_decoder`).
 
-The messages are encoded by numba kernels a block of steps at a time, straight from the trace's
-numpy columns: no message objects, no text. Each message is written backwards (its last field
-first, a nested message's length prefixed once its content is written, as upb encodes), so that
-every length is known when it is written. The bytes are what the protobuf library's
-`SerializeToString` gives for the same values (fields in number order, a scalar equal to its
-default left out, every nested message present): tests/test_protobuf_messages.py checks it
-value for value. Doubles are written in full (the Parquet `steps` table holds the same values);
-a double enters a kernel as its bit pattern (uint64), so +0.0 (bits 0) is the one left out.
+The messages written every step (`/tf`, `/robots`, `/scene`) and the objects lying still
+(`/objects`) are encoded by numba kernels a block of steps at a time, straight from the trace's
+numpy columns: no message objects, no text. A message of which only the timestamp changes (a
+robot's entity, an event's log) is serialized once by the protobuf library and written with
+each message's timestamp before it (`stamped`: the timestamp is field 1 of both). Each message
+is written backwards (its last field first, a nested message's length prefixed once its
+content is written, as upb encodes), so that every length is known when it is written. The
+bytes are what the protobuf library's `SerializeToString` gives for the same values (fields in
+number order, a scalar equal to its default left out, every nested message present):
+tests/test_protobuf_messages.py checks it value for value. Doubles are written in full (the
+Parquet `steps` table holds the same values); a double enters a kernel as its bit pattern
+(uint64), so +0.0 (bits 0) is the one left out. The kernels' messages come back packed in
+their buffer (`Packed`), as the MCAP writer copies them into its chunks.
 """
 
 from __future__ import annotations
@@ -32,7 +36,6 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import (
     descriptor_pb2,
     descriptor_pool,
-    json_format,
     message_factory,
     timestamp_pb2,
 )
@@ -126,22 +129,39 @@ def decoder(schema: Any, message_encoding: str) -> Callable[[bytes], Any] | None
     return DecoderFactory().decoder_for(message_encoding, schema)
 
 
-def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[str, Any]]:
-    """A function from a message's bytes to its content as JSON-like data, for a channel of
-    either encoding: a JSON message as json.loads reads it; a protobuf one with its fields'
-    proto names and every field, a default-valued scalar and an empty list included
-    (`MessageToDict`; times are its RFC 3339 text)."""
+def as_dict(message: Any) -> dict[str, Any]:
+    """A protobuf message's content as JSON-like data: every field by its proto name, a
+    default-valued scalar, an empty list and a nested message never set (as its defaults)
+    included, nested messages as dicts (a time as {"seconds", "nanos"}), enums as their
+    numbers. (`json_format.MessageToDict` is three times slower, and gives times as text.)"""
+    out = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        if field.message_type is not None:
+            out[field.name] = ([as_dict(v) for v in value] if field.is_repeated
+                               else as_dict(value))
+        else:
+            out[field.name] = list(value) if field.is_repeated else value
+    return out
+
+
+def message_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], Any]:
+    """A function from a message's bytes to the message, for a channel of either encoding: a
+    JSON message as json.loads reads it, a protobuf one as its class (`decoder`)."""
     if message_encoding == "json":
         return json.loads
     decode = decoder(schema, message_encoding)
     if decode is None:
         raise ValueError(f"cannot decode messages encoded {message_encoding!r}")
+    return decode
 
-    def to_dict(data: bytes) -> dict[str, Any]:
-        return json_format.MessageToDict(decode(data), preserving_proto_field_name=True,
-                                         always_print_fields_with_no_presence=True)
 
-    return to_dict
+def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[str, Any]]:
+    """`message_decoder`, a protobuf message turned into JSON-like data (`as_dict`)."""
+    decode = message_decoder(schema, message_encoding)
+    if message_encoding == "json":
+        return decode
+    return lambda data: as_dict(decode(data))
 
 
 # --- the backward writer's primitives (numba) ------------------------------------------------
