@@ -458,7 +458,8 @@ def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
     n, robots = heading.shape
     half = np.asarray(heading, dtype=float) / 2
     sec, nsec = _times(ns)
-    buf = np.empty(n * (robots * (80 + len(frames[0])) + 16) + 64, dtype=np.uint8)
+    longest = int(np.diff(frames[1]).max())  # a frame's name: each transform holds two
+    buf = np.empty(n * robots * (80 + 2 * longest) + 64, dtype=np.uint8)
     starts = np.empty(n + 1, dtype=np.int64)
     xy = np.asarray(xy, dtype=float)
     first = _frame_transforms(buf, sec, nsec, bits(xy[..., 0]), bits(xy[..., 1]),
