@@ -57,10 +57,10 @@ steps a call, straight from the trace's columns; a robot's entity and an event's
 once per distinct message, then only their timestamps written), the rest copying the records
 into the chunks, the blocks' numpy glue and the chunks' message indexes. `_McapFile` takes a
 block's messages at once, packed in one buffer: their record headers one numpy record array,
-the records copied into the chunk by one compiled call, its message indexes built from numpy
-columns (none of the library's per-message record objects). Messages are written in time
-order, so the file never exists as a list of messages in memory (at most one block's and one
-chunk's).
+each record its header's and its data's views, joined once per chunk, its message indexes
+built from numpy columns (none of the library's per-message record objects). Messages are
+written in time order, so the file never exists as a list of messages in memory (at most one
+block's and one chunk's).
 """
 
 from __future__ import annotations
@@ -93,7 +93,6 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from numba import njit
 
 from pipeline.contract import EVENT_KINDS, Scene, TrialRecord, TrialTrace
 from pipeline.store import protobuf_messages as protobuf
@@ -615,20 +614,6 @@ _MESSAGE_INDEX = struct.Struct("<BQHI")
 pairs, which follow."""
 
 
-@njit(cache=True)
-def _message_records(headers: np.ndarray, data: np.ndarray, starts: np.ndarray,
-                     lengths: np.ndarray, out: np.ndarray) -> None:
-    """Message records one after another into `out`: message p's header (headers[p], (K, 31)
-    bytes) then its data, data[starts[p]:starts[p] + lengths[p]]."""
-    at = 0
-    size = headers.shape[1]
-    for p in range(len(starts)):
-        out[at:at + size] = headers[p]
-        at += size
-        out[at:at + lengths[p]] = data[starts[p]:starts[p] + lengths[p]]
-        at += lengths[p]
-
-
 def _record(record: McapRecord) -> bytes:
     """One record as the `mcap` library serialises it."""
     builder = RecordBuilder()
@@ -744,10 +729,13 @@ class _McapFile:
         headers["log_time"] = headers["publish_time"] = times
         size = _MESSAGE.itemsize
         ends = np.cumsum(lengths + size)
-        records = np.empty(int(ends[-1]), dtype=np.uint8)
-        _message_records(headers.view(np.uint8).reshape(k, size), data,
-                         np.asarray(starts, dtype=np.int64), lengths, records)
-        records = memoryview(records)
+        # each record as its header and its data, views into the two buffers: the chunk's one
+        # join copies them
+        blob, data = headers.tobytes(), memoryview(np.ascontiguousarray(data, dtype=np.uint8))
+        records: list[bytes | memoryview] = [b""] * (2 * k)
+        records[0::2] = [blob[at:at + size] for at in range(0, k * size, size)]
+        records[1::2] = [data[a:b] for a, b in zip(
+            np.asarray(starts).tolist(), (np.asarray(starts) + lengths).tolist(), strict=True)]
         i = 0
         while i < k:
             # messages i..j-1 join the open chunk: it closes after the one that takes it past
@@ -755,7 +743,7 @@ class _McapFile:
             base = self._size - (int(ends[i - 1]) if i else 0)
             j = min(k, i + 1 + int(np.searchsorted(ends[i:], self._chunk_size - base,
                                                    side="right")))
-            self._parts.append(records[(int(ends[i - 1]) if i else 0):int(ends[j - 1])])
+            self._parts += records[2 * i:2 * j]
             offsets = base + ends[i:j] - lengths[i:j] - size
             mine, at = channels[i:j], times[i:j]
             present, first = np.unique(mine, return_index=True)

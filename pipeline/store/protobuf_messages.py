@@ -211,11 +211,12 @@ def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarr
           k: int) -> int:
     """A string field: entry k of a table of strings (their UTF-8 bytes `table`, entry k's
     being table[at[k]:at[k + 1]]), left out where empty."""
-    n = at[k + 1] - at[k]
+    start, n = at[k], at[k + 1] - at[k]
     if n == 0:
         return pos
     pos -= n
-    buf[pos:pos + n] = table[at[k]:at[k + 1]]
+    for j in range(n):  # (a loop: a slice assignment takes seconds longer to compile)
+        buf[pos + j] = table[start + j]
     pos = _varint(buf, pos, _U64(n))
     return _varint(buf, pos, _U64((field << 3) | 2))
 
@@ -376,9 +377,10 @@ def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarra
     for u in range(count - 1, -1, -1):
         end = pos
         k = rows[u]
-        size = table_at[k + 1] - table_at[k]
+        start, size = table_at[k], table_at[k + 1] - table_at[k]
         pos -= size
-        buf[pos:pos + size] = table[table_at[k]:table_at[k + 1]]
+        for j in range(size):
+            buf[pos + j] = table[start + j]
         pos = _time(buf, pos, 1, sec[u], nsec[u])
         if wrap > 0:
             pos = _nested(buf, pos, wrap, end)
