@@ -172,13 +172,13 @@ CHUNK_BYTES = 1024 * 1024
 library's default chunk size)."""
 
 ZSTD_LEVEL = 1
-"""zstd level of the chunks: level 1 here compresses a trial's JSON faster than the library's
-default (3) and a little smaller."""
+"""zstd level of the chunks: level 1 compresses a trial faster than the library's default (3)
+(levels -1 to -3 save 1.4 to 2 ms of a foraging trial's 9.4 at 4 to 20 % larger files)."""
 
 ZSTD_WINDOW_LOG = 18
 """zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): it spans several steps'
-messages, and the matches that count are in the step before's; on a 3000-step trial of each
-task it compresses a sixth faster than 2**19, to the same size."""
+messages, and the matches that count are in the step before's; on a 3000-step foraging trial
+it compresses a tenth faster than 2**19, to the same size (9.4 ms, 1.65 MB)."""
 
 
 def _compressor() -> Callable[[bytes], bytes]:
@@ -193,9 +193,9 @@ def _time(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _pose_of(x: Any, y: Any, z: Any, qz: Any = 0.0, qw: Any = 1.0) -> dict[str, Any]:
-    """A foxglove.Pose from its values as written: numbers, or template slots (`_slot`); the
-    orientation is a turn about z, quaternion (0, 0, qz, qw)."""
+def _pose_of(x: float, y: float, z: float, qz: float = 0.0, qw: float = 1.0) -> dict[str, Any]:
+    """A foxglove.Pose from its values as written; the orientation is a turn about z,
+    quaternion (0, 0, qz, qw)."""
     return {"position": {"x": x, "y": y, "z": z},
             "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}}
 
@@ -220,10 +220,9 @@ def _entity(entity_id: str, stamp: dict[str, Any], metadata: dict[str, str] | No
             frame: str = FRAME, locked: bool = False, **primitives: Any) -> dict[str, Any]:
     """A foxglove.SceneEntity in `frame` that lives until replaced (lifetime 0).
 
-    stamp: its timestamp (`_time`, or slots); locked: it follows its frame as the frame moves
-    (a robot's, through `/tf`), rather than staying where the frame was at its timestamp;
-    primitives: a list per kind (arrows, cubes, ...), or a slot that a template fills with the
-    whole list.
+    stamp: its timestamp (`_time`); locked: it follows its frame as the frame moves (a robot's,
+    through `/tf`), rather than staying where the frame was at its timestamp; primitives: a
+    list per kind (arrows, cubes, ...). Turned into protobuf by `_scene_entity`.
     """
     entity: dict[str, Any] = {
         "timestamp": stamp,
@@ -556,12 +555,12 @@ def robot_topic(i: int) -> str:
     return f"{ROBOT_TOPIC_PREFIX}{i}"
 
 
-def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, behaviour: Any,
-                  label: Any, colour: Any) -> dict[str, Any]:
+def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, behaviour: str,
+                  label: str, colour: dict[str, float]) -> dict[str, Any]:
     """Entity `robot/<i>` in its own frame `robot/<i>` (frame-locked: it follows the robot's
     `/tf` transform): a cylinder in its behaviour's `colour`, an arrow along the frame's x (the
-    robot's heading) in its team's colour, the `label`; metadata: the `behaviour`'s name (all
-    three as written, or slots)."""
+    robot's heading) in its team's colour, the `label`; metadata: the `behaviour`'s name. The
+    fields by which one robot's differs from another's of its team: `_show`."""
 
     def at(z: float) -> dict[str, Any]:
         return _pose_of(0.0, 0.0, round(z, 4))
