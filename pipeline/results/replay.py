@@ -12,7 +12,7 @@ Everything is read from the scene channels (`foxglove.SceneUpdate`: `/layout`, w
 moves, once; `/scene/robot/<i>` and `/objects`, written where they change; `/scene`, one
 complete picture a step of what else moves) and `/tf` (the robots' frames, a message a step),
 each decoded by its channel's encoding (JSON, or protobuf from the file's own schemas:
-`pipeline.store.protobuf_messages.dict_decoder`), as Foxglove shows them at each step
+`pipeline.store.protobuf_messages.message_decoder`, `as_dict`), as Foxglove shows them at each step
 (`read_replay`), so the drawing is the Foxglove scene flattened onto the floor: a cube becomes
 a rectangle, a cylinder or sphere a disc, an arrow a line along its heading; labels become the
 legend. Long trials are subsampled: an animation draws every `every`-th step (by default as
@@ -373,7 +373,7 @@ class _Entity:
     before they are: a 3000-step trial writes thousands, a GIF draws 200 steps)."""
 
     def __init__(self, entity: Any) -> None:
-        self._entity, self._data = entity, entity if isinstance(entity, dict) else None
+        self._entity, self._data = entity, None
 
     def data(self) -> dict[str, Any]:
         if self._data is None:
@@ -442,8 +442,7 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
 
     def decoded(schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
         """The message's content as JSON-like data."""
-        found = read(schema, channel, data)
-        return found if isinstance(found, dict) else as_dict(found)
+        return as_dict(read(schema, channel, data))
 
     with open(path, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):

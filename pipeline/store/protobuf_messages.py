@@ -130,10 +130,13 @@ def decoder(schema: Any, message_encoding: str) -> Callable[[bytes], Any] | None
 
 
 def as_dict(message: Any) -> dict[str, Any]:
-    """A protobuf message's content as JSON-like data: every field by its proto name, a
-    default-valued scalar, an empty list and a nested message never set (as its defaults)
-    included, nested messages as dicts (a time as {"seconds", "nanos"}), enums as their
-    numbers. (`json_format.MessageToDict` is three times slower, and gives times as text.)"""
+    """A message's content as JSON-like data: a JSON message (a dict, as `message_decoder`
+    reads it) as it is; a protobuf one with every field by its proto name, a default-valued
+    scalar, an empty list and a nested message never set (as its defaults) included, nested
+    messages as dicts (a time as {"seconds", "nanos"}), enums as their numbers.
+    (`json_format.MessageToDict` is three times slower, and gives times as text.)"""
+    if isinstance(message, dict):
+        return message
     out = {}
     for field in message.DESCRIPTOR.fields:
         value = getattr(message, field.name)
@@ -157,10 +160,8 @@ def message_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], Any
 
 
 def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[str, Any]]:
-    """`message_decoder`, a protobuf message turned into JSON-like data (`as_dict`)."""
+    """`message_decoder`, its message turned into JSON-like data (`as_dict`)."""
     decode = message_decoder(schema, message_encoding)
-    if message_encoding == "json":
-        return decode
     return lambda data: as_dict(decode(data))
 
 
