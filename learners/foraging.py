@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from analysis.taxonomy import REWARDS
 from learners import fsa
@@ -205,15 +206,57 @@ def learning_state(state: np.ndarray) -> np.ndarray:
     return state
 
 
+REWARD_KINDS = ("local", "global", "shaped")
+"""The foraging rewards, in the order of their codes in `reward_kernel`."""
+
+
+@njit(cache=True)
+def reward_kernel(kinds, delivered, picked, dropped, progress, out) -> None:
+    """Each world b's rewards of kind REWARD_KINDS[kinds[b]] into out[b] (B, N), from the
+    cycle's events (B, N): delivered, picked, dropped (bool), progress (int8, +1 / -1 / 0). Every
+    column is rewarded, a team's own robots and the columns past them alike.
+
+    R_local (thesis 6.4): +1 to the robot that delivered, else -1. R_global: +1 to every robot
+    when any robot of its team delivered, else -1. R_shaped = R_event + R_progress (R_intruder
+    not used, SPEC.md section 3): R_event +1 delivered, +1 picked up, -3 dropped outside its
+    bin, else -1; R_progress +0.5 / -0.5 when holding an attractor and moving towards / away
+    from its bin. (One kernel for the engine's compiled trials and the functions below.)"""
+    B, N = delivered.shape
+    for b in range(B):
+        kind = kinds[b]
+        if kind == 1:
+            team = -1.0
+            for n in range(N):
+                if delivered[b, n]:
+                    team = 1.0
+            for n in range(N):
+                out[b, n] = team
+        else:
+            for n in range(N):
+                if kind == 0:
+                    out[b, n] = 1.0 if delivered[b, n] else -1.0
+                else:
+                    event = 1.0 if delivered[b, n] or picked[b, n] else (
+                        -3.0 if dropped[b, n] else -1.0)
+                    out[b, n] = event + 0.5 * progress[b, n]
+
+
+def _rewards(kind: str, ev) -> np.ndarray:
+    """Every world's rewards of one kind (B, N) from the task's events (`reward_kernel`)."""
+    out = np.empty(ev.delivered.shape)
+    kinds = np.full(len(out), REWARD_KINDS.index(kind), dtype=np.int64)
+    reward_kernel(kinds, ev.delivered, ev.picked, ev.dropped, ev.progress, out)
+    return out
+
+
 def reward_local(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_local (thesis 6.4): +1 to the robot that delivered, else -1. ev: the task's events."""
-    return np.where(ev.delivered, 1.0, -1.0)
+    return _rewards("local", ev)
 
 
 def reward_global(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     """R_global (thesis 6.4): +1 to every robot when any robot of its team delivered, else -1."""
-    team = np.where(ev.delivered.any(-1, keepdims=True), 1.0, -1.0)  # (B, 1)
-    return np.repeat(team, ev.delivered.shape[1], axis=1)
+    return _rewards("global", ev)
 
 
 def reward_shaped(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
@@ -222,8 +265,7 @@ def reward_shaped(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
     R_event: +1 delivered, +1 picked up, -3 dropped outside its bin, else -1;
     R_progress: +0.5 / -0.5 when holding an attractor and moving towards / away from its bin.
     """
-    event = np.where(ev.delivered | ev.picked, 1.0, np.where(ev.dropped, -3.0, -1.0))
-    return event + 0.5 * ev.progress
+    return _rewards("shaped", ev)
 
 
 RewardFn = Callable[..., np.ndarray]

@@ -115,22 +115,32 @@ def _bench_batch(task: str, condition: str, learning: bool, robots: int, batch: 
 def _fine_masks(worlds_class: type) -> Iterator[list[np.ndarray | None]]:
     """Records, after every `step` of the task's worlds inside the block, which worlds it stepped
     in `substeps` physics steps that cycle (the worlds' `stepped_finely`, (B,) bool), so the
-    bare physics replays the task's own stepping. A task without it (soccer) records nothing:
-    it steps every world finely."""
+    bare physics replays the task's own stepping; for trials played by a compiled trial
+    (`pipeline.simulate.compiled_trial`, which calls no `step`), each world set's
+    `fine_history` rows at the block's end. A task without either (soccer) records nothing: it
+    steps every world finely."""
     log: list[np.ndarray | None] = []
-    original = worlds_class.step
+    built: list[Any] = []
+    step_method, init_method = worlds_class.step, worlds_class.__init__
 
     def step(self, *args, **kwargs):
-        out = original(self, *args, **kwargs)
+        out = step_method(self, *args, **kwargs)
         fine = getattr(self, "stepped_finely", None)
         log.append(None if fine is None else np.array(fine, dtype=bool))
         return out
 
-    worlds_class.step = step
+    def init(self, *args, **kwargs):
+        init_method(self, *args, **kwargs)
+        built.append(self)
+
+    worlds_class.step, worlds_class.__init__ = step, init
     try:
         yield log
     finally:
-        worlds_class.step = original
+        worlds_class.step, worlds_class.__init__ = step_method, init_method
+    if not log:
+        for worlds in built:
+            log.extend(getattr(worlds, "fine_history", ()))
 
 
 def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,

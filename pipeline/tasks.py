@@ -86,6 +86,10 @@ class Task:
     sim: ModuleType
     team: ModuleType
     results: ModuleType | None = None
+    compiled_trial: str | None = None
+    """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays a
+    whole learning trial of the task's worlds in one compiled call, the engine's cycle with
+    the same numbers (named, not imported: the engine's stage holds it)."""
 
     @property
     def name(self) -> str:
@@ -145,7 +149,8 @@ class Task:
 
 
 TASKS: dict[str, Task] = {
-    "foraging": Task(sim.tasks.foraging, learners.foraging),
+    "foraging": Task(sim.tasks.foraging, learners.foraging,
+                     compiled_trial="foraging_trial"),
     "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
     "movement": Task(sim.tasks.movement, learners.movement, analysis.movement),
 }

@@ -106,9 +106,9 @@ def test_learners_of_every_team_size_share_a_batch(task, sizes, rewards, params)
 
 
 def test_row_sums_are_numpys_for_every_team_size():
-    """`_add_row_sums` (a world's reward sum over its own robots) has numpy's bits: rows of
+    """`add_row_sums` (a world's reward sum over its own robots) has numpy's bits: rows of
     1 to 20 values summed as numpy sums a (K, n) array, signed zeros included."""
-    from pipeline.simulate.engine import _add_row_sums
+    from pipeline.simulate.row_sums import add_row_sums
 
     rng = np.random.default_rng(3)
     for n in range(1, 21):
@@ -121,7 +121,7 @@ def test_row_sums_are_numpys_for_every_team_size():
         start = rng.standard_normal(500)
         start[:3] = -0.0
         got = start.copy()
-        _add_row_sums(padded, np.full(500, n), active, got)
+        add_row_sums(padded, np.full(500, n), active, got)
         want = start + x.sum(-1) * active
         assert np.array_equal(got.view(np.int64), want.view(np.int64)), n
 

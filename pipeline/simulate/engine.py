@@ -39,6 +39,11 @@ one trial after another on one slot each. Where the task's worlds restart one by
 group at once (a movement team that has crossed, a simplified game at its last goal) while the
 others play on; elsewhere the group's trials end together. Records go to the sink in (trial,
 run) order either way.
+
+A task whose learning cycle is compiled end to end (`Task.compiled_trial`: foraging) plays each
+learning trial in one compiled call (`pipeline.simulate.compiled_trial`) instead of the cycle
+written out in `_play_group`; the numbers are the same (tested), the interpreter's share of a
+cycle is gone.
 """
 
 from __future__ import annotations
@@ -55,7 +60,8 @@ from numba import njit
 from learners.qlearning import QLearners, QParams
 from pipeline import tasks
 from pipeline.contract import EVENT_KINDS, RunRecord, RunSpec, Scene, Sink, TrialRecord, TrialTrace
-from pipeline.simulate import seeding
+from pipeline.simulate import compiled_trial, seeding
+from pipeline.simulate.row_sums import add_row_sums
 
 _KIND = {name: i for i, name in enumerate(EVENT_KINDS)}
 
@@ -210,11 +216,14 @@ def run_batch(
     stop: int,
     state: BatchState | None = None,
     trace: Callable[[int], bool] = lambda trial: False,
+    compiled: bool = True,
 ) -> BatchState:
     """Run trials [start, stop) of every run in the batch; feed the sink; return the new state.
 
     sink.trial is called once per (run, trial) in run order, sink.run_end once per run when
-    stop reaches the runs' trial count.
+    stop reaches the runs' trial count. compiled: learning trials of a task that has a
+    compiled trial (`Task.compiled_trial`) are played by it (False: by the cycle written out
+    in `_play_group`, which gives the same numbers; the tests compare the two).
     """
     runs = batch.runs
     first = runs[0]
@@ -276,7 +285,9 @@ def run_batch(
 
     context = _Context(runs, seed, world, team_module, p, N, sizes, T, S, actions, layouts, scenes,
                        learners, team_key, reward_key, opponent_key, teams, opponents,
-                       reward_fns, reward_p, window_start, eval_start)
+                       reward_fns, reward_p, window_start, eval_start,
+                       getattr(compiled_trial, task.compiled_trial)
+                       if compiled and task.compiled_trial is not None else None)
     queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
     for group in trial_groups(start, stop, trace, lanes, queued=queued):
         _play_group(context, group, lanes, trace(group[0]), state, sink)
@@ -306,8 +317,9 @@ class _Context:
     run's; sizes (B,) each run's team, T cycles at most, S
     learner states, the learner actions' behaviours), each run's layout and scene, the
     learners, each world's team, reward and opponent key, the teams, opponents, rewards and
-    the rewards' parameters by key, and the
-    first trials of the visit window and of the greedy evaluation."""
+    the rewards' parameters by key, the
+    first trials of the visit window and of the greedy evaluation, and the task's compiled
+    trial where the batch plays it (None: the cycle of `_play_group`)."""
 
     runs: tuple[RunSpec, ...]
     seed: int
@@ -331,6 +343,7 @@ class _Context:
     reward_p: dict[Any, Any]
     window_start: int
     eval_start: int
+    compiled_trial: Callable[..., tuple] | None
 
 
 def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state: BatchState,
@@ -445,11 +458,20 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         reward[k] = 0.0
         reward_sum[k] = 0.0
 
+    cycles = T * len(group)  # the group's cycles at most (its first trials' steps)
+    if ctx.compiled_trial is not None and learners is not None and opponents is None:
+        # the task plays the whole trial in one compiled call, cycle for cycle as below
+        # (learning: one slot per run, every world playing to the trial's end)
+        log.add(*ctx.compiled_trial(worlds, learners, actions, ctx.reward_key, states, reward,
+                                    reward_sum, robots, rec))
+        played[:] = T
+        finish(slots)
+        cycles = 0
     cap_at = T  # the group's cycle at which the next running slot reaches T cycles
     aligned = True  # every slot at the group's cycle t, record id = slot (none has restarted)
     done = worlds.done
     refresh = True  # the slots playing may have changed since `active` was taken
-    for t in range(T * len(group)):  # t: cycles of the group (its first trials' steps)
+    for t in range(cycles):  # t: cycles of the group (its first trials' steps)
         if refresh:  # (a task whose worlds never end early: only at the trials' ends)
             active = ~(done | idle)
             count = np.count_nonzero(active)
@@ -499,7 +521,7 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
                 log.add(step[bi], kind, record_of[bi], ni, ai, vi)
         if reward_fns is not None:
             reward = _held(playing, by_reward.reward(reward_fns, ev, N, reward_p), reward)
-            _add_row_sums(reward, robots, active, reward_sum)
+            add_row_sums(reward, robots, active, reward_sum)
         if rec is not None:
             rec.record(t, worlds, commands, observed, reward)
         played += active
@@ -645,41 +667,6 @@ def _explore_draws(rng: np.random.Generator, T: int, n: int, N: int,
     u[:, :n] = rng.random((T, n))
     a[:, :n] = rng.integers(0, actions, (T, n))
     return u, a
-
-
-@njit(cache=True)
-def _add_row_sums(x: np.ndarray, robots: np.ndarray, active: np.ndarray,
-                  out: np.ndarray) -> None:
-    """out[b] += the sum of x[b, :robots[b]] times active[b] (x (B, N) float64, robots (B,),
-    active (B,) bool), each row summed as numpy sums the rows of a (K, robots[b]) array: in
-    order from 0.0 under 8 values, else 0.0 plus numpy's pairwise blocks of 8 (numpy 2.4, rows
-    of up to its block of 128 values), so that a world's reward sum has the same bits whatever
-    team sizes share its batch (tested against numpy)."""
-    for b in range(x.shape[0]):
-        n = robots[b]
-        if n < 8:
-            total = 0.0
-            for i in range(n):
-                total += x[b, i]
-        else:
-            r0, r1, r2, r3 = x[b, 0], x[b, 1], x[b, 2], x[b, 3]
-            r4, r5, r6, r7 = x[b, 4], x[b, 5], x[b, 6], x[b, 7]
-            i = 8
-            while i < n - n % 8:
-                r0 += x[b, i]
-                r1 += x[b, i + 1]
-                r2 += x[b, i + 2]
-                r3 += x[b, i + 3]
-                r4 += x[b, i + 4]
-                r5 += x[b, i + 5]
-                r6 += x[b, i + 6]
-                r7 += x[b, i + 7]
-                i += 8
-            total = 0.0 + (((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)))  # from 0.0
-            while i < n:
-                total += x[b, i]
-                i += 1
-        out[b] += total * (1.0 if active[b] else 0.0)
 
 
 def _held(playing: np.ndarray | None, new: np.ndarray, old: np.ndarray | int) -> np.ndarray:

@@ -471,6 +471,8 @@ class ForagingWorlds:
         self.vectors = np.zeros((B, N, len(SCHEMAS)), dtype=np.complex128)
         self.static_gap = np.zeros((B, N, 4 + K))
         self._fine = np.ones(B, dtype=bool)
+        # (T, B): the worlds each cycle stepped finely, as a compiled trial records them (bench)
+        self.fine_history = np.zeros((p.trial_steps, B), dtype=bool)
         self._velocity = np.zeros((B, N), dtype=np.complex128)
         self._no_behaviour = np.zeros((B, N), dtype=np.int64)
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
