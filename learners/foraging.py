@@ -130,6 +130,12 @@ class HandCodedTeam:
         self._table = fsa.transition_table(self._rules, len(behaviour_names),
                                            1 << len(feature_names), n)
 
+    @property
+    def table(self) -> np.ndarray:
+        """(A, S, N) the team's next behaviour of robot n from behaviour a in state s
+        (`learners.fsa.transition_table`; compiled trials look it up)."""
+        return self._table
+
     def initial(self, n_worlds: int) -> np.ndarray:
         """Starting behaviours (B, N): every robot searches (the sorter near home)."""
         b = self.b

@@ -47,6 +47,8 @@ def _same_everything(a, b) -> None:
                 assert np.array_equal(getattr(x.trace, field), getattr(y.trace, field)), field
     for field in ("q", "epsilon", "visits"):
         assert np.array_equal(getattr(state_a, field), getattr(state_b, field)), field
+    for x, y in zip(sink_a.runs, sink_b.runs, strict=True):
+        assert x.roles is None and y.roles is None or np.array_equal(x.roles, y.roles)
 
 
 @pytest.mark.parametrize("variants, common", [
@@ -63,6 +65,17 @@ def test_compiled_trial_gives_the_python_cycles_numbers(variants, common) -> Non
     assert sum(r.metrics["deliveries"] for r in sink.trials) > 0
     kinds = {int(k) for r in sink.trials for k in r.events["kind"]}
     assert len(kinds) >= 4
+
+
+def test_compiled_hand_coded_trials_give_the_python_cycles_numbers() -> None:
+    """Hand-coded teams: several trials of every run side by side (the engine's lanes), a
+    traced trial alone, each world's team table."""
+    specs = tuple(RunSpec("foraging", "test", team, False, 4, w, 5, (("trial_steps", 250),))
+                  for team in ("homogeneous", "territorial", "colour") for w in (0, 1))
+    compiled = _play(specs, True, traced=(2,), cuts=(3, 5))
+    _same_everything(compiled, _play(specs, False, traced=(2,), cuts=(3, 5)))
+    assert sum(r.metrics["deliveries"] for r in compiled[0].trials) > 0
+    assert sum(r.trace is not None for r in compiled[0].trials) == len(specs)
 
 
 def test_the_registry_gives_foraging_a_compiled_trial() -> None:

@@ -41,43 +41,53 @@ _FIRST_CAPACITY = 1 << 14
 """Events the buffer holds before it first grows (it doubles as needed)."""
 
 
-def foraging_trial(worlds: foraging.ForagingWorlds, learners: Any, actions: np.ndarray,
-                   reward_names: list[str], states: np.ndarray, reward: np.ndarray,
-                   reward_sum: np.ndarray, robots: np.ndarray, trace: Any = None) -> tuple:
-    """Play one whole trial of every world of `worlds` with its learners, in place.
+def foraging_trial(worlds: foraging.ForagingWorlds, states: np.ndarray, behaviour: np.ndarray,
+                   robots: np.ndarray, trace: Any = None, learners: Any = None,
+                   actions: np.ndarray | None = None, reward_names: list[str] | None = None,
+                   reward: np.ndarray | None = None, reward_sum: np.ndarray | None = None,
+                   teams: list[Any] | None = None) -> tuple:
+    """Play one whole trial of every world of `worlds`, in place: with learners, or with each
+    world's hand-coded team.
 
-    learners: the batch's `learners.qlearning.QLearners` (its trial begun); actions (A,) the
-    behaviour of each learner action; reward_names (B,) each world's reward (REWARD_KINDS);
-    states (T, B, N) int64 written with each cycle's learner states; reward (B, N) the previous
-    cycle's rewards on entry (zeros at a trial's start), the last cycle's on return; reward_sum
-    (B,) adds each world's rewards over its own robots (robots (B,)); trace: the engine's
-    `_Trace` buffers, filled cycle by cycle, or None. The worlds' `fine_history` (T, B) records
-    the worlds each cycle stepped finely (bench). Returns the trial's events as the engine's log
-    takes them: (step, (EVENT_KINDS, kind codes), world, robot, a, b), (K,) arrays each.
+    states (T, B, N) int64 written with each cycle's states; behaviour (B, N) each robot's
+    behaviour before the first cycle (-1 for learners; the team's initial behaviours), left at
+    the last cycle's; robots (B,) each world's team; trace: the engine's `_Trace` buffers,
+    filled cycle by cycle, or None.
+    Learning: learners, the batch's `learners.qlearning.QLearners` (its trial begun); actions
+    (A,) the behaviour of each learner action; reward_names (B,) each world's reward
+    (REWARD_KINDS); reward (B, N) the previous cycle's rewards on entry (zeros at a trial's
+    start), the last cycle's on return; reward_sum (B,) adds each world's rewards over its own
+    robots. Hand-coded: teams (B,) each world's `learners.foraging.HandCodedTeam`.
+    The worlds' `fine_history` (T, B) records the worlds each cycle stepped finely (bench).
+    Returns the trial's events as the engine's log takes them: (step, (EVENT_KINDS, kind
+    codes), world, robot, a, b), (K,) arrays each.
     """
     T = states.shape[0]
     B, N = worlds.B, worlds.N
-    kinds = np.array([foraging_teams.REWARD_KINDS.index(name) for name in reward_names],
-                     dtype=np.int64)
     codes = np.array([EVENT_KINDS.index(name) for name in
                       ("policy_change", "switch", *foraging.EVENTS)], dtype=np.int64)
-    traced = trace is not None
-    if traced:
-        pos, heading, attractors, status = trace.raw
-        records = (pos, heading, attractors, status, trace.behaviour, trace.state, trace.reward)
+    if trace is not None:
+        records = (*trace.raw, trace.behaviour, trace.state, trace.reward)
     else:
         records = (np.zeros((0, B, N), np.complex128), np.zeros((0, B, N), np.complex128),
                    np.zeros((0, B, worlds.M), np.complex128), np.zeros((0, B, worlds.M), np.int8),
                    *(np.zeros((0, B, N), np.int16) for _ in range(2)), np.zeros((0, B, N)))
-    ev = worlds._events
-    events, count = _trial_kernel(
-        T, worlds._noise_period, worlds._noise, worlds.step_index, worlds._observe_args,
-        worlds._to_red, worlds._to_blue, learners.action, learners._changed, learners._act_args,
-        worlds._step_args, ev.delivered, ev.picked, ev.dropped, ev.progress, worlds._found,
-        worlds._fine, worlds.fine_history, np.ascontiguousarray(actions, dtype=np.int64), kinds,
-        codes, states, reward, reward_sum, robots, traced, *records)
+    shared = (T, worlds._noise_period, worlds._noise, worlds.step_index, worlds._observe_args,
+              worlds._to_red, worlds._to_blue, worlds._step_args, worlds._found, worlds._fine,
+              worlds.fine_history, codes, states, behaviour, trace is not None, records)
+    if learners is not None:
+        ev = worlds._events
+        kinds = np.array([foraging_teams.REWARD_KINDS.index(name) for name in reward_names],
+                         dtype=np.int64)
+        events, count = _learning_kernel(
+            *shared, learners.action, learners._changed, learners._act_args, ev.delivered,
+            ev.picked, ev.dropped, ev.progress, np.ascontiguousarray(actions, dtype=np.int64),
+            kinds, reward, reward_sum, robots)
+    else:
+        tables = np.stack([team.table for team in teams])  # (B, A, S, N)
+        events, count = _hand_coded_kernel(*shared, tables)
     worlds.step_index += T
-    ev.count = -1  # the events of the last cycle are in the returned log, not to be read again
+    worlds._events.count = -1  # the last cycle's events are in the log returned, not to read
     step, kind, b, n, a, v = events[:, :count]
     return step, (EVENT_KINDS, kind), b, n, a, v
 
@@ -96,79 +106,137 @@ def _room(events, count, more):
 
 
 @njit(cache=True)
-def _trial_kernel(T, period, noise, first_step, observe_args, to_red, to_blue, chosen, changed,
-                  act_args, step_args, delivered, picked, dropped, progress, found, fine,
-                  fine_history, actions, kinds, codes, states, reward, reward_sum, robots, traced,
-                  rec_pos, rec_heading, rec_attractors, rec_status, rec_behaviour, rec_state,
-                  rec_reward):
-    """`foraging_trial`'s T cycles. Per cycle t: observe (states[t]), the learners' query at
-    step t with the previous rewards (policy changes logged), the chosen actions' behaviours
-    (switches logged from t = 1), the task's step with noise draw (first_step + t) // period
-    (its events logged), the rewards of each world's kind (kinds (B,), REWARD_KINDS) and their
-    row sums; traced: the step's record. codes: the EVENT_KINDS codes of policy_change, switch
+def _log(events, count, t, code, b, n, a, v) -> int:
+    """One event at column `count` of `events` (room made first); returns the new count."""
+    events[0, count] = t
+    events[1, count] = code
+    events[2, count] = b
+    events[3, count] = n
+    events[4, count] = a
+    events[5, count] = v
+    return count + 1
+
+
+@njit(cache=True)
+def _observe(t, observe_args, to_red, to_blue, state, states):
+    """Cycle t's perception (`sim.tasks.foraging._observe_kernel`) into state (B, N) and
+    states[t]."""
+    foraging._observe_kernel(*observe_args, state, to_red, to_blue)
+    B, N = state.shape
+    for b in range(B):
+        for n in range(N):
+            states[t, b, n] = state[b, n]
+
+
+@njit(cache=True)
+def _switch_and_step(t, new, behaviour, period, noise, first_step, step_args, found, fine,
+                     fine_history, codes, events, count):
+    """Cycle t from the new behaviours (B, N) on: switches logged (from t = 1), behaviour set,
+    the task's step (`sim.tasks.foraging._step_kernel`, noise draw (first_step + t) // period)
+    and its events logged, the fine steps recorded. Returns (events, count)."""
+    B, N = new.shape
+    events = _room(events, count, B * N)
+    for b in range(B):
+        for n in range(N):
+            if t > 0 and new[b, n] != behaviour[b, n]:
+                count = _log(events, count, t, codes[1], b, n, behaviour[b, n], new[b, n])
+            behaviour[b, n] = new[b, n]
+    found_now = foraging._step_kernel(behaviour, noise[(first_step + t) // period], *step_args)
+    events = _room(events, count, found_now)
+    for k in range(found_now):
+        count = _log(events, count, t, codes[2 + found[4, k]], found[0, k], found[1, k],
+                     found[2, k], found[3, k])
+    for b in range(B):
+        fine_history[t, b] = fine[b]
+    return events, count
+
+
+@njit(cache=True)
+def _record(t, observe_args, behaviour, state, reward, records):
+    """A traced cycle t: the worlds' `trace_raw` (positions, headings, attractors and their
+    status, as `observe_args` holds them), behaviours, states and (learning) rewards."""
+    pos, heading, attractors, status = observe_args[1], observe_args[2], observe_args[3], \
+        observe_args[4]
+    rec_pos, rec_heading, rec_attractors, rec_status, rec_behaviour, rec_state, rec_reward = \
+        records
+    B, N = behaviour.shape
+    for b in range(B):
+        for n in range(N):
+            rec_pos[t, b, n] = pos[b, n]
+            rec_heading[t, b, n] = heading[b, n]
+            rec_behaviour[t, b, n] = behaviour[b, n]
+            rec_state[t, b, n] = state[b, n]
+            if reward.shape[0] > 0:
+                rec_reward[t, b, n] = reward[b, n]
+        for m in range(attractors.shape[1]):
+            rec_attractors[t, b, m] = attractors[b, m]
+            rec_status[t, b, m] = status[b, m]
+
+
+@njit(cache=True)
+def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue, step_args,
+                     found, fine, fine_history, codes, states, behaviour, traced, records,
+                     chosen, changed, act_args, delivered, picked, dropped, progress, actions,
+                     kinds, reward, reward_sum, robots):
+    """`foraging_trial`'s T cycles with learners. Per cycle t: observe (states[t]), the
+    learners' query at step t with the previous rewards (`learners.qlearning._act_kernel`,
+    policy changes logged), the chosen actions' behaviours, switches, the step and its events
+    (`_switch_and_step`), the rewards of each world's kind (kinds (B,), REWARD_KINDS) and their
+    row sums; traced: the cycle's record. codes: the EVENT_KINDS codes of policy_change, switch
     and the task's EVENTS. Returns the event buffer (EVENT_COLUMNS, capacity) and its count.
     observe_args, act_args, step_args: the kernels' own arguments as the worlds and learners
     keep them (`ForagingWorlds._observe_args`, `_step_args`, `QLearners._act_args`)."""
     B, N = states.shape[1], states.shape[2]
     state = np.empty((B, N), np.int64)
-    behaviour = np.full((B, N), -1, np.int64)
+    new = np.empty((B, N), np.int64)
     playing = np.ones(B, np.bool_)
     steps = np.zeros(B, np.int64)
     events = np.empty((EVENT_COLUMNS, _FIRST_CAPACITY), np.int64)
     count = 0
     for t in range(T):
-        foraging._observe_kernel(*observe_args, state, to_red, to_blue)
-        for b in range(B):
-            for n in range(N):
-                states[t, b, n] = state[b, n]
-            steps[b] = t
+        _observe(t, observe_args, to_red, to_blue, state, states)
+        steps[:] = t
         changes = _act_kernel(steps, state, reward, playing, *act_args)
         if changes > 0:
             events = _room(events, count, changes)
             for k in range(changes):
-                events[0, count] = t
-                events[1, count] = codes[0]
-                for row in range(4):
-                    events[2 + row, count] = changed[row, k]
-                count += 1
-        events = _room(events, count, B * N)
+                count = _log(events, count, t, codes[0], changed[0, k], changed[1, k],
+                             changed[2, k], changed[3, k])
         for b in range(B):
             for n in range(N):
-                new = actions[chosen[b, n]]
-                if t > 0 and new != behaviour[b, n]:
-                    events[0, count] = t
-                    events[1, count] = codes[1]
-                    events[2, count] = b
-                    events[3, count] = n
-                    events[4, count] = behaviour[b, n]
-                    events[5, count] = new
-                    count += 1
-                behaviour[b, n] = new
-        found_now = foraging._step_kernel(behaviour, noise[(first_step + t) // period],
-                                          *step_args)
-        events = _room(events, count, found_now)
-        for k in range(found_now):
-            events[0, count] = t
-            events[1, count] = codes[2 + found[4, k]]
-            for row in range(4):
-                events[2 + row, count] = found[row, k]
-            count += 1
-        for b in range(B):
-            fine_history[t, b] = fine[b]
+                new[b, n] = actions[chosen[b, n]]
+        events, count = _switch_and_step(t, new, behaviour, period, noise, first_step,
+                                         step_args, found, fine, fine_history, codes, events,
+                                         count)
         foraging_teams.reward_kernel(kinds, delivered, picked, dropped, progress, reward)
         add_row_sums(reward, robots, playing, reward_sum)
         if traced:
-            pos, heading, attractors, status = observe_args[1], observe_args[2], \
-                observe_args[3], observe_args[4]
-            for b in range(B):
-                for n in range(N):
-                    rec_pos[t, b, n] = pos[b, n]
-                    rec_heading[t, b, n] = heading[b, n]
-                    rec_behaviour[t, b, n] = behaviour[b, n]
-                    rec_state[t, b, n] = state[b, n]
-                    rec_reward[t, b, n] = reward[b, n]
-                for m in range(attractors.shape[1]):
-                    rec_attractors[t, b, m] = attractors[b, m]
-                    rec_status[t, b, m] = status[b, m]
+            _record(t, observe_args, behaviour, state, reward, records)
     return events, count
 
+
+@njit(cache=True)
+def _hand_coded_kernel(T, period, noise, first_step, observe_args, to_red, to_blue, step_args,
+                       found, fine, fine_history, codes, states, behaviour, traced, records,
+                       tables):
+    """`foraging_trial`'s T cycles with hand-coded teams: per cycle t, observe (states[t]),
+    each world's team table (tables (B, A, S, N), `learners.fsa`) from the current behaviour
+    and state, switches, the step and its events (`_switch_and_step`); traced: the cycle's
+    record (rewards stay 0). Returns the event buffer and its count."""
+    B, N = states.shape[1], states.shape[2]
+    state = np.empty((B, N), np.int64)
+    new = np.empty((B, N), np.int64)
+    no_reward = np.zeros((0, N))
+    events = np.empty((EVENT_COLUMNS, _FIRST_CAPACITY), np.int64)
+    count = 0
+    for t in range(T):
+        _observe(t, observe_args, to_red, to_blue, state, states)
+        for b in range(B):
+            for n in range(N):
+                new[b, n] = tables[b, behaviour[b, n], state[b, n], n]
+        events, count = _switch_and_step(t, new, behaviour, period, noise, first_step,
+                                         step_args, found, fine, fine_history, codes, events,
+                                         count)
+        if traced:
+            _record(t, observe_args, behaviour, state, no_reward, records)
+    return events, count

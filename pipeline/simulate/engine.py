@@ -459,11 +459,13 @@ def _play_group(ctx: _Context, group: list[int], lanes: int, traced: bool, state
         reward_sum[k] = 0.0
 
     cycles = T * len(group)  # the group's cycles at most (its first trials' steps)
-    if ctx.compiled_trial is not None and learners is not None and opponents is None:
-        # the task plays the whole trial in one compiled call, cycle for cycle as below
-        # (learning: one slot per run, every world playing to the trial's end)
-        log.add(*ctx.compiled_trial(worlds, learners, actions, ctx.reward_key, states, reward,
-                                    reward_sum, robots, rec))
+    if ctx.compiled_trial is not None and opponents is None and not any(waiting):
+        # the task plays the group's trials in one compiled call, cycle for cycle as below
+        # (its worlds play every cycle to the trials' end, side by side)
+        log.add(*ctx.compiled_trial(
+            worlds, states, behaviour, robots, rec, learners=learners, actions=actions,
+            reward_names=ctx.reward_key, reward=reward, reward_sum=reward_sum,
+            teams=None if teams is None else [teams[key] for key in ctx.team_key * L]))
         played[:] = T
         finish(slots)
         cycles = 0
