@@ -1,25 +1,30 @@
-"""A foraging learning trial in one compiled call (issue 12, item 2: a control cycle in a
-handful of whole-batch operations; here the whole trial is one).
+"""Foraging trials in one compiled call, learning and hand-coded (issue 12, item 2: a control
+cycle in a handful of whole-batch operations; here a whole trial is one).
 
-Every step of a foraging learning cycle is already a compiled kernel: perception
+Every step of a foraging cycle is a compiled kernel: perception
 (`sim.tasks.foraging._observe_kernel`), the Q-learners' queries and updates
-(`learners.qlearning._act_kernel`), schemas, physics (Chipmunk called from compiled code) and the
-task's rules (`sim.tasks.foraging._step_kernel`), and the rewards
-(`learners.foraging.reward_kernel`). Driven from Python, a cycle also paid the interpreter
-between them: a few dozen numpy calls and the kernels' argument unboxing (about 60 us of a
-140 us cycle of 16 worlds of 8 robots, against 50 us of physics). `foraging_trial` runs the
-engine's cycle (`pipeline.simulate.engine._play_group`, ARCHITECTURE.md's perception ->
-selection -> schemas, physics and rules -> rewards -> events) for all T cycles of a trial
-inside one kernel, calling the same kernels in the same order, so every number is the one the
-Python loop gives (tested against it, trace and events included).
+(`learners.qlearning._act_kernel`) or the hand-coded teams' tables (`learners.fsa`), schemas,
+physics (Chipmunk called from compiled code) and the task's rules
+(`sim.tasks.foraging._step_kernel`), and the rewards (`learners.foraging.reward_kernel`).
+Driven from Python, a cycle also paid the interpreter between them: a few dozen numpy calls
+and the kernels' argument unboxing (about 60 us of a 140 us cycle of 16 worlds of 8 learning
+robots, against 50 us of physics). `foraging_trial` runs the engine's cycle
+(`pipeline.simulate.engine._play_group`, ARCHITECTURE.md's perception -> selection ->
+schemas, physics and rules -> rewards -> events) for all T cycles of a trial inside one
+kernel, calling the same kernels in the same order, so every number is the one the Python
+loop gives (tests/test_compiled_trial.py: records, events, traces, Q-tables, visits).
 
-It serves the case the engine hands it: learning runs (one slot per run, every world playing
-every cycle: a foraging trial never ends early), with or without a trace. Events are written as
-the engine's log takes them, per cycle: policy changes (the query's updates), behaviour
-switches (from the second cycle), then the task's pickups, drops and deliveries.
+It serves the groups the engine hands it: worlds that play every cycle to the trials' end (a
+foraging trial never ends early), learning runs one slot each, hand-coded runs several trials
+side by side, with or without a trace. The learners' state is the perceptual state itself
+(`learners.foraging.learning_state`). Events are written as the engine's log takes them, per
+cycle: policy changes (the query's updates), behaviour switches (from the second cycle), then
+the task's pickups, drops and deliveries.
 
 Imports run `pipeline -> learners, sim` (ARCHITECTURE.md): this module, not the task's or the
-learners', joins their kernels.
+learners', joins their kernels. Numba caches each kernel beside its own source and checks only
+that file's time stamp: after editing a kernel these call (in sim/ or learners/), delete this
+module's cached `*.nbi`/`*.nbc` files (a fresh install has none).
 """
 
 from __future__ import annotations
