@@ -87,9 +87,9 @@ class Task:
     team: ModuleType
     results: ModuleType | None = None
     compiled_trial: str | None = None
-    """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays a
-    whole learning trial of the task's worlds in one compiled call, the engine's cycle with
-    the same numbers (named, not imported: the engine's stage holds it)."""
+    """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays
+    whole trials of the task's worlds (learning or hand-coded) in one compiled call, the
+    engine's cycle with the same numbers (named, not imported: the engine's stage holds it)."""
 
     @property
     def name(self) -> str:

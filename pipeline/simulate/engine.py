@@ -221,7 +221,7 @@ def run_batch(
     """Run trials [start, stop) of every run in the batch; feed the sink; return the new state.
 
     sink.trial is called once per (run, trial) in run order, sink.run_end once per run when
-    stop reaches the runs' trial count. compiled: learning trials of a task that has a
+    stop reaches the runs' trial count. compiled: the trials of a task that has a
     compiled trial (`Task.compiled_trial`) are played by it (False: by the cycle written out
     in `_play_group`, which gives the same numbers; the tests compare the two).
     """
