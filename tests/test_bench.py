@@ -73,3 +73,15 @@ def test_bad_flags_exit_2_naming_the_option(args: list[str], option: str) -> Non
     result = CliRunner().invoke(app, ["bench", *args])
     assert result.exit_code == 2
     assert option in result.output
+
+
+def test_foraging_bare_physics_replays_the_compiled_trials_fine_steps() -> None:
+    """Foraging's trials run as one compiled call (no `step` from Python to watch): the bench
+    reads the worlds' `fine_history`, so the bare physics steps finely where the task did."""
+    from pipeline import bench
+
+    batch = bench._bench_batch("foraging", "local", True, 8, 3, 300, 0)
+    _, cycles, masks = bench._time_full(batch, bench._NullSink())
+    assert cycles == 3 * 300
+    assert len(masks) == 300 and all(m.shape == (3,) for m in masks)
+    assert 0.0 < bench._fine_share(masks, 300) < 1.0
