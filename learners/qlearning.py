@@ -200,11 +200,12 @@ class QLearners:
             self.last_reward = np.full((B, N), np.nan)  # "step": the previous cycle's reward
             self.last_query = np.zeros((B, N), dtype=np.int64)  # "step": last query's cycle
             self.reward_since = np.zeros((B, N))  # "accumulated": rewards since the last query
-            self._changed = np.zeros((4, B * N), dtype=np.int64)  # b, n, state, action
-            self._act_args = (  # `_act_kernel`'s arguments after the step's own
+            # the policy changes a kernel wrote: world, robot, state, new greedy action
+            self.changed = np.zeros((4, B * N), dtype=np.int64)
+            self.act_args = (  # `act_kernel`'s arguments after the step's own
                 self.robots, self.learning, self.q, self.epsilon, self.prev_state, self.action,
                 self.last_reward, self.last_query, self.reward_since, self._u, self._a,
-                self._alpha, self._gamma, *self._settings, self.changes, self._changed)
+                self._alpha, self._gamma, *self._settings, self.changes, self.changed)
             return
         self._u[:, worlds] = explore_u
         self._a[:, worlds] = explore_a
@@ -223,12 +224,12 @@ class QLearners:
         bootstrap = next_state is not None
         count = _update_kernel(self.q, mask, self.prev_state, self.action, reward,
                                next_state if bootstrap else self.prev_state, bootstrap,
-                               self._alpha, self._gamma, self.changes, self._changed)
+                               self._alpha, self._gamma, self.changes, self.changed)
         return self._policy_changes(count)
 
     def _policy_changes(self, count: int) -> PolicyChanges:
         """The first `count` greedy-action changes a kernel wrote, as (K,) arrays."""
-        b, n, s, a = self._changed[:, :count].copy()
+        b, n, s, a = self.changed[:, :count].copy()
         return PolicyChanges(b, n, s, a)
 
     def act(
@@ -249,8 +250,8 @@ class QLearners:
         else:
             steps = self._steps
             steps[:] = step
-        count = _act_kernel(steps, np.asarray(state, dtype=np.int64),
-                            np.asarray(reward, dtype=np.float64), playing, *self._act_args)
+        count = act_kernel(steps, np.asarray(state, dtype=np.int64),
+                            np.asarray(reward, dtype=np.float64), playing, *self.act_args)
         return self.action, (self._policy_changes(count) if count > 0 else None)
 
     def end_trial(self, reward: np.ndarray,
@@ -342,14 +343,16 @@ def _update_kernel(q, mask, prev_state, action, reward, next_state, bootstrap, a
 
 
 @njit(cache=True)
-def _act_kernel(steps, state, reward, playing, robots, learning, q, epsilon, prev_state, action,
-                last_reward, last_query, reward_since, u, a_random, alpha, gamma, decay,
-                max_steps, every, by_step, accumulate, decay_per_query, changes,
-                changed) -> int:
-    """`QLearners.act` for the whole batch, in place. steps, playing, learning: (B,) each
-    world's cycle, whether it plays and whether it learns; state, reward: (B, N); u, a_random:
-    (T, B, N) the trial's exploration draws; per-world settings (B,). Returns the number of
-    policy changes, or -1 when no update ran. robots (B,): each world's learners (its first)."""
+def act_kernel(steps, state, reward, playing, robots, learning, q, epsilon, prev_state, action,
+               last_reward, last_query, reward_since, u, a_random, alpha, gamma, decay,
+               max_steps, every, by_step, accumulate, decay_per_query, changes,
+               changed) -> int:
+    """`QLearners.act` for the whole batch, in place (also called, with `QLearners.act_args`,
+    inside foraging's compiled trials: `pipeline.simulate.compiled_trial`). steps, playing,
+    learning: (B,) each world's cycle, whether it plays and whether it learns; state, reward:
+    (B, N); u, a_random: (T, B, N) the trial's exploration draws; per-world settings (B,).
+    Returns the number of policy changes, or -1 when no update ran. robots (B,): each world's
+    learners (its first)."""
     count = 0
     updated = False
     B = state.shape[0]

@@ -2,10 +2,10 @@
 cycle in a handful of whole-batch operations; here a whole trial is one).
 
 Every step of a foraging cycle is a compiled kernel: perception
-(`sim.tasks.foraging._observe_kernel`), the Q-learners' queries and updates
-(`learners.qlearning._act_kernel`) or the hand-coded teams' tables (`learners.fsa`), schemas,
+(`sim.tasks.foraging.observe_kernel`), the Q-learners' queries and updates
+(`learners.qlearning.act_kernel`) or the hand-coded teams' tables (`learners.fsa`), schemas,
 physics (Chipmunk called from compiled code) and the task's rules
-(`sim.tasks.foraging._step_kernel`), and the rewards (`learners.foraging.reward_kernel`).
+(`sim.tasks.foraging.step_kernel`), and the rewards (`learners.foraging.reward_kernel`).
 Driven from Python, a cycle also paid the interpreter between them: a few dozen numpy calls
 and the kernels' argument unboxing (about 60 us of a 140 us cycle of 16 worlds of 8 learning
 robots, against 50 us of physics). `foraging_trial` runs the engine's cycle
@@ -36,7 +36,7 @@ from numba import njit
 
 import learners.foraging as foraging_teams
 import sim.tasks.foraging as foraging
-from learners.qlearning import _act_kernel
+from learners.qlearning import act_kernel
 from pipeline.contract import EVENT_KINDS
 from pipeline.simulate.row_sums import add_row_sums
 
@@ -77,22 +77,22 @@ def foraging_trial(worlds: foraging.ForagingWorlds, states: np.ndarray, behaviou
         records = (np.zeros((0, B, N), np.complex128), np.zeros((0, B, N), np.complex128),
                    np.zeros((0, B, worlds.M), np.complex128), np.zeros((0, B, worlds.M), np.int8),
                    *(np.zeros((0, B, N), np.int16) for _ in range(2)), np.zeros((0, B, N)))
-    shared = (T, worlds._noise_period, worlds._noise, worlds.step_index, worlds._observe_args,
-              worlds._to_red, worlds._to_blue, worlds._step_args, worlds._found, worlds._fine,
-              worlds.fine_history, codes, states, behaviour, trace is not None, records)
+    given = worlds.kernel_inputs()
+    ev = given.events
+    shared = (T, given.noise_period, given.noise, given.first_step, given.observe_args,
+              given.to_red, given.to_blue, given.step_args, given.found, given.fine,
+              given.fine_history, codes, states, behaviour, trace is not None, records)
     if learners is not None:
-        ev = worlds._events
         kinds = np.array([foraging_teams.REWARD_KINDS.index(name) for name in reward_names],
                          dtype=np.int64)
         events, count = _learning_kernel(
-            *shared, learners.action, learners._changed, learners._act_args, ev.delivered,
+            *shared, learners.action, learners.changed, learners.act_args, ev.delivered,
             ev.picked, ev.dropped, ev.progress, np.ascontiguousarray(actions, dtype=np.int64),
             kinds, reward, reward_sum, robots)
     else:
         tables = np.stack([team.table for team in teams])  # (B, A, S, N)
         events, count = _hand_coded_kernel(*shared, tables)
-    worlds.step_index += T
-    worlds._events.count = -1  # the last cycle's events are in the log returned, not to read
+    worlds.advance(T)
     step, kind, b, n, a, v = events[:, :count]
     return step, (EVENT_KINDS, kind), b, n, a, v
 
@@ -124,9 +124,9 @@ def _log(events, count, t, code, b, n, a, v) -> int:
 
 @njit(cache=True)
 def _observe(t, observe_args, to_red, to_blue, state, states):
-    """Cycle t's perception (`sim.tasks.foraging._observe_kernel`) into state (B, N) and
+    """Cycle t's perception (`sim.tasks.foraging.observe_kernel`) into state (B, N) and
     states[t]."""
-    foraging._observe_kernel(*observe_args, state, to_red, to_blue)
+    foraging.observe_kernel(*observe_args, state, to_red, to_blue)
     B, N = state.shape
     for b in range(B):
         for n in range(N):
@@ -137,7 +137,7 @@ def _observe(t, observe_args, to_red, to_blue, state, states):
 def _switch_and_step(t, new, behaviour, period, noise, first_step, step_args, found, fine,
                      fine_history, codes, events, count):
     """Cycle t from the new behaviours (B, N) on: switches logged (from t = 1), behaviour set,
-    the task's step (`sim.tasks.foraging._step_kernel`, noise draw (first_step + t) // period)
+    the task's step (`sim.tasks.foraging.step_kernel`, noise draw (first_step + t) // period)
     and its events logged, the fine steps recorded. Returns (events, count)."""
     B, N = new.shape
     events = _room(events, count, B * N)
@@ -146,7 +146,7 @@ def _switch_and_step(t, new, behaviour, period, noise, first_step, step_args, fo
             if t > 0 and new[b, n] != behaviour[b, n]:
                 count = _log(events, count, t, codes[1], b, n, behaviour[b, n], new[b, n])
             behaviour[b, n] = new[b, n]
-    found_now = foraging._step_kernel(behaviour, noise[(first_step + t) // period], *step_args)
+    found_now = foraging.step_kernel(behaviour, noise[(first_step + t) // period], *step_args)
     events = _room(events, count, found_now)
     for k in range(found_now):
         count = _log(events, count, t, codes[2 + found[4, k]], found[0, k], found[1, k],
@@ -184,13 +184,13 @@ def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue
                      chosen, changed, act_args, delivered, picked, dropped, progress, actions,
                      kinds, reward, reward_sum, robots):
     """`foraging_trial`'s T cycles with learners. Per cycle t: observe (states[t]), the
-    learners' query at step t with the previous rewards (`learners.qlearning._act_kernel`,
+    learners' query at step t with the previous rewards (`learners.qlearning.act_kernel`,
     policy changes logged), the chosen actions' behaviours, switches, the step and its events
     (`_switch_and_step`), the rewards of each world's kind (kinds (B,), REWARD_KINDS) and their
     row sums; traced: the cycle's record. codes: the EVENT_KINDS codes of policy_change, switch
     and the task's EVENTS. Returns the event buffer (EVENT_COLUMNS, capacity) and its count.
     observe_args, act_args, step_args: the kernels' own arguments as the worlds and learners
-    keep them (`ForagingWorlds._observe_args`, `_step_args`, `QLearners._act_args`)."""
+    keep them (`ForagingWorlds.kernel_inputs`, `QLearners.act_args`)."""
     B, N = states.shape[1], states.shape[2]
     state = np.empty((B, N), np.int64)
     new = np.empty((B, N), np.int64)
@@ -201,7 +201,7 @@ def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue
     for t in range(T):
         _observe(t, observe_args, to_red, to_blue, state, states)
         steps[:] = t
-        changes = _act_kernel(steps, state, reward, playing, *act_args)
+        changes = act_kernel(steps, state, reward, playing, *act_args)
         if changes > 0:
             events = _room(events, count, changes)
             for k in range(changes):

@@ -34,7 +34,7 @@ Array shapes: B worlds, N robots, M attractors, K obstacles (plus 4 walls).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -390,6 +390,29 @@ class StepEvents:
     count: int = -1  # pickups, drops and deliveries in all (-1: not counted)
 
 
+class KernelInputs(NamedTuple):
+    """A batch's arrays and parameters as its kernels take them (`ForagingWorlds.kernel_inputs`,
+    for the engine's compiled trials): noise draws (draws, B, N) complex, one every
+    noise_period cycles, the next at first_step // noise_period; `observe_kernel`'s arguments
+    before its outputs (observe_args) and the nearest-attractor vectors it writes (to_red,
+    to_blue (B, N)); `step_kernel`'s arguments after behaviour and noise (step_args), among
+    them found (5, 3 B N), the step's events as it lists them, fine (B,) the worlds it stepped
+    finely, and events, the cycle's (B, N) event arrays; fine_history (T, B) for the trial's
+    record of fine steps."""
+
+    noise_period: int
+    noise: np.ndarray
+    first_step: int
+    observe_args: tuple
+    to_red: np.ndarray
+    to_blue: np.ndarray
+    step_args: tuple
+    found: np.ndarray
+    fine: np.ndarray
+    fine_history: np.ndarray
+    events: StepEvents
+
+
 class ForagingWorlds:
     """B foraging worlds in lockstep for one trial, reset to their layouts.
 
@@ -477,13 +500,13 @@ class ForagingWorlds:
         self._no_behaviour = np.zeros((B, N), dtype=np.int64)
         self._grasp = np.zeros(N, dtype=np.int64)  # the grasp kernel's scratch row
         self._never_done = np.zeros(B, dtype=bool)
-        # the step's events, (B, N) arrays rewritten by every step (`_step_kernel`)
+        # the step's events, (B, N) arrays rewritten by every step (`step_kernel`)
         self._events = StepEvents(np.zeros((B, N), bool), np.zeros((B, N), bool),
                                   np.zeros((B, N), bool), np.full((B, N), -1, dtype=np.int64),
                                   np.zeros((B, N), dtype=np.int8))
         ev = self._events
         self._found = np.empty((5, 3 * B * N), dtype=np.int64)  # the events (`_events_kernel`)
-        # `_step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
+        # `step_kernel`'s arguments after behaviour and noise: arrays updated in place, and
         # the parameters
         self._step_args = (
             self.robots, self.holding, self.held_colour, self.attractors, self.colours, self.status,
@@ -503,6 +526,21 @@ class ForagingWorlds:
             self.outside_only, self.inside_only, self.held_colour, self._home,
             self._bins, p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
 
+    def kernel_inputs(self) -> KernelInputs:
+        """What a compiled trial hands this batch's kernels cycle after cycle
+        (`pipeline.simulate.compiled_trial`): the arrays `observe` and `step` use, updated in
+        place. After such a trial, `advance` the worlds by its cycles."""
+        return KernelInputs(self._noise_period, self._noise, self.step_index, self._observe_args,
+                            self._to_red, self._to_blue, self._step_args, self._found, self._fine,
+                            self.fine_history, self._events)
+
+    def advance(self, cycles: int) -> None:
+        """The worlds were stepped `cycles` cycles by a compiled trial (`kernel_inputs`): the
+        noise draws move on, and the last cycle's events are no longer to be read
+        (`step_events`: its log holds them)."""
+        self.step_index += cycles
+        self._events.count = -1
+
     # --- perception -------------------------------------------------------------------------
 
     def observe(self) -> np.ndarray:
@@ -511,10 +549,10 @@ class ForagingWorlds:
         Vision (thesis 3.5, 6.3): attractors on the floor within vision_range and within half the
         field of view of the heading. Also keeps the nearest visible red and blue attractor for
         the move_to schemas of this cycle (territorial robots steer only to attractors on their
-        side of the zone's boundary). One compiled pass over the batch (`_observe_kernel`).
+        side of the zone's boundary). One compiled pass over the batch (`observe_kernel`).
         """
         state = np.empty((self.B, self.N), dtype=np.int64)
-        _observe_kernel(*self._observe_args, state, self._to_red, self._to_blue)
+        observe_kernel(*self._observe_args, state, self._to_red, self._to_blue)
         return state
 
     def _schemas(self, behaviour: np.ndarray | None) -> None:
@@ -559,8 +597,8 @@ class ForagingWorlds:
         """
         behaviour = np.ascontiguousarray(behaviour, dtype=np.int64)
         ev = self._events
-        ev.count = _step_kernel(behaviour, self._noise[self.step_index // self._noise_period],
-                                *self._step_args)
+        ev.count = step_kernel(behaviour, self._noise[self.step_index // self._noise_period],
+                               *self._step_args)
         self.step_index += 1
         return ev
 
@@ -646,9 +684,9 @@ def _in_scope_one(outside_only: bool, inside_only: bool, outside: bool) -> bool:
 
 
 @njit(cache=True)
-def _observe_kernel(robots, pos, heading, attractors, status, is_red, outside_only, inside_only,
-                    held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
-                    close_to_bin, state, to_red, to_blue):
+def observe_kernel(robots, pos, heading, attractors, status, is_red, outside_only, inside_only,
+                   held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
+                   close_to_bin, state, to_red, to_blue):
     """`ForagingWorlds.observe` for the whole batch.
 
     robots (B,) each world's robots (state 0 past them); pos, heading (B, N) complex;
@@ -810,16 +848,16 @@ def _schema_one(k, here, to_red, to_blue, home, bins, home_sphere, home_controll
 
 
 @njit(cache=True)
-def _step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colours, status, bins,
-                 half_side, dropped, delivered, attractor, counts, pos, to_red, to_blue,
-                 disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
-                 avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
-                 delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
-                 bin_dead, speed, vector_sum, vectors, static_gap, fine, velocity, heading, rows,
-                 out, dt, substeps, worlds, spaces, sets, set_arrays, gets, get_arrays,
-                 each_body, step, set_iterator, get_iterator, last_bin_dist, outside_only,
-                 inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim,
-                 found):
+def step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colours, status, bins,
+                half_side, dropped, delivered, attractor, counts, pos, to_red, to_blue,
+                disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
+                avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
+                delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
+                bin_dead, speed, vector_sum, vectors, static_gap, fine, velocity, heading, rows,
+                out, dt, substeps, worlds, spaces, sets, set_arrays, gets, get_arrays,
+                each_body, step, set_iterator, get_iterator, last_bin_dist, outside_only,
+                inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim,
+                found):
     """`ForagingWorlds.step` in one compiled call: grippers open (`_open_grippers_kernel`),
     schemas and commands (`_cycle_kernel`), the physics (`sim.physics.drive_read_kernel`, the
     new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`), with the
