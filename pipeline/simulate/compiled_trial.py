@@ -197,7 +197,7 @@ def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue
     playing = np.ones(B, np.bool_)
     steps = np.zeros(B, np.int64)
     events = np.empty((EVENT_COLUMNS, _FIRST_CAPACITY), np.int64)
-    count = 0
+    count = np.int64(0)  # typed, not the literal 0: one compile of the helpers, not two
     for t in range(T):
         _observe(t, observe_args, to_red, to_blue, state, states)
         steps[:] = t
@@ -233,7 +233,7 @@ def _hand_coded_kernel(T, period, noise, first_step, observe_args, to_red, to_bl
     new = np.empty((B, N), np.int64)
     no_reward = np.zeros((0, N))
     events = np.empty((EVENT_COLUMNS, _FIRST_CAPACITY), np.int64)
-    count = 0
+    count = np.int64(0)  # typed, not the literal 0: one compile of the helpers, not two
     for t in range(T):
         _observe(t, observe_args, to_red, to_blue, state, states)
         for b in range(B):
