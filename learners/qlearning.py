@@ -329,7 +329,7 @@ def _update_one(q, b, n, s, a, target, alpha, changes, changed, count) -> int:
 def _update_kernel(q, mask, prev_state, action, reward, next_state, bootstrap, alpha, gamma,
                    changes, changed) -> int:
     """`QLearners._update` for the robots in mask (B, N); returns the number of changes."""
-    count = 0
+    count = np.int64(0)  # typed, not the literal 0: `_update_one` compiles once
     B, N = mask.shape
     for b in range(B):
         for n in range(N):
@@ -353,7 +353,7 @@ def act_kernel(steps, state, reward, playing, robots, learning, q, epsilon, prev
     (B, N); u, a_random: (T, B, N) the trial's exploration draws; per-world settings (B,).
     Returns the number of policy changes, or -1 when no update ran. robots (B,): each world's
     learners (its first)."""
-    count = 0
+    count = np.int64(0)  # typed, not the literal 0: `_update_one` compiles once
     updated = False
     B = state.shape[0]
     for b in range(B):

@@ -168,7 +168,9 @@ def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[s
 # --- the backward writer's primitives (numba) ------------------------------------------------
 #
 # Each takes the buffer and the position where what it writes must end, and returns where it
-# starts: the next field (the one before it in the message) is written ending there.
+# starts: the next field (the one before it in the message) is written ending there. The field
+# writers have one explicit signature each: called with a field number numba would otherwise
+# compile one copy per literal number (20 copies, most of the encoders' compile time).
 
 
 @njit(cache=True)
@@ -187,7 +189,7 @@ def _varint(buf: np.ndarray, pos: int, value: np.uint64) -> int:
     return pos
 
 
-@njit(cache=True)
+@njit("int64(uint8[::1], int64, int64, uint64)", cache=True)
 def _uint(buf: np.ndarray, pos: int, field: int, value: np.uint64) -> int:
     """A varint field (uint32, int32, int64, enum), left out where 0 (its default)."""
     if value == 0:
@@ -196,7 +198,7 @@ def _uint(buf: np.ndarray, pos: int, field: int, value: np.uint64) -> int:
     return _varint(buf, pos, _U64(field << 3))
 
 
-@njit(cache=True)
+@njit("int64(uint8[::1], int64, int64, uint64)", cache=True)
 def _double(buf: np.ndarray, pos: int, field: int, bits: np.uint64) -> int:
     """A double field from its bit pattern, left out where +0.0 (bits 0, its default)."""
     if bits == 0:
@@ -207,7 +209,7 @@ def _double(buf: np.ndarray, pos: int, field: int, bits: np.uint64) -> int:
     return _varint(buf, pos, _U64((field << 3) | 1))
 
 
-@njit(cache=True)
+@njit("int64(uint8[::1], int64, int64, uint8[::1], int64[::1], int64)", cache=True)
 def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarray,
           k: int) -> int:
     """A string field: entry k of a table of strings (their UTF-8 bytes `table`, entry k's
@@ -222,14 +224,14 @@ def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarr
     return _varint(buf, pos, _U64((field << 3) | 2))
 
 
-@njit(cache=True)
+@njit("int64(uint8[::1], int64, int64, int64)", cache=True)
 def _nested(buf: np.ndarray, pos: int, field: int, end: int) -> int:
     """The length prefix and tag of a nested message whose content lies in [pos, end)."""
     pos = _varint(buf, pos, _U64(end - pos))
     return _varint(buf, pos, _U64((field << 3) | 2))
 
 
-@njit(cache=True)
+@njit("int64(uint8[::1], int64, int64, uint64, uint64)", cache=True)
 def _time(buf: np.ndarray, pos: int, field: int, sec: np.uint64, nsec: np.uint64) -> int:
     """A google.protobuf.Timestamp (or Duration) field {seconds = 1, nanos = 2}, present even
     where both are 0."""

@@ -879,9 +879,10 @@ def step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colo
                   home, home_sphere, home_controlled, home_dead, bins, delivered_sphere,
                   attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed, vector_sum,
                   vectors, static_gap, fine, velocity, heading)
-    drive_read_kernel(rows, out, velocity, pos, robots, False, fine, dt, substeps, worlds, spaces,
-                      sets, set_arrays, gets, get_arrays, each_body, step, set_iterator,
-                      get_iterator)
+    # np.bool_(False), not the literal False: one compile of the physics loop for every caller
+    drive_read_kernel(rows, out, velocity, pos, robots, np.bool_(False), fine, dt, substeps,
+                      worlds, spaces, sets, set_arrays, gets, get_arrays, each_body, step,
+                      set_iterator, get_iterator)
     _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colour, attractors,
                             colours, status, bins, last_bin_dist, outside_only, inside_only, home,
                             home_zone_radius, reach, grasp_range, picked, attractor, progress,
