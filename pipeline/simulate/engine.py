@@ -40,10 +40,10 @@ group at once (a movement team that has crossed, a simplified game at its last g
 others play on; elsewhere the group's trials end together. Records go to the sink in (trial,
 run) order either way.
 
-A task whose learning cycle is compiled end to end (`Task.compiled_trial`: foraging) plays each
-learning trial in one compiled call (`pipeline.simulate.compiled_trial`) instead of the cycle
-written out in `_play_group`; the numbers are the same (tested), the interpreter's share of a
-cycle is gone.
+A task whose cycle is compiled end to end (`Task.compiled_trial`: foraging) plays each group
+of trials (a learning trial, or a hand-coded group's trials side by side) in one compiled call
+(`pipeline.simulate.compiled_trial`) instead of the cycle written out in `_play_group`; the
+numbers are the same (tested), the interpreter's share of a cycle is gone.
 """
 
 from __future__ import annotations
