@@ -81,7 +81,8 @@ def foraging_trial(worlds: foraging.ForagingWorlds, states: np.ndarray, behaviou
     ev = given.events
     shared = (T, given.noise_period, given.noise, given.first_step, given.observe_args,
               given.to_red, given.to_blue, given.step_args, given.found, given.fine,
-              given.fine_history, codes, states, behaviour, trace is not None, records)
+              given.fine_history, codes, states, behaviour, trace is not None,
+              worlds.trace_raw(), records)
     if learners is not None:
         kinds = np.array([foraging_teams.REWARD_KINDS.index(name) for name in reward_names],
                          dtype=np.int64)
@@ -157,11 +158,11 @@ def _switch_and_step(t, new, behaviour, period, noise, first_step, step_args, fo
 
 
 @njit(cache=True)
-def _record(t, observe_args, behaviour, state, reward, records):
-    """A traced cycle t: the worlds' `trace_raw` (positions, headings, attractors and their
-    status, as `observe_args` holds them), behaviours, states and (learning) rewards."""
-    pos, heading, attractors, status = observe_args[1], observe_args[2], observe_args[3], \
-        observe_args[4]
+def _record(t, now, behaviour, state, reward, records):
+    """A traced cycle t: the worlds' `trace_raw` arrays as they are now (positions, headings,
+    attractors and their status, updated in place by the kernels), behaviours, states and
+    (learning) rewards."""
+    pos, heading, attractors, status = now
     rec_pos, rec_heading, rec_attractors, rec_status, rec_behaviour, rec_state, rec_reward = \
         records
     B, N = behaviour.shape
@@ -180,17 +181,18 @@ def _record(t, observe_args, behaviour, state, reward, records):
 
 @njit(cache=True)
 def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue, step_args,
-                     found, fine, fine_history, codes, states, behaviour, traced, records,
-                     chosen, changed, act_args, delivered, picked, dropped, progress, actions,
-                     kinds, reward, reward_sum, robots):
+                     found, fine, fine_history, codes, states, behaviour, traced, now,
+                     records, chosen, changed, act_args, delivered, picked, dropped, progress,
+                     actions, kinds, reward, reward_sum, robots):
     """`foraging_trial`'s T cycles with learners. Per cycle t: observe (states[t]), the
     learners' query at step t with the previous rewards (`learners.qlearning.act_kernel`,
     policy changes logged), the chosen actions' behaviours, switches, the step and its events
     (`_switch_and_step`), the rewards of each world's kind (kinds (B,), REWARD_KINDS) and their
-    row sums; traced: the cycle's record. codes: the EVENT_KINDS codes of policy_change, switch
-    and the task's EVENTS. Returns the event buffer (EVENT_COLUMNS, capacity) and its count.
-    observe_args, act_args, step_args: the kernels' own arguments as the worlds and learners
-    keep them (`ForagingWorlds.kernel_inputs`, `QLearners.act_args`)."""
+    row sums; traced: the cycle's record (now: the worlds' `trace_raw`). codes: the
+    EVENT_KINDS codes of policy_change, switch and the task's EVENTS. Returns the event buffer
+    (EVENT_COLUMNS, capacity) and its count. observe_args, act_args, step_args: the kernels'
+    own arguments as the worlds and learners keep them (`ForagingWorlds.kernel_inputs`,
+    `QLearners.act_args`)."""
     B, N = states.shape[1], states.shape[2]
     state = np.empty((B, N), np.int64)
     new = np.empty((B, N), np.int64)
@@ -216,14 +218,14 @@ def _learning_kernel(T, period, noise, first_step, observe_args, to_red, to_blue
         foraging_teams.reward_kernel(kinds, delivered, picked, dropped, progress, reward)
         add_row_sums(reward, robots, playing, reward_sum)
         if traced:
-            _record(t, observe_args, behaviour, state, reward, records)
+            _record(t, now, behaviour, state, reward, records)
     return events, count
 
 
 @njit(cache=True)
 def _hand_coded_kernel(T, period, noise, first_step, observe_args, to_red, to_blue, step_args,
-                       found, fine, fine_history, codes, states, behaviour, traced, records,
-                       tables):
+                       found, fine, fine_history, codes, states, behaviour, traced, now,
+                       records, tables):
     """`foraging_trial`'s T cycles with hand-coded teams: per cycle t, observe (states[t]),
     each world's team table (tables (B, A, S, N), `learners.fsa`) from the current behaviour
     and state, switches, the step and its events (`_switch_and_step`); traced: the cycle's
@@ -243,5 +245,5 @@ def _hand_coded_kernel(T, period, noise, first_step, observe_args, to_red, to_bl
                                          step_args, found, fine, fine_history, codes, events,
                                          count)
         if traced:
-            _record(t, observe_args, behaviour, state, no_reward, records)
+            _record(t, now, behaviour, state, no_reward, records)
     return events, count
