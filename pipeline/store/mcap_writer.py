@@ -76,7 +76,6 @@ import zstandard
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-from google.protobuf import json_format
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -95,6 +94,7 @@ from mcap.records import (
 )
 
 from pipeline.contract import EVENT_KINDS, Scene, TrialRecord, TrialTrace
+from pipeline.store import mcap_records
 from pipeline.store import protobuf_messages as protobuf
 
 FRAME = "world"
@@ -139,7 +139,7 @@ NAMED_COLOURS = {
 _LOG_INFO = 2
 """foxglove.LogLevel INFO."""
 
-BLOCK_STEPS = 256
+BLOCK_STEPS = 1024
 """Steps whose `/scene` and `/robots` messages are rendered together; the writer holds at most
 these besides the trace."""
 
@@ -310,15 +310,13 @@ def static_entities(scene: Scene, ns: int) -> list[dict[str, Any]]:
 
 def _scene_entity(entity: dict[str, Any]) -> SceneEntity:
     """An entity as `_entity` gives it (foxglove's JSON form, times as {sec, nsec}) as a
-    protobuf foxglove.SceneEntity, its timestamp and lifetime present."""
-    message = json_format.ParseDict(
-        {key: value for key, value in entity.items() if key not in ("timestamp", "lifetime")},
-        SceneEntity())
-    for field in ("timestamp", "lifetime"):
-        time = getattr(message, field)
-        time.SetInParent()
-        time.seconds, time.nanos = entity[field]["sec"], entity[field]["nsec"]
-    return message
+    protobuf foxglove.SceneEntity, its timestamp and lifetime present. (Built by the message's
+    constructor, nested dicts and all: `json_format.ParseDict` gives the same bytes 15 times
+    slower.)"""
+    times = {field: {"seconds": entity[field]["sec"], "nanos": entity[field]["nsec"]}
+             for field in ("timestamp", "lifetime")}
+    return SceneEntity(**{key: value for key, value in entity.items() if key not in times},
+                       **times)
 
 
 def _object_colour(kind: int, kind_names: Sequence[str]) -> tuple[float, ...]:
@@ -620,6 +618,19 @@ def _record(record: McapRecord) -> bytes:
     return builder.end()
 
 
+def _message_indexes(channel: np.ndarray, time: np.ndarray,
+                     offset: np.ndarray) -> list[tuple[int, bytes]]:
+    """A chunk's MessageIndex bodies: for each channel, in the order of its first message,
+    (channel, its messages' (log time, offset) pairs as little-endian uint64s, in message
+    order). channel, time, offset: (K,) the chunk's messages in order."""
+    present, first, count = np.unique(channel, return_index=True, return_counts=True)
+    order = np.argsort(channel, kind="stable")  # by channel, each in message order
+    pairs = np.stack((time[order], offset[order]), -1).astype("<u8").tobytes()
+    bounds = np.concatenate(([0], np.cumsum(count))) * 16
+    return [(int(present[g]), pairs[bounds[g]:bounds[g + 1]])
+            for g in np.argsort(first).tolist()]
+
+
 class _McapFile:
     """A chunked, indexed MCAP file written to a binary stream in one pass.
 
@@ -645,21 +656,21 @@ class _McapFile:
         self._chunk_crc, self._chunk_size = chunk_crc, chunk_size
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
-        self._sequence: list[int] = []
-        """Next sequence number of each channel (ids from 1)."""
+        self._next_sequence = np.zeros(1, dtype=np.int64)
+        """Next sequence number of each channel, by id (from 1; entry 0 unused)."""
         self._counts: dict[int, int] = {}
         """Messages per channel, in the order of each channel's first message."""
         self._start_time = self._end_time = 0
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._messages = 0
-        # the open chunk: its records, their bytes, its messages and their (time, offset) pairs
-        # per channel, in the order of each channel's first message in it
+        # the open chunk: its records, their bytes, its messages
         self._parts: list[bytes | memoryview] = []
         self._size = 0
         self._held = 0
         self._chunk_start = self._chunk_end = 0
-        self._index: dict[int, list[np.ndarray]] = {}
+        self._index: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        """The open chunk's (channel, time, offset) columns of its messages, a part per call."""
         self._write(_MAGIC)
         self._write(_record(Header("", library)))
 
@@ -690,7 +701,7 @@ class _McapFile:
         channel = Channel(id=len(self._channels) + 1, topic=topic, schema_id=schema_id,
                           message_encoding=message_encoding, metadata={})
         self._channels.append(channel)
-        self._sequence.append(0)
+        self._next_sequence = np.append(self._next_sequence, 0)
         self._hold(_record(channel))
         return channel.id
 
@@ -703,52 +714,37 @@ class _McapFile:
     def add_packed(self, channels: np.ndarray, times: np.ndarray, data: np.ndarray,
                    starts: np.ndarray, lengths: np.ndarray) -> None:
         """`add_messages` of K messages lying in one buffer: message p is
-        data[starts[p]:starts[p] + lengths[p]] (data: uint8; the others (K,) ints)."""
+        data[starts[p]:starts[p] + lengths[p]] (data: uint8; the others (K,) ints). Their
+        records are packed end to end by one kernel (`mcap_records.pack_messages`) and the open
+        chunk takes slices of that buffer."""
         k = len(starts)
         if not k:
             return
         channels = np.asarray(channels, dtype=np.int64)
         times = np.asarray(times, dtype=np.int64)
-        sequence = np.empty(k, dtype=np.int64)
-        present, first = np.unique(channels, return_index=True)
-        for c in present[np.argsort(first)].tolist():
-            mine = channels == c
-            n = int(np.count_nonzero(mine))
-            sequence[mine] = np.arange(self._sequence[c - 1], self._sequence[c - 1] + n)
-            self._sequence[c - 1] += n
-            self._counts[c] = self._counts.get(c, 0) + n
+        lengths = np.asarray(lengths, dtype=np.int64)
+        present, first, count = np.unique(channels, return_index=True, return_counts=True)
+        for at in np.argsort(first).tolist():
+            c = int(present[at])
+            self._counts[c] = self._counts.get(c, 0) + int(count[at])
         low, high = int(times.min()), int(times.max())
         self._start_time = min(self._start_time, low) if self._messages else low
         self._end_time = max(self._end_time, high)
         self._messages += k
-        lengths = np.asarray(lengths, dtype=np.int64)
-        headers = np.empty(k, dtype=_MESSAGE)
-        headers["opcode"], headers["length"] = Opcode.MESSAGE, lengths + (_MESSAGE.itemsize - 9)
-        headers["channel"], headers["sequence"] = channels, sequence
-        headers["log_time"] = headers["publish_time"] = times
-        size = _MESSAGE.itemsize
-        ends = np.cumsum(lengths + size)
-        # each record as its header and its data, views into the two buffers: the chunk's one
-        # join copies them
-        blob, data = headers.tobytes(), memoryview(np.ascontiguousarray(data, dtype=np.uint8))
-        records: list[bytes | memoryview] = [b""] * (2 * k)
-        records[0::2] = [blob[at:at + size] for at in range(0, k * size, size)]
-        records[1::2] = [data[a:b] for a, b in zip(
-            np.asarray(starts).tolist(), (np.asarray(starts) + lengths).tolist(), strict=True)]
+        buffer, ends = mcap_records.pack_messages(data, starts, lengths, channels, times,
+                                                  self._next_sequence)
+        records, size = memoryview(buffer), mcap_records.HEADER_BYTES
         i = 0
         while i < k:
             # messages i..j-1 join the open chunk: it closes after the one that takes it past
             # chunk_size
-            base = self._size - (int(ends[i - 1]) if i else 0)
+            begin = int(ends[i - 1]) if i else 0
+            base = self._size - begin
             j = min(k, i + 1 + int(np.searchsorted(ends[i:], self._chunk_size - base,
                                                    side="right")))
-            self._parts += records[2 * i:2 * j]
-            offsets = base + ends[i:j] - lengths[i:j] - size
-            mine, at = channels[i:j], times[i:j]
-            present, first = np.unique(mine, return_index=True)
-            for c in present[np.argsort(first)].tolist():
-                pick = mine == c
-                self._index.setdefault(c, []).append(np.stack((at[pick], offsets[pick]), -1))
+            self._parts.append(records[begin:int(ends[j - 1])])
+            at = times[i:j]
+            self._index.append((channels[i:j], at, base + ends[i:j] - lengths[i:j] - size))
             start, end = int(at.min()), int(at.max())
             self._chunk_start = min(self._chunk_start, start) if self._held else start
             self._chunk_end = max(self._chunk_end, end) if self._held else end
@@ -763,7 +759,8 @@ class _McapFile:
         message)."""
         if not self._held:
             return
-        data = b"".join(self._parts)
+        whole = len(self._parts) == 1 and self._compress is not None and not self._chunk_crc
+        data = self._parts[0] if whole else b"".join(self._parts)  # (compressed from the view)
         packed = self._compress(data) if self._compress is not None else data
         start = self._offset
         self._write(_record(Chunk(
@@ -773,8 +770,8 @@ class _McapFile:
             uncompressed_size=len(data))))
         chunk_length = self._offset - start
         indexes, offsets, at = [], {}, self._offset
-        for c, pairs in self._index.items():
-            body = np.concatenate(pairs).astype("<u8").tobytes()
+        for c, body in _message_indexes(*(np.concatenate(column)
+                                          for column in zip(*self._index, strict=True))):
             offsets[c] = at
             indexes.append(_MESSAGE_INDEX.pack(Opcode.MESSAGE_INDEX, 6 + len(body), c,
                                                len(body)) + body)
@@ -786,7 +783,7 @@ class _McapFile:
             compression=self._compression, compressed_size=len(packed),
             uncompressed_size=len(data)))
         self._write(b"".join(indexes))
-        self._parts, self._size, self._held, self._index = [], 0, 0, {}
+        self._parts, self._size, self._held, self._index = [], 0, 0, []
 
     def finish(self) -> None:
         """The last chunk, DataEnd, the summary and the footer (the stream is left open)."""
