@@ -3,9 +3,10 @@
 
 A replay's chunks are almost all Message records: a 31-byte header (opcode 0x05, the record's
 length, channel id, sequence number, log and publish time, all little-endian) and the message's
-bytes. `pack_messages` writes K of them end to end into one buffer, each channel's sequence
-numbers counted on from where its last call left them, so that `pipeline.store.mcap_writer`
-hands its chunks contiguous slices of that buffer (no per-message objects, slices or joins).
+bytes. `place_messages` writes K of them where they lie in the chunks' records (one buffer a
+call of `pipeline.store.mcap_writer._McapFile.add_parts`, which then hands each chunk a
+contiguous slice of it), each channel's sequence numbers counted on from where its last call
+left them: no per-message objects, slices or joins.
 """
 
 from __future__ import annotations
@@ -28,42 +29,39 @@ def _little(out: np.ndarray, at: int, value: np.uint64, width: int) -> None:
         out[at + b] = (value >> np.uint64(8 * b)) & np.uint64(0xFF)
 
 
-@njit(cache=True)
-def _pack(out: np.ndarray, data: np.ndarray, starts: np.ndarray, lengths: np.ndarray,
-          channels: np.ndarray, times: np.ndarray, next_sequence: np.ndarray,
-          ends: np.ndarray) -> None:
-    """Records of messages p = 0..K-1 in that order into `out`, record p ending at ends[p]."""
-    at = 0
-    for p in range(len(starts)):
-        c, n = channels[p], lengths[p]
-        out[at] = MESSAGE_OPCODE
-        _little(out, at + 1, np.uint64(n + HEADER_BYTES - 9), 8)
-        _little(out, at + 9, np.uint64(c), 2)
-        _little(out, at + 11, np.uint64(next_sequence[c]), 4)
+@njit("void(uint8[::1], uint8[::1], int64[::1], int64[::1], int64[::1], int64[::1], "
+      "int64[::1])", cache=True)
+def _place(out: np.ndarray, data: np.ndarray, bounds: np.ndarray, at: np.ndarray,
+           channels: np.ndarray, times: np.ndarray, next_sequence: np.ndarray) -> None:
+    """Message p's record (its data data[bounds[p]:bounds[p + 1]]) at out[at[p]:], p = 0..K-1
+    in that order, each channel's sequence numbers counted on in next_sequence."""
+    for p in range(len(at)):
+        a, c, n = at[p], channels[p], bounds[p + 1] - bounds[p]
+        out[a] = MESSAGE_OPCODE
+        _little(out, a + 1, np.uint64(n + HEADER_BYTES - 9), 8)
+        _little(out, a + 9, np.uint64(c), 2)
+        _little(out, a + 11, np.uint64(next_sequence[c]), 4)
         next_sequence[c] += 1
-        _little(out, at + 15, np.uint64(times[p]), 8)
-        _little(out, at + 23, np.uint64(times[p]), 8)
-        at += HEADER_BYTES
-        out[at:at + n] = data[starts[p]:starts[p] + n]  # (4 times a byte loop's speed)
-        at += n
-        ends[p] = at
+        _little(out, a + 15, np.uint64(times[p]), 8)
+        _little(out, a + 23, np.uint64(times[p]), 8)
+        out[a + HEADER_BYTES:a + HEADER_BYTES + n] = data[bounds[p]:bounds[p + 1]]  # (4 times
+        # a byte loop's speed)
 
 
-def pack_messages(data: np.ndarray, starts: np.ndarray, lengths: np.ndarray,
-                  channels: np.ndarray, times: np.ndarray,
-                  next_sequence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(records, ends): the Message records of K messages, in the order given, laid end to end
-    (uint8; record p is records[ends[p] - HEADER_BYTES - lengths[p]:ends[p]], its data the last
-    lengths[p] bytes) and (K,) int64 `ends`.
+def place_messages(out: np.ndarray, data: np.ndarray, bounds: np.ndarray, at: np.ndarray,
+                   channels: np.ndarray, times: np.ndarray, next_sequence: np.ndarray) -> None:
+    """The Message records of K messages written into `out` (uint8), record p from out[at[p]]
+    (HEADER_BYTES of header, then its data), visited in the order given: each channel's
+    sequence numbers are counted on from next_sequence ((C + 1,) int64 by channel id, advanced
+    in place), so a channel's messages must come in their order.
 
-    data: uint8, message p being data[starts[p]:starts[p] + lengths[p]]; channels, times: (K,)
-    ints (log time = publish time, ns); next_sequence: (C + 1,) int64 by channel id, each
-    channel's next sequence number, advanced in place by the messages it gets.
+    data: uint8, message p being data[bounds[p]:bounds[p + 1]] ((K + 1,) ints); at, channels,
+    times: (K,) ints (log time = publish time, ns).
     """
-    lengths = np.asarray(lengths, dtype=np.int64)
-    records = np.empty(int(lengths.sum()) + HEADER_BYTES * len(lengths), dtype=np.uint8)
-    ends = np.empty(len(lengths), dtype=np.int64)
-    _pack(records, np.ascontiguousarray(data, dtype=np.uint8),
-          np.asarray(starts, dtype=np.int64), lengths, np.asarray(channels, dtype=np.int64),
-          np.asarray(times, dtype=np.int64), next_sequence, ends)
-    return records, ends
+    def ints(values: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(values, dtype=np.int64)
+
+    if not data.flags.writeable:  # (the kernel's one signature takes writable arrays)
+        data = data.copy()
+    _place(out, np.ascontiguousarray(data, dtype=np.uint8), ints(bounds), ints(at),
+           ints(channels), ints(times), next_sequence)

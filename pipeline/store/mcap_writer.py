@@ -342,6 +342,20 @@ def _event_text(kind: str, a: int, b: int, behaviours: Sequence[str], kinds: Seq
     return f"{kind} a={a} b={b}"
 
 
+def _small_unique(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(values, return_inverse=True) of ints (the inverse in values' shape), counted
+    (np.bincount) where their range is at most a few times their number, else sorted."""
+    values = np.asarray(values)
+    if not values.size:
+        return np.unique(values), np.zeros(values.shape, dtype=np.int64)
+    low, high = int(values.min()), int(values.max())
+    if high - low > 4 * values.size + 1024:
+        present, inverse = np.unique(values, return_inverse=True)
+        return present, inverse.reshape(values.shape)
+    seen = np.bincount((values - low).reshape(-1), minlength=high - low + 1) > 0
+    return np.flatnonzero(seen) + low, (np.cumsum(seen) - 1)[values - low]
+
+
 def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
     """The distinct rows of equally long int columns (as tuples, sorted) and each row's index
     among them ((K,) ints); rows are told apart by one int64 code where the columns' ranges fit
@@ -385,8 +399,7 @@ class _Messages:
                   for team in set(teams) | {0}}
         teams += [0] * (robots - len(teams))
         behaviour = np.asarray(trace.behaviour)
-        played, played_at = np.unique(behaviour, return_inverse=True)
-        self.played_at = played_at.reshape(behaviour.shape)
+        played, self.played_at = _small_unique(behaviour)
         """(T, N) each robot's behaviour at each step as its row in `played`."""
 
         def name(b: int) -> str:
@@ -400,8 +413,10 @@ class _Messages:
         entities, self.robot_rest_row = [], np.full((robots, len(played)), -1, dtype=np.int64)
         """(N, P) row in `robot_rest` of robot i showing behaviour played[p] (-1: never)."""
         team_entity: dict[int, SceneEntity] = {}
+        shown = np.zeros((robots, len(played)), dtype=bool)
+        shown[np.arange(robots), self.played_at] = True
         for i in range(robots):
-            for p in np.unique(self.played_at[:, i]).tolist():
+            for p in np.flatnonzero(shown[i]).tolist():
                 b = int(played[p])
                 if teams[i] not in team_entity:  # parsed once a team, then only what differs
                     team_entity[teams[i]] = _scene_entity(_robot_entity(
@@ -447,28 +462,31 @@ class _Messages:
         objects lying still changed."""
         trace, steps = self.trace, slice(start, stop)
         every = np.arange(start, stop)
+        objects = self._objects(max(start - 1, 0), stop)  # and the step before, for `_still`
         ns = (every + 1) * self.dt_ns
         xy = np.asarray(trace.robot_xy[steps], dtype=float)
         heading = np.asarray(trace.robot_heading[steps], dtype=float)
         out = {
             TF_TOPIC: (every, protobuf.frame_transforms(ns, xy, heading, self.frames)),
-            SCENE_TOPIC: (every, self._moving(start, stop, ns)),
+            SCENE_TOPIC: (every, self._moving(start, stop, ns, objects)),
             ROBOTS_TOPIC: (every, protobuf.robot_states(
                 ns, every, xy, heading, trace.behaviour[steps], self.names,
                 self.played_at[steps], trace.state[steps], trace.reward[steps])),
         }
         if self.kinds:
-            rows, messages = self._still(start, stop, ns)
+            rows, messages = self._still(start, stop, ns, objects)
             out[OBJECTS_TOPIC] = (every[rows], messages)
         behaviour = np.asarray(trace.behaviour)
         before = behaviour[start - 1] if start else np.full(behaviour.shape[1], -1)
         now = behaviour[start:stop]
         switched = now != np.concatenate((before[None], now[:-1]))
+        robot, rows = np.nonzero(switched.T)  # by robot, then step
+        shown = protobuf.stamped(ns[rows], self.robot_rest_row[robot, self.played_at[start:stop][
+            rows, robot]], self.robot_rest, wrap=2)
+        bounds = np.searchsorted(robot, np.arange(self.robot_count + 1)).tolist()
         for i in range(self.robot_count):
-            rows = np.flatnonzero(switched[:, i])
-            shown = self.robot_rest_row[i, self.played_at[start:stop, i][rows]]
-            out[robot_topic(i)] = (every[rows], protobuf.stamped(ns[rows], shown,
-                                                                 self.robot_rest, wrap=2))
+            out[robot_topic(i)] = (every[rows[bounds[i]:bounds[i + 1]]],
+                                   shown.part(bounds[i], bounds[i + 1]))
         return out
 
     def _objects(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -493,12 +511,15 @@ class _Messages:
         slot = self.slot_of[objects]
         return rows * entities + slot, xy[rows, objects, 0], xy[rows, objects, 1], slot
 
-    def _moving(self, start: int, stop: int, ns: np.ndarray) -> protobuf.Packed:
+    def _moving(self, start: int, stop: int, ns: np.ndarray,
+                objects: tuple[np.ndarray, ...]) -> protobuf.Packed:
         """Each step's `/scene`: the objects in play that moved that step, one entity per kind,
         and (where the trace has them) a `targets` entity with a marker at each robot's finite
-        target point, in robot order, in its behaviour's colour."""
+        target point, in robot order, in its behaviour's colour. objects: `_objects` of steps
+        [max(start - 1, 0), stop)."""
         kinds, entities = len(self.kinds), len(self.scene_ids[1]) - 1
-        xy, active, moved = self._objects(start, stop)
+        skip = 1 if start else 0
+        xy, active, moved = (column[skip:] for column in objects)
         entity, x, y, look = self._spheres(xy, active & moved, entities)
         if self.trace.robot_target is not None:
             target = np.asarray(self.trace.robot_target[start:stop], dtype=float)  # (n, N, 2)
@@ -510,12 +531,13 @@ class _Messages:
         return protobuf.sphere_updates(ns, self.scene_ids, self.world, entity, x, y, look,
                                        self.look_z, self.look_size, self.look_colour)
 
-    def _still(self, start: int, stop: int, ns: np.ndarray) -> tuple[np.ndarray, protobuf.Packed]:
+    def _still(self, start: int, stop: int, ns: np.ndarray,
+               objects: tuple[np.ndarray, ...]) -> tuple[np.ndarray, protobuf.Packed]:
         """(rows, messages): the `/objects` message at each step of [start, stop) where the set
         of objects lying still (in play, not moved) changed, and at step 0: every one of them,
-        one entity per kind."""
+        one entity per kind. objects: `_objects` of steps [max(start - 1, 0), stop)."""
         first = max(start - 1, 0)
-        xy, active, moved = self._objects(first, stop)
+        xy, active, moved = objects
         still = active & ~moved
         changed = (still != np.concatenate((still[:1], still[:-1]))).any(axis=1)
         changed[0] = first == 0
@@ -618,13 +640,22 @@ def _record(record: McapRecord) -> bytes:
     return builder.end()
 
 
+def _channel_groups(channel: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(order, present, first, count) of (K,) channel ids (0 to 65535, MCAP's uint16): the
+    messages by channel, each channel's in message order (a stable radix sort); the channels
+    present, ascending; each one's first message and its count of messages."""
+    order = np.argsort(channel.astype(np.uint16), kind="stable")
+    ordered = channel[order]
+    begin = np.flatnonzero(np.diff(ordered, prepend=-1))
+    return order, ordered[begin], order[begin], np.diff(begin, append=len(channel))
+
+
 def _message_indexes(channel: np.ndarray, time: np.ndarray,
                      offset: np.ndarray) -> list[tuple[int, bytes]]:
     """A chunk's MessageIndex bodies: for each channel, in the order of its first message,
     (channel, its messages' (log time, offset) pairs as little-endian uint64s, in message
     order). channel, time, offset: (K,) the chunk's messages in order."""
-    present, first, count = np.unique(channel, return_index=True, return_counts=True)
-    order = np.argsort(channel, kind="stable")  # by channel, each in message order
+    order, present, first, count = _channel_groups(channel)
     pairs = np.stack((time[order], offset[order]), -1).astype("<u8").tobytes()
     bounds = np.concatenate(([0], np.cumsum(count))) * 16
     return [(int(present[g]), pairs[bounds[g]:bounds[g + 1]])
@@ -708,32 +739,45 @@ class _McapFile:
     def add_messages(self, channels: np.ndarray, times: np.ndarray, datas: list[bytes]) -> None:
         """Messages in the order given (each channel's sequence counts its messages from 0; log
         and publish time alike). channels, times: (K,) ints; datas: K messages."""
-        packed = protobuf.Packed.of(datas)
-        self.add_packed(channels, times, packed.data, packed.bounds[:-1], np.diff(packed.bounds))
+        self.add_parts([(np.asarray(channels), np.asarray(times), protobuf.Packed.of(datas))])
 
-    def add_packed(self, channels: np.ndarray, times: np.ndarray, data: np.ndarray,
-                   starts: np.ndarray, lengths: np.ndarray) -> None:
-        """`add_messages` of K messages lying in one buffer: message p is
-        data[starts[p]:starts[p] + lengths[p]] (data: uint8; the others (K,) ints). Their
-        records are packed end to end by one kernel (`mcap_records.pack_messages`) and the open
-        chunk takes slices of that buffer."""
-        k = len(starts)
+    def add_parts(self, parts: Sequence[tuple[np.ndarray, np.ndarray, protobuf.Packed]],
+                  order: np.ndarray | None = None) -> None:
+        """`add_messages` of messages given in parts, each (channel ids (k,), times (k,), its k
+        messages packed), a channel's messages all in one part and in their order; written in
+        the parts' order, or in `order` ((K,) a permutation of the parts' K messages laid end
+        to end). Their records are written by one kernel call a part
+        (`mcap_records.place_messages`) into one buffer, of which the open chunk takes
+        slices."""
+        channels = np.concatenate([np.asarray(c, dtype=np.int64) for c, _, _ in parts])
+        times = np.concatenate([np.asarray(t, dtype=np.int64) for _, t, _ in parts])
+        lengths = np.concatenate([np.diff(packed.bounds) for _, _, packed in parts])
+        k, size = len(lengths), mcap_records.HEADER_BYTES
         if not k:
             return
-        channels = np.asarray(channels, dtype=np.int64)
-        times = np.asarray(times, dtype=np.int64)
-        lengths = np.asarray(lengths, dtype=np.int64)
-        present, first, count = np.unique(channels, return_index=True, return_counts=True)
-        for at in np.argsort(first).tolist():
-            c = int(present[at])
-            self._counts[c] = self._counts.get(c, 0) + int(count[at])
+        if order is not None:
+            channels, times, lengths = channels[order], times[order], lengths[order]
+        ends = np.cumsum(lengths + size)  # record order
+        at = ends - lengths - size
+        if order is not None:
+            at = np.empty_like(at)
+            at[order] = ends - lengths - size
+        buffer = np.empty(int(ends[-1]), dtype=np.uint8)
+        first = 0
+        for c, t, packed in parts:
+            last = first + len(packed)
+            mcap_records.place_messages(buffer, packed.data, packed.bounds, at[first:last], c, t,
+                                        self._next_sequence)
+            first = last
+        _, present, first_at, count = _channel_groups(channels)
+        for g in np.argsort(first_at).tolist():
+            c = int(present[g])
+            self._counts[c] = self._counts.get(c, 0) + int(count[g])
         low, high = int(times.min()), int(times.max())
         self._start_time = min(self._start_time, low) if self._messages else low
         self._end_time = max(self._end_time, high)
         self._messages += k
-        buffer, ends = mcap_records.pack_messages(data, starts, lengths, channels, times,
-                                                  self._next_sequence)
-        records, size = memoryview(buffer), mcap_records.HEADER_BYTES
+        records = memoryview(buffer)
         i = 0
         while i < k:
             # messages i..j-1 join the open chunk: it closes after the one that takes it past
@@ -743,9 +787,9 @@ class _McapFile:
             j = min(k, i + 1 + int(np.searchsorted(ends[i:], self._chunk_size - base,
                                                    side="right")))
             self._parts.append(records[begin:int(ends[j - 1])])
-            at = times[i:j]
-            self._index.append((channels[i:j], at, base + ends[i:j] - lengths[i:j] - size))
-            start, end = int(at.min()), int(at.max())
+            when = times[i:j]
+            self._index.append((channels[i:j], when, base + ends[i:j] - lengths[i:j] - size))
+            start, end = int(when.min()), int(when.max())
             self._chunk_start = min(self._chunk_start, start) if self._held else start
             self._chunk_end = max(self._chunk_end, end) if self._held else end
             self._held += j - i
@@ -883,19 +927,13 @@ def write_trial(
         block = messages.block(start, stop)
         first, last = np.searchsorted(event_steps, (start, stop))
         block[EVENTS_TOPIC] = (event_steps[first:last], event_logs.part(first, last))
+        parts = [(np.full(len(steps), ids[topic]), (steps + 1) * dt_ns, packed)
+                 for topic, (steps, packed) in block.items()]
+        for topic, (_, packed) in block.items():
+            counts[topic] += len(packed)
         # by step, then channel (the order of `ids`), each channel's messages in their order
-        at = np.concatenate([block[topic][0] for topic in block]).astype(np.int64)
-        channel = np.concatenate([np.full(len(block[topic][0]), ids[topic], dtype=np.int64)
-                                  for topic in block])
-        offset = np.cumsum([0] + [len(block[topic][1].data) for topic in block])
-        starts = np.concatenate([block[topic][1].bounds[:-1] + base
-                                 for topic, base in zip(block, offset.tolist(), strict=False)])
-        lengths = np.concatenate([np.diff(block[topic][1].bounds) for topic in block])
-        data = np.concatenate([block[topic][1].data for topic in block])
-        order = np.lexsort((channel, at))  # stable: a channel's messages keep their order
-        for topic in block:
-            counts[topic] += len(block[topic][1])
-        mcap.add_packed(channel[order], (at[order] + 1) * dt_ns, data, starts[order],
-                        lengths[order])
+        step = np.concatenate([steps for steps, _ in block.values()]).astype(np.int64)
+        channel = np.concatenate([c for c, _, _ in parts])
+        mcap.add_parts(parts, np.argsort(step * (len(ids) + 1) + channel, kind="stable"))
     mcap.finish()
     return counts
