@@ -171,9 +171,11 @@ CHUNK_BYTES = 1024 * 1024
 """A chunk is closed after the message that takes its records past this many bytes (the `mcap`
 library's default chunk size)."""
 
-ZSTD_LEVEL = 1
-"""zstd level of the chunks: level 1 compresses a trial faster than the library's default (3)
-(levels -1 to -3 save 1.4 to 2 ms of a foraging trial's 9.4 at 4 to 20 % larger files)."""
+ZSTD_LEVEL = -1
+"""zstd level of the chunks: -1, the first of zstd's fast levels, compresses a trial faster
+than the library's default (3) and than level 1 (which took 1 ms more of a 3000-step foraging
+trial's 32 for a file 3 % smaller: 1.88 MB where -1 gives 1.94; -2 saves 1 ms more for 8 %
+more bytes)."""
 
 ZSTD_WINDOW_LOG = 18
 """zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): it spans several steps'
