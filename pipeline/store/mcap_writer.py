@@ -178,9 +178,9 @@ trial's 32 for a file 3 % smaller: 1.88 MB where -1 gives 1.94; -2 saves 1 ms mo
 more bytes)."""
 
 ZSTD_WINDOW_LOG = 18
-"""zstd window of the chunks, 2**18 bytes (level 1 would take 2**19): it spans several steps'
-messages, and the matches that count are in the step before's; on a 3000-step foraging trial
-it compresses a tenth faster than 2**19, to the same size (9.4 ms, 1.65 MB)."""
+"""zstd window of the chunks, 2**18 bytes (the level alone would take 2**19): it spans several
+steps' messages, and the matches that count are in the step before's; on a 3000-step foraging
+trial it compressed a tenth faster than 2**19, to the same size (measured at level 1)."""
 
 
 def _compressor() -> Callable[[bytes], bytes]:
