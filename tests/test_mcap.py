@@ -452,3 +452,39 @@ def test_every_message_index_points_at_its_message(traced):
                 assert (body[where], message.channel_id, message.log_time) == (0x05, channel, t)
                 seen.append((channel, message.sequence))
     assert len(seen) == len(set(seen)) == sum(counts.values())
+
+
+def test_blocks_placed_by_channel_give_the_bytes_of_messages_added_one_by_one(traced):
+    """write_trial hands `_McapFile.add_parts` a block's messages a channel at a time, with the
+    order that interleaves them; written again through `add_messages` in the file's own order
+    (the path checked against the `mcap` library above), the same messages give the same file,
+    byte for byte: records, sequence numbers (each channel's from 0, in its order), chunks
+    and indexes. Then the sequences, read back, count each channel's messages from 0."""
+    record, _, _, reader = traced
+    written = io.BytesIO()
+    mcap_writer.write_trial(written, record, f.scene(), f.BEHAVIOURS)
+    summary = make_reader(io.BytesIO(written.getvalue())).get_summary()
+    again = io.BytesIO()
+    mcap = mcap_writer._McapFile(again, mcap_writer.LIBRARY, mcap_writer._compressor(), "zstd")
+    for metadata in make_reader(io.BytesIO(written.getvalue())).iter_metadata():
+        mcap.add_metadata(metadata.name, metadata.metadata)
+    for schema in sorted(summary.schemas.values(), key=lambda s: s.id):
+        assert mcap.register_schema(schema.name, schema.encoding, schema.data) == schema.id
+    for channel in sorted(summary.channels.values(), key=lambda c: c.id):
+        assert mcap.register_channel(channel.topic, channel.message_encoding,
+                                     channel.schema_id) == channel.id
+    listed = list(make_reader(io.BytesIO(written.getvalue())).iter_messages(
+        log_time_order=False))
+    for start in range(0, len(listed), 700):  # batches that cut across the writer's blocks
+        batch = listed[start:start + 700]
+        mcap.add_messages(np.array([c.id for _, c, _ in batch]),
+                          np.array([m.log_time for _, _, m in batch]),
+                          [m.data for _, _, m in batch])
+    mcap.finish()
+    assert again.getvalue() == written.getvalue()
+    sequences: dict[int, list[int]] = {}
+    for _, channel, message in listed:
+        assert message.publish_time == message.log_time
+        sequences.setdefault(channel.id, []).append(message.sequence)
+    assert all(s == list(range(len(s))) for s in sequences.values())
+    assert len(sequences) == len(summary.channels) > 5

@@ -49,18 +49,20 @@ reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold
 sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
 wall-clock time anywhere: the same trial gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 8.5 MB of
-records, 1.9 MB written; 43 ms of CPU where the same channels in JSON, rendered from templates,
-took 75 ms for 16 MB of text): a quarter is zstd's pass over the chunks, a fifth the compiled
-encoders (`protobuf_messages`: the per-step channels and `/objects` a block of `BLOCK_STEPS`
-steps a call, straight from the trace's columns; a robot's entity and an event's log serialized
-once per distinct message, then only their timestamps written), the rest copying the records
-into the chunks, the blocks' numpy glue and the chunks' message indexes. `_McapFile` takes a
-block's messages at once, packed in one buffer: their record headers one numpy record array,
-each record its header's and its data's views, joined once per chunk, its message indexes
-built from numpy columns (none of the library's per-message record objects). Messages are
-written in time order, so the file never exists as a list of messages in memory (at most one
-block's and one chunk's).
+What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 6.8 MB of
+records, 1.9 MB written; 31 ms of CPU where the same channels in JSON, rendered from templates,
+took 75 ms for 16 MB of text): a quarter is zstd's pass over the chunks, nearly a third the
+compiled encoders (`protobuf_messages`: the per-step channels and `/objects` a block of
+`BLOCK_STEPS` steps a call, straight from the trace's columns; a robot's entity and an event's
+log serialized once per distinct message, then only their timestamps written), a seventh
+placing the records (`mcap_records.place_messages`), the rest the events' texts, the blocks'
+numpy glue and the chunks' message indexes. `_McapFile.add_parts` takes a block's messages at
+once, a packed buffer per channel: one kernel call a channel writes each message's record
+header and data where the record lies in one buffer of the block's records, in time order;
+each chunk is a slice of that buffer (compressed from it where it is one slice), its message
+indexes built from numpy columns at its close (none of the library's per-message record
+objects). Messages are written in time order, so the file never exists as a list of messages
+in memory (at most one block's and one chunk's).
 """
 
 from __future__ import annotations
