@@ -382,8 +382,9 @@ def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarra
         k = rows[u]
         start, size = table_at[k], table_at[k + 1] - table_at[k]
         pos -= size
-        for j in range(size):
-            buf[pos + j] = table[start + j]
+        to, source = buf[pos:pos + size], table[start:start + size]
+        for j in range(size):  # (over two views: LLVM vectorises it, as not over buf, table)
+            to[j] = source[j]
         pos = _time(buf, pos, 1, sec[u], nsec[u])
         if wrap > 0:
             pos = _nested(buf, pos, wrap, end)
