@@ -218,8 +218,9 @@ def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarr
     if n == 0:
         return pos
     pos -= n
-    for j in range(n):  # (a loop: a slice assignment takes seconds longer to compile)
-        buf[pos + j] = table[start + j]
+    to, source = buf[pos:pos + n], table[start:start + n]
+    for j in range(n):  # (over two views, as `_stamped`; a slice assignment compiles slowly)
+        to[j] = source[j]
     pos = _varint(buf, pos, _U64(n))
     return _varint(buf, pos, _U64((field << 3) | 2))
 
