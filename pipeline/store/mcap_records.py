@@ -1,5 +1,5 @@
-"""MCAP Message records packed by one compiled kernel (the MCAP format's "Message" record; issue
-12, "fast replays").
+"""MCAP Message records written by one compiled kernel (the MCAP format's "Message" record;
+issue 12, "fast replays").
 
 A replay's chunks are almost all Message records: a 31-byte header (opcode 0x05, the record's
 length, channel id, sequence number, log and publish time, all little-endian) and the message's
@@ -36,7 +36,6 @@ def copy_bytes(to: np.ndarray, source: np.ndarray) -> None:
     to compile)."""
     for j in range(len(source)):
         to[j] = source[j]
-
 
 
 @njit("void(uint8[::1], uint8[::1], int64[::1], int64[::1], int64[::1], int64[::1], "

@@ -628,10 +628,6 @@ def _show(entity: SceneEntity, i: int, behaviour: str, label: str,
 # --- the MCAP file ----------------------------------------------------------------------------
 
 _MAGIC = b"\x89MCAP0\r\n"
-_MESSAGE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
-                     ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
-"""A Message record's opcode, length and fixed fields (channel, sequence, log and publish time),
-packed (31 bytes); its data follows."""
 _MESSAGE_INDEX = struct.Struct("<BQHI")
 """A MessageIndex record's opcode, length, channel and the byte length of its (time, offset)
 pairs, which follow."""
@@ -675,8 +671,8 @@ class _McapFile:
     record per channel it holds, DataEnd, then the summary (schemas, channels, Statistics,
     ChunkIndex, the empty attachment index group, MetadataIndex, SummaryOffset records), Footer
     (with the summary's CRC) and magic. The difference is in how messages enter: many at a time,
-    their records packed with one struct call each and joined into the chunk at once, the
-    chunk's message indexes built from numpy columns.
+    their records written by a kernel into one buffer (`mcap_records`) of which each chunk takes
+    slices, the chunk's message indexes built from numpy columns.
 
     compress: the chunks' compressor (None: uncompressed), named `compression` in the records;
     chunk_crc: whether chunks carry the CRC of their uncompressed records (0, "not computed",
@@ -762,10 +758,10 @@ class _McapFile:
         if order is not None:
             channels, times, lengths = channels[order], times[order], lengths[order]
         ends = np.cumsum(lengths + size)  # record order
-        at = ends - lengths - size
-        if order is not None:
-            at = np.empty_like(at)
-            at[order] = ends - lengths - size
+        at = starts = ends - lengths - size
+        if order is not None:  # back to the parts' order
+            at = np.empty_like(starts)
+            at[order] = starts
         buffer = np.empty(int(ends[-1]), dtype=np.uint8)
         first = 0
         for c, t, packed in parts:
