@@ -251,7 +251,7 @@ class QLearners:
             steps = self._steps
             steps[:] = step
         count = act_kernel(steps, np.asarray(state, dtype=np.int64),
-                            np.asarray(reward, dtype=np.float64), playing, *self.act_args)
+                           np.asarray(reward, dtype=np.float64), playing, *self.act_args)
         return self.action, (self._policy_changes(count) if count > 0 else None)
 
     def end_trial(self, reward: np.ndarray,
