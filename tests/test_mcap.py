@@ -89,6 +89,7 @@ def test_channels_schemas_and_counts(traced):
     metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert metadata["trial"]["run_id"] == "foraging.learning.local.n4.w0"
     assert metadata["trial"]["performance"] == "12.0"
+    assert metadata["behaviours"] == {str(b): name for b, name in enumerate(f.BEHAVIOURS)}
 
 
 def test_timestamps_are_step_plus_one_times_dt(traced):
@@ -184,11 +185,9 @@ def test_robot_states_and_events(traced):
     stamp = protobuf_messages.decoder(schema, channel.message_encoding)(message.data).timestamp
     assert state["step"] == 42 and (stamp.seconds, stamp.nanos) == (8, 600_000_000)
     robot = state["robots"][3]
-    assert robot["behaviour"] == tr.behaviour[42, 3]
-    assert robot["behaviour_name"] == f.BEHAVIOURS[tr.behaviour[42, 3]]
+    assert robot["robot"] == 3 and robot["behaviour"] == tr.behaviour[42, 3]
     assert robot["state"] == tr.state[42, 3] and robot["reward"] == tr.reward[42, 3]
-    assert (robot["x"], robot["y"], robot["heading"]) == (*tr.robot_xy[42, 3],
-                                                          tr.robot_heading[42, 3])
+    assert set(robot) == {"robot", "behaviour", "state", "reward"}  # its pose is on /tf
     logs = [_decoded(*listed) for listed in messages["/events"]]
     order = np.argsort(record.events["step"], kind="stable")
     kinds = [EVENT_KINDS[record.events["kind"][i]] for i in order]

@@ -50,15 +50,12 @@ def test_frame_transforms_are_what_protobuf_serializes():
 def test_robot_states_are_what_protobuf_serializes():
     rng = np.random.default_rng(2)
     n, robots = 30, 4
-    names = ["", "wander", "acquire_red", "deliver_blue"]
     ns = rng.integers(0, 10**12, n)
     step = np.arange(n)
-    xy, heading, reward = _values(rng, (n, robots, 2)), _values(rng, (n, robots)), _values(
-        rng, (n, robots))
-    behaviour = rng.integers(-1, len(names) - 1, (n, robots))  # -1: none (named "")
+    reward = _values(rng, (n, robots))
+    behaviour = rng.integers(-1, 3, (n, robots))  # -1: none
     state = rng.integers(-3, 200, (n, robots))
-    ours = pb.robot_states(ns, step, xy, heading, behaviour, pb.strings(names), behaviour + 1,
-                           state, reward).messages()
+    ours = pb.robot_states(ns, step, behaviour, state, reward).messages()
     cls = pb.robot_states_class()
     for s in range(n):
         expected = cls()
@@ -66,8 +63,7 @@ def test_robot_states_are_what_protobuf_serializes():
         expected.step = s
         for i in range(robots):
             r = expected.robots.add()
-            r.robot, (r.x, r.y), r.heading = i, xy[s, i], heading[s, i]
-            r.behaviour, r.behaviour_name = behaviour[s, i], names[behaviour[s, i] + 1]
+            r.robot, r.behaviour = i, behaviour[s, i]
             r.state, r.reward = state[s, i], reward[s, i]
         assert ours[s] == expected.SerializeToString(), s
         assert cls.FromString(ours[s]).robots[3].state == state[s, 3]
@@ -139,16 +135,15 @@ def test_a_schema_record_alone_decodes_its_messages(name):
             np.array([1.5]), np.array([2.0]), np.array([0]), np.array([0.1]), np.ones((1, 3)),
             np.ones((1, 4))).messages()[0],
         "balch.RobotStates": lambda: pb.robot_states(
-            np.array([5]), np.array([7]), np.array([[[1.5, -2.0]]]), np.array([[0.3]]),
-            np.array([[0]]), pb.strings(["wander"]), np.array([[0]]), np.array([[-1]]),
+            np.array([5]), np.array([7]), np.array([[2]]), np.array([[-1]]),
             np.array([[0.5]])).messages()[0],
     }[name]()
     schema = Schema(id=1, name=name, encoding=pb.SCHEMA_ENCODING, data=pb.schema_data(name))
     decoded = pb.decoder(schema, pb.MESSAGE_ENCODING)(data)
     assert decoded.DESCRIPTOR.full_name == name
     if name == "balch.RobotStates":
-        assert (decoded.step, decoded.robots[0].behaviour_name, decoded.robots[0].state) == (
-            7, "wander", -1)
+        assert (decoded.step, decoded.robots[0].behaviour, decoded.robots[0].state,
+                decoded.robots[0].reward) == (7, 2, -1, 0.5)
     elif name == "foxglove.FrameTransforms":
         assert decoded.transforms[0].translation.x == 1.5
     else:

@@ -746,6 +746,6 @@ def summary(done: Rendered) -> str:
         f"MCAP replay: {done.mcap.resolve()}",
         "To explore it in Foxglove (app.foxglove.dev or the desktop app): Open local file, add "
         "a 3D panel (display frame world) and show its scene topics (/layout, /tf, "
-        "/scene/robot/<i>, /objects, /scene); /robots (poses, behaviours, perceptual states, "
+        "/scene/robot/<i>, /objects, /scene); /robots (behaviours, perceptual states, "
         "rewards) suits plot panels and /events a log panel.",
     ])

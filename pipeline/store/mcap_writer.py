@@ -30,8 +30,9 @@ Each channel's latest message is its complete picture, and Foxglove, seeking, sh
 topic's latest message before the time sought, so a seek shows the right scene at once; the
 scene at a step is the union of the channels' (`pipeline.results.replay` composes it so).
 - `/robots`, `balch.RobotStates` (`protobuf_messages.ROBOT_STATES_PROTO`), one
-  message per step: per robot its pose, behaviour (index and name), perceptual state and
-  reward, for Foxglove's plot and raw panels.
+  message per step: per robot its behaviour (index), perceptual state and reward, for
+  Foxglove's plot and raw panels (its pose is on `/tf`, the behaviours' names in the file's
+  `behaviours` metadata record, index -> name).
 - `/events`, `foxglove.Log` (level INFO), one message per event (pickups, drops, deliveries,
   behaviour switches, policy changes: `pipeline.contract.EVENT_KINDS`) at the step it happened.
 
@@ -44,10 +45,11 @@ Step k is logged at (k + 1) * dt (`TrialTrace.dt`), in nanoseconds.
 The file: one indexed MCAP file, its chunks zstd-compressed (`ZSTD_LEVEL`, `ZSTD_WINDOW_LOG`),
 laid out as the `mcap` library's Writer lays it out (chunks of about `CHUNK_BYTES` with their
 message indexes, a summary with schemas, channels, statistics, chunk and metadata indexes and
-summary offsets, a `trial` metadata record with the run's identity), read back by the library's
-reader; the chunks carry no CRC (0, "not computed": the store's checkpoints hold each file's
-sha256). Each channel's messages carry sequence numbers from 0, publish time = log time. No
-wall-clock time anywhere: the same trial gives the same bytes.
+summary offsets, a `trial` metadata record with the run's identity and a `behaviours` one with
+the behaviours' names), read back by the library's reader; the chunks carry no CRC (0, "not
+computed": the store's checkpoints hold each file's sha256). Each channel's messages carry
+sequence numbers from 0, publish time = log time. No wall-clock time anywhere: the same trial
+gives the same bytes.
 
 What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 6.8 MB of
 records, 1.9 MB written; 31 ms of CPU where the same channels in JSON, rendered from templates,
@@ -409,8 +411,6 @@ class _Messages:
         def name(b: int) -> str:
             return _behaviour_name(b, behaviour_names)
 
-        self.names = protobuf.strings([name(b) for b in played.tolist()])
-        """The names of the behaviours played, in the order of `played`."""
         self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots))])
         self.world = protobuf.strings([FRAME])
 
@@ -474,8 +474,7 @@ class _Messages:
             TF_TOPIC: (every, protobuf.frame_transforms(ns, xy, heading, self.frames)),
             SCENE_TOPIC: (every, self._moving(start, stop, ns, objects)),
             ROBOTS_TOPIC: (every, protobuf.robot_states(
-                ns, every, xy, heading, trace.behaviour[steps], self.names,
-                self.played_at[steps], trace.state[steps], trace.reward[steps])),
+                ns, every, trace.behaviour[steps], trace.state[steps], trace.reward[steps])),
         }
         if self.kinds:
             rows, messages = self._still(start, stop, ns, objects)
@@ -905,6 +904,7 @@ def write_trial(
             "dt": repr(float(trace.dt)),
         },
     )
+    mcap.add_metadata("behaviours", {str(i): name for i, name in enumerate(behaviour_names)})
     schemas = {name: mcap.register_schema(name, protobuf.SCHEMA_ENCODING,
                                           protobuf.schema_data(name))
                for name in ("foxglove.SceneUpdate", "foxglove.FrameTransforms",

@@ -51,16 +51,15 @@ syntax = "proto3";
 package balch;
 import "google/protobuf/timestamp.proto";
 
-// One robot at one control step.
+// One robot at one control step. Its pose is on /tf (frame robot/<i>), its behaviour's
+// name in the file's `behaviours` metadata and its entity on /scene/robot/<i>.
 message RobotState {
   uint32 robot = 1;
-  double x = 2;               // m, in frame world
-  double y = 3;
-  double heading = 4;         // radians
   int32 behaviour = 5;        // index of the active behaviour (assemblage)
-  string behaviour_name = 6;
   int32 state = 7;            // perceptual state
   double reward = 8;
+  reserved 2, 3, 4, 6;        // x, y, heading, behaviour_name: written here before 2026-12-14
+  reserved "x", "y", "heading", "behaviour_name";
 }
 
 // Every robot of the team at one control step.
@@ -82,13 +81,13 @@ def _robot_states_file() -> descriptor_pb2.FileDescriptorProto:
         name="balch/RobotStates.proto", package="balch", syntax="proto3",
         dependency=["google/protobuf/timestamp.proto"])
     state = file.message_type.add(name="RobotState")
-    for number, (name, kind) in enumerate((
-            ("robot", f.TYPE_UINT32), ("x", f.TYPE_DOUBLE), ("y", f.TYPE_DOUBLE),
-            ("heading", f.TYPE_DOUBLE), ("behaviour", f.TYPE_INT32),
-            ("behaviour_name", f.TYPE_STRING), ("state", f.TYPE_INT32),
-            ("reward", f.TYPE_DOUBLE)), start=1):
+    for number, name, kind in ((1, "robot", f.TYPE_UINT32), (5, "behaviour", f.TYPE_INT32),
+                               (7, "state", f.TYPE_INT32), (8, "reward", f.TYPE_DOUBLE)):
         state.field.add(name=name, number=number, type=kind, label=f.LABEL_OPTIONAL,
                         json_name=name)
+    for number in (2, 3, 4, 6):
+        state.reserved_range.add(start=number, end=number + 1)
+    state.reserved_name.extend(["x", "y", "heading", "behaviour_name"])
     states = file.message_type.add(name="RobotStates")
     states.field.add(name="timestamp", number=1, type=f.TYPE_MESSAGE, label=f.LABEL_OPTIONAL,
                      type_name=".google.protobuf.Timestamp", json_name="timestamp")
@@ -282,26 +281,20 @@ def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.
 
 @njit(cache=True)
 def _robot_states(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, step: np.ndarray,
-                  x: np.ndarray, y: np.ndarray, heading: np.ndarray, behaviour: np.ndarray,
-                  names: np.ndarray, names_at: np.ndarray, name_row: np.ndarray,
-                  state: np.ndarray, reward: np.ndarray, starts: np.ndarray) -> int:
+                  behaviour: np.ndarray, state: np.ndarray, reward: np.ndarray,
+                  starts: np.ndarray) -> int:
     """balch.RobotStates (`ROBOT_STATES_PROTO`) of n steps, written as `_frame_transforms`
-    writes. sec, nsec, step: (n,); x, y, heading, reward: (n, N) bits; behaviour, state:
-    (n, N) as uint64 (an int32 below 0 is written sign-extended, as protobuf writes it);
-    name_row: (n, N) the row of the behaviour's name in the `names` table."""
+    writes. sec, nsec, step: (n,); reward: (n, N) bits; behaviour, state: (n, N) as uint64 (an
+    int32 below 0 is written sign-extended, as protobuf writes it)."""
     pos = len(buf)
-    n, robots = x.shape
+    n, robots = reward.shape
     starts[n] = pos
     for s in range(n - 1, -1, -1):
         for i in range(robots - 1, -1, -1):
             end = pos
             pos = _double(buf, pos, 8, reward[s, i])
             pos = _uint(buf, pos, 7, state[s, i])
-            pos = _text(buf, pos, 6, names, names_at, name_row[s, i])
             pos = _uint(buf, pos, 5, behaviour[s, i])
-            pos = _double(buf, pos, 4, heading[s, i])
-            pos = _double(buf, pos, 3, y[s, i])
-            pos = _double(buf, pos, 2, x[s, i])
             pos = _uint(buf, pos, 1, _U64(i))
             pos = _nested(buf, pos, 3, end)
         pos = _uint(buf, pos, 2, step[s])
@@ -474,22 +467,15 @@ def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
     return _packed(buf, first, starts)
 
 
-def robot_states(ns: np.ndarray, step: np.ndarray, xy: np.ndarray, heading: np.ndarray,
-                 behaviour: np.ndarray, names: tuple[np.ndarray, np.ndarray],
-                 name_row: np.ndarray, state: np.ndarray, reward: np.ndarray) -> Packed:
-    """Each step's balch.RobotStates. ns, step: (n,); xy: (n, N, 2); heading, behaviour,
-    state, reward: (n, N); names: a `strings` table, robot i's behaviour name at step s its
-    entry name_row[s, i]."""
-    n, robots = np.shape(heading)
+def robot_states(ns: np.ndarray, step: np.ndarray, behaviour: np.ndarray, state: np.ndarray,
+                 reward: np.ndarray) -> Packed:
+    """Each step's balch.RobotStates. ns, step: (n,); behaviour, state, reward: (n, N)."""
+    n, robots = np.shape(reward)
     sec, nsec = _times(ns)
-    longest = int(np.diff(names[1]).max()) if len(names[1]) > 1 else 0
-    buf = np.empty(n * (robots * (80 + longest) + 40) + 64, dtype=np.uint8)
+    buf = np.empty(n * (robots * 40 + 40) + 64, dtype=np.uint8)
     starts = np.empty(n + 1, dtype=np.int64)
-    xy = np.asarray(xy, dtype=float)
-    first = _robot_states(buf, sec, nsec, np.asarray(step, dtype=np.uint64), bits(xy[..., 0]),
-                          bits(xy[..., 1]), bits(heading), _signed(behaviour), *names,
-                          np.asarray(name_row, dtype=np.int64), _signed(state), bits(reward),
-                          starts)
+    first = _robot_states(buf, sec, nsec, np.asarray(step, dtype=np.uint64), _signed(behaviour),
+                          _signed(state), bits(reward), starts)
     return _packed(buf, first, starts)
 
 
