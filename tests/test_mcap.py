@@ -67,16 +67,20 @@ def test_channels_schemas_and_counts(traced):
     tr = record.trace
     still = _still(tr)
     robots = {f"/scene/robot/{i}": n for i, n in enumerate(_robot_messages(tr.behaviour))}
-    objects = 1 + int((still[1:] != still[:-1]).any(axis=1).sum())
-    assert objects == 41  # step 0, then each of the 40 objects leaving play
-    assert counts == {"/layout": 1, "/tf": 3000, **robots, "/objects": objects, "/scene": 3000,
+    kinds = np.asarray(tr.object_kind)
+    objects = {f"/objects/{name}": 1 + int((still[1:, kinds == k] != still[:-1, kinds == k]).any(
+        axis=1).sum()) for k, name in enumerate(f.scene().object_kind_names)}
+    # step 0, then each of its 20 objects leaving play
+    assert objects == {"/objects/red": 21, "/objects/blue": 21}
+    assert counts == {"/layout": 1, "/tf": 3000, **robots, **objects, "/scene": 3000,
                       "/robots": 3000, "/events": 50}
     assert {topic: len(m) for topic, m in messages.items()} == counts
     names = {topic: (m[0][0].name, m[0][0].encoding, m[0][1].message_encoding)
              for topic, m in messages.items()}
     scene = ("foxglove.SceneUpdate", "protobuf", "protobuf")
     assert names == {"/layout": scene, "/tf": ("foxglove.FrameTransforms", "protobuf", "protobuf"),
-                     **dict.fromkeys(robots, scene), "/objects": scene, "/scene": scene,
+                     **dict.fromkeys(robots, scene), **dict.fromkeys(objects, scene),
+                     "/scene": scene,
                      "/robots": ("balch.RobotStates", "protobuf", "protobuf"),
                      "/events": ("foxglove.Log", "protobuf", "protobuf")}
     for topic in ("/tf", "/scene", "/robots", "/events"):  # a FileDescriptorSet naming the
@@ -128,9 +132,10 @@ def _shown_at(messages: dict, k: int) -> tuple[dict, dict]:
 
 
 def _spheres(shown: dict, entity_id: str) -> list[tuple[float, float]]:
-    """(x, y) of the spheres of entity `entity_id` on `/objects` and `/scene` together, sorted."""
+    """(x, y) of the spheres of entity `entity_id` (`objects/<kind>`) on `/objects/<kind>` and
+    `/scene` together, sorted."""
     return sorted((s["pose"]["position"]["x"], s["pose"]["position"]["y"])
-                  for topic in ("/objects", "/scene")
+                  for topic in (f"/{entity_id}", "/scene")
                   for s in shown.get((topic, entity_id), {"spheres": []})["spheres"])
 
 
@@ -150,8 +155,8 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     shown, frames = _shown_at(messages, k)
     assert sorted(shown) == sorted([("/layout", i) for i in ("obstacles", "walls", "zones")]
                                    + [(f"/scene/robot/{i}", f"robot/{i}") for i in range(4)]
-                                   + [(t, f"objects/{c}") for t in ("/objects", "/scene")
-                                      for c in ("red", "blue")])
+                                   + [(t, f"objects/{c}") for c in ("red", "blue")
+                                      for t in (f"/objects/{c}", "/scene")])
     robot = shown["/scene/robot/2", "robot/2"]
     assert (robot["frame_id"], robot["frame_locked"]) == ("robot/2", True)
     assert robot["cylinders"][0]["pose"]["position"] == {"x": 0.0, "y": 0.0, "z": 0.15}
@@ -171,7 +176,8 @@ def test_scene_draws_layout_robots_and_active_objects(traced):
     assert active.tolist() == list(range(15, 40))
     red = [j for j in active if j % 2 == 0]
     assert len(_spheres(shown, "objects/red")) == len(red)
-    assert shown["/objects", "objects/red"]["spheres"][0]["color"]["r"] == 0.85
+    assert shown["/objects/red", "objects/red"]["spheres"][0]["color"]["r"] == 0.85
+    assert {s["color"]["b"] for s in shown["/objects/blue", "objects/blue"]["spheres"]} == {0.9}
     assert shown["/scene", "objects/red"]["spheres"] == []  # these objects never move
     last, _ = _shown_at(messages, 2999)
     assert _spheres(last, "objects/red") == [] and _spheres(last, "objects/blue") == []
@@ -241,8 +247,8 @@ def test_without_scene_draws_robots_with_fallback_radius():
     mcap_writer.write_trial(buffer, record)
     buffer.seek(0)
     first = {channel.topic: _decoded(schema, channel, m) for schema, channel, m in make_reader(
-        buffer).iter_messages(topics=["/objects", "/scene/robot/0"]) if m.log_time == 200_000_000}
-    objects = {e["id"] for e in first["/objects"]["entities"]}
+        buffer).iter_messages(topics=["/objects/0", "/scene/robot/0"]) if m.log_time == 200_000_000}
+    objects = {e["id"] for e in first["/objects/0"]["entities"]}
     assert "walls" not in objects and "objects/0" in objects
     buffer.seek(0)
     assert "/layout" not in {c.topic for c in make_reader(buffer).get_summary().channels.values()}
@@ -284,7 +290,7 @@ def test_a_soccer_replay_draws_the_centred_field_and_both_teams():
     run = RunSpec("soccer", "t", "control", False, 5, 0, 1, (("trial_seconds", 1.0),))
     replay = _engine_replay(run)
     (layout,) = replay["/layout"]
-    entities = {e["id"]: e for e in layout["entities"] + replay["/objects"][0]["entities"]}
+    entities = {e["id"]: e for e in layout["entities"] + replay["/objects/ball"][0]["entities"]}
     for i in range(10):
         entities |= {e["id"]: e for e in replay[f"/scene/robot/{i}"][0]["entities"]}
     walls = [c["pose"]["position"] for c in entities["walls"]["cubes"]]
@@ -329,8 +335,8 @@ def test_the_same_trial_gives_the_same_bytes(traced):
 def test_objects_across_block_boundaries():
     """Spheres follow their objects: one carried (moving every step: on `/scene`), one that
     leaves play just before a block boundary, moves while out of play and comes back after it
-    (drawn at its new place), one that lies still (on `/objects`, written where what lies still
-    changed); each step draws exactly the objects in play, where they are."""
+    (drawn at its new place), one that lies still (on `/objects/<kind>`, written where what lies
+    still changed); each step draws exactly the objects in play, where they are."""
     block = mcap_writer.BLOCK_STEPS
     steps = block + 40
     record = f.trial(f.spec(), 0, 1.0, traced=True, steps=steps)
@@ -359,7 +365,8 @@ def test_objects_across_block_boundaries():
                   for s in shown["/scene", "objects/red"]["spheres"]]
         assert moving == ([(float(xy[k, 0, 0]), float(xy[k, 0, 1]))]
                           if k and (xy[k, 0] != xy[k - 1, 0]).any() else []), k
-    assert len(messages["/objects"]) < steps // 4  # written where what lies still changed
+    # written where what lies still changed
+    assert len(messages["/objects/red"]) + len(messages["/objects/blue"]) < steps // 4
 
 
 def _messages_of(traced) -> list[tuple[str, int, bytes]]:

@@ -9,10 +9,11 @@ behaviour with a heading line in its team's colour (white for the first team, bl
 second, as in Foxglove), and movement's attachment sites as small markers.
 
 Everything is read from the scene channels (`foxglove.SceneUpdate`: `/layout`, what never
-moves, once; `/scene/robot/<i>` and `/objects`, written where they change; `/scene`, one
-complete picture a step of what else moves) and `/tf` (the robots' frames, a message a step),
-each decoded by its channel's encoding (JSON, or protobuf from the file's own schemas:
-`pipeline.store.protobuf_messages.message_decoder`, `as_dict`), as Foxglove shows them at each step
+moves, once; `/scene/robot/<i>` and `/objects/<kind>` (before 2026-12-14 one `/objects`),
+written where they change; `/scene`, one complete picture a step of what else moves) and
+`/tf` (the robots' frames, a message a step), each decoded by its channel's encoding (JSON, or
+protobuf from the file's own schemas: `pipeline.store.protobuf_messages.message_decoder`,
+`as_dict`), as Foxglove shows them at each step
 (`read_replay`), so the drawing is the Foxglove scene flattened onto the floor: a cube becomes
 a rectangle, a cylinder or sphere a disc, an arrow a line along its heading; labels become the
 legend. Long trials are subsampled: an animation draws every `every`-th step (by default as
@@ -405,10 +406,11 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
     """The trial in MCAP file `path`, with the frames `steps_to_draw(kind, every, frames)` picks.
 
     The scene at a step is what Foxglove shows there: each SceneUpdate channel's entities as its
-    messages up to that step left them (`/layout`, `/objects`, `/scene/robot/<i>`: written where
-    they change), `/scene` and `/tf` as of that step (one complete message a step, decoded only
-    at the steps drawn), entities in a robot's frame placed by its `/tf` transform. A file
-    written before `/tf` existed has everything on `/scene`, in frame `world`.
+    messages up to that step left them (`/layout`, `/objects/<kind>`, `/scene/robot/<i>`:
+    written where they change), `/scene` and `/tf` as of that step (one complete message a
+    step, decoded only at the steps drawn), entities in a robot's frame placed by its `/tf`
+    transform. A file written before `/tf` existed has everything on `/scene`, in frame
+    `world`.
     """
     with open(path, "rb") as stream:
         metadata = next((m.metadata for m in make_reader(stream).iter_metadata()
@@ -746,6 +748,6 @@ def summary(done: Rendered) -> str:
         f"MCAP replay: {done.mcap.resolve()}",
         "To explore it in Foxglove (app.foxglove.dev or the desktop app): Open local file, add "
         "a 3D panel (display frame world) and show its scene topics (/layout, /tf, "
-        "/scene/robot/<i>, /objects, /scene); /robots (behaviours, perceptual states, "
+        "/scene/robot/<i>, /objects/<kind>, /scene); /robots (behaviours, perceptual states, "
         "rewards) suits plot panels and /events a log panel.",
     ])

@@ -17,14 +17,17 @@ FileDescriptorSet of its message: `pipeline.store.protobuf_messages`, which enco
   "robot: behaviour", metadata its behaviour's name. Written at step 0 and at each step where
   the robot's behaviour changed (a few hundred times a trial where `/scene` drew every robot
   3000 times).
-- `/objects`, `foxglove.SceneUpdate` (where the trial has objects): the objects in
-  play lying where they lay the step before (at step 0 all of them), as spheres coloured by
-  kind, one entity `objects/<kind>` per kind; written at step 0 and at each step where that set
-  changed (an object picked up, put down, delivered, pushed).
+- `/objects/<kind>`, `foxglove.SceneUpdate`, one channel per object kind (`red`, `blue`; the
+  kind's index where the scene does not name it): the objects of that kind in play lying where
+  they lay the step before (at step 0 all of them), as spheres of the kind's colour, the one
+  entity `objects/<kind>`; written at step 0 and at each step where that set changed (an object
+  of the kind picked up, put down, delivered, pushed). A channel a kind, not one for all: a
+  pickup rewrites one kind's spheres, not every kind's (half the bytes of one `/objects`
+  channel in foraging), and each channel's latest message is still its whole picture.
 - `/scene`, `foxglove.SceneUpdate`, one message per step: the objects in play that
-  moved that step (a carried attractor, the ball; same entity ids as on `/objects`) and, where
-  the trace has them, each robot's target point (movement's attachment sites) as a small marker
-  in the robot's colour.
+  moved that step (a carried attractor, the ball; same entity ids as on `/objects/<kind>`) and,
+  where the trace has them, each robot's target point (movement's attachment sites) as a small
+  marker in the robot's colour.
 
 Each channel's latest message is its complete picture, and Foxglove, seeking, shows each
 topic's latest message before the time sought, so a seek shows the right scene at once; the
@@ -54,7 +57,7 @@ gives the same bytes.
 What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 6.8 MB of
 records, 1.9 MB written; 31 ms of CPU where the same channels in JSON, rendered from templates,
 took 75 ms for 16 MB of text): a quarter is zstd's pass over the chunks, nearly a third the
-compiled encoders (`protobuf_messages`: the per-step channels and `/objects` a block of
+compiled encoders (`protobuf_messages`: the per-step channels and `/objects/<kind>` a block of
 `BLOCK_STEPS` steps a call, straight from the trace's columns; a robot's entity and an event's
 log serialized once per distinct message, then only their timestamps written), a seventh
 placing the records (`mcap_records.place_messages`), the rest the events' texts, the blocks'
@@ -150,8 +153,9 @@ these besides the trace."""
 LAYOUT_TOPIC = "/layout"
 """The channel of what never moves (one message a trial)."""
 
-OBJECTS_TOPIC = "/objects"
-"""The channel of the objects in play lying still (a message where they change)."""
+OBJECTS_PREFIX = "/objects/"
+"""The objects in play of kind k lying still are on channel `/objects/<k>` (its name, else its
+index; a message where they change)."""
 
 TF_TOPIC = "/tf"
 """The channel of the robots' frames (`foxglove.FrameTransforms`, one message a step)."""
@@ -383,9 +387,10 @@ def _distinct(*columns: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
 
 class _Messages:
     """The messages of a traced trial, a block of steps at a time (`pipeline.store.
-    protobuf_messages` encodes them): one a step on `/tf`, `/robots` and `/scene`, `/objects`
-    where what lies still changes, and each robot's entity on `/scene/robot/<i>` where its
-    behaviour changes (serialized once per behaviour it shows, then only its timestamp written).
+    protobuf_messages` encodes them): one a step on `/tf`, `/robots` and `/scene`,
+    `/objects/<kind>` where what lies still of that kind changes, and each robot's entity on
+    `/scene/robot/<i>` where its behaviour changes (serialized once per behaviour it shows, then
+    only its timestamp written).
 
     trace: the TrialTrace (shapes there: T steps, N robots, M objects). scene: the layout (None:
     none drawn, fallback radii). behaviour_names: names of the behaviour indices. dt_ns: the step.
@@ -439,9 +444,12 @@ class _Messages:
         self.kinds = sorted(set(object_kind.tolist()))
         self.slot_of = np.searchsorted(self.kinds, object_kind)
         """(M,) each object's kind as its position in `kinds` (its entity, its look)."""
-        ids = [f"objects/{kind_names[kind] if kind < len(kind_names) else kind}"
-               for kind in self.kinds]
-        self.object_ids = protobuf.strings(ids)
+        labels = [kind_names[kind] if kind < len(kind_names) else str(kind) for kind in self.kinds]
+        ids = [f"objects/{label}" for label in labels]
+        self.object_topics = [objects_topic(label) for label in labels]
+        """Each kind's channel of the objects lying still, in the order of `kinds`."""
+        self.object_ids = [protobuf.strings([i]) for i in ids]
+        """Each kind's entity id, a table of one."""
         self.scene_ids = protobuf.strings(
             ids + (["targets"] if trace.robot_target is not None else []))
         # looks: a sphere of each object kind, then a target marker in each played behaviour's
@@ -462,8 +470,8 @@ class _Messages:
     def block(self, start: int, stop: int) -> dict[str, tuple[np.ndarray, protobuf.Packed]]:
         """Topic -> (the steps of its messages, the messages) of steps [start, stop): one a step
         on `/tf`, `/scene` and `/robots`; on `/scene/robot/<i>` at step 0 and where robot i's
-        behaviour changed; on `/objects` (where the trial has objects) at step 0 and where the
-        objects lying still changed."""
+        behaviour changed; on `/objects/<kind>` at step 0 and where the objects of that kind
+        lying still changed."""
         trace, steps = self.trace, slice(start, stop)
         every = np.arange(start, stop)
         objects = self._objects(max(start - 1, 0), stop)  # and the step before, for `_still`
@@ -476,9 +484,8 @@ class _Messages:
             ROBOTS_TOPIC: (every, protobuf.robot_states(
                 ns, every, trace.behaviour[steps], trace.state[steps], trace.reward[steps])),
         }
-        if self.kinds:
-            rows, messages = self._still(start, stop, ns, objects)
-            out[OBJECTS_TOPIC] = (every[rows], messages)
+        for topic, (rows, messages) in self._still(start, stop, ns, objects).items():
+            out[topic] = (every[rows], messages)
         behaviour = np.asarray(trace.behaviour)
         before = behaviour[start - 1] if start else np.full(behaviour.shape[1], -1)
         now = behaviour[start:stop]
@@ -535,20 +542,27 @@ class _Messages:
                                        self.look_z, self.look_size, self.look_colour)
 
     def _still(self, start: int, stop: int, ns: np.ndarray,
-               objects: tuple[np.ndarray, ...]) -> tuple[np.ndarray, protobuf.Packed]:
-        """(rows, messages): the `/objects` message at each step of [start, stop) where the set
-        of objects lying still (in play, not moved) changed, and at step 0: every one of them,
-        one entity per kind. objects: `_objects` of steps [max(start - 1, 0), stop)."""
+               objects: tuple[np.ndarray, ...]) -> dict[str, tuple[np.ndarray, protobuf.Packed]]:
+        """Topic -> (rows, messages) of each object kind's `/objects/<kind>`: a message at each
+        step of [start, stop) where the set of that kind's objects lying still (in play, not
+        moved) changed, and at step 0: every one of them, its kind's one entity. objects:
+        `_objects` of steps [max(start - 1, 0), stop)."""
         first = max(start - 1, 0)
         xy, active, moved = objects
         still = active & ~moved
-        changed = (still != np.concatenate((still[:1], still[:-1]))).any(axis=1)
-        changed[0] = first == 0
-        rows = np.flatnonzero(changed[start - first:])
-        picked = rows + start - first
-        entity, x, y, look = self._spheres(xy[picked], still[picked], len(self.kinds))
-        return rows, protobuf.sphere_updates(ns[rows], self.object_ids, self.world, entity, x, y,
-                                             look, self.look_z, self.look_size, self.look_colour)
+        out = {}
+        for slot, topic in enumerate(self.object_topics):
+            mine = np.flatnonzero(self.slot_of == slot)
+            kept = still[:, mine]
+            changed = (kept != np.concatenate((kept[:1], kept[:-1]))).any(axis=1)
+            changed[0] = first == 0
+            rows = np.flatnonzero(changed[start - first:])
+            message, which = np.nonzero(kept[rows + start - first])  # by message, then object
+            at = xy[rows[message] + start - first, mine[which]]
+            out[topic] = (rows, protobuf.sphere_updates(
+                ns[rows], self.object_ids[slot], self.world, message, at[:, 0], at[:, 1],
+                np.full(len(message), slot), self.look_z, self.look_size, self.look_colour))
+        return out
 
 
 def _rgba(rgb: Sequence[float], alpha: float = 1.0) -> tuple[float, float, float, float]:
@@ -571,6 +585,11 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
         EVENT_KINDS[kind], a, b, behaviour_names, kind_names)).SerializeToString()
         for kind, a, b, robot in distinct]
     return step, protobuf.stamped((step + 1) * dt_ns, which, protobuf.strings(logs))
+
+
+def objects_topic(kind: str) -> str:
+    """The channel of the objects of a kind lying still (`/objects/<kind>`)."""
+    return f"{OBJECTS_PREFIX}{kind}"
 
 
 def robot_topic(i: int) -> str:
@@ -913,7 +932,7 @@ def write_trial(
     topics = {LAYOUT_TOPIC: scene} if messages.layout is not None else {}
     topics |= {TF_TOPIC: "foxglove.FrameTransforms"}
     topics |= {robot_topic(i): scene for i in range(messages.robot_count)}
-    topics |= {OBJECTS_TOPIC: scene} if messages.kinds else {}
+    topics |= dict.fromkeys(messages.object_topics, scene)
     topics |= {SCENE_TOPIC: scene, ROBOTS_TOPIC: "balch.RobotStates", EVENTS_TOPIC: "foxglove.Log"}
     ids = {topic: mcap.register_channel(topic, protobuf.MESSAGE_ENCODING, schemas[name])
            for topic, name in topics.items()}

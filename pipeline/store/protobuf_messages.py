@@ -8,8 +8,8 @@ FileDescriptorSet (schema encoding `protobuf`), so Foxglove and the `mcap` reade
 messages from the file alone (`decoder`, `dict_decoder`).
 
 The messages written every step (`/tf`, `/robots`, `/scene`) and the objects lying still
-(`/objects`) are encoded by numba kernels a block of steps at a time, straight from the trace's
-numpy columns: no message objects, no text. A message of which only the timestamp changes (a
+(`/objects/<kind>`) are encoded by numba kernels a block of steps at a time, straight from the
+trace's numpy columns: no message objects, no text. A message of which only the timestamp changes (a
 robot's entity, an event's log) is serialized once by the protobuf library and written with
 each message's timestamp before it (`stamped`: the timestamp is field 1 of both). Each message
 is written backwards (its last field first, a nested message's length prefixed once its
