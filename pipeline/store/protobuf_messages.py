@@ -9,13 +9,16 @@ messages from the file alone (`decoder`, `dict_decoder`).
 
 The messages written every step (`/tf`, `/robots`, `/scene`) and the objects lying still
 (`/objects/<kind>`) are encoded by numba kernels a block of steps at a time, straight from the
-trace's numpy columns: no message objects, no text. A message of which only the timestamp changes (a
-robot's entity, an event's log) is serialized once by the protobuf library and written with
-each message's timestamp before it (`stamped`: the timestamp is field 1 of both). Each message
-is written backwards (its last field first, a nested message's length prefixed once its
-content is written, as upb encodes), so that every length is known when it is written. The
-bytes are what the protobuf library's `SerializeToString` gives for the same values (fields in
-number order, a scalar equal to its default left out, every nested message present):
+trace's numpy columns: no message objects, no text. A message of which only the timestamp
+changes (a robot's entity, an event's log) is serialized once by the protobuf library and
+written with each message's timestamp before it (`stamped`: the timestamp is field 1 of both).
+Each message is written front to back, a nested message's length counted from its values
+before its content is written (a double is 9 bytes or none, a varint's size is known), in one
+pass; writing backwards (the last field first, each length prefixed once its content is
+written, as upb encodes) took four times as long (0.8 ms where 0.2 ms for 1024 steps of 8
+robots' `/tf`), its primitives compiled apart and called, not inlined. The bytes are what
+the protobuf library's `SerializeToString` gives for the same values (fields in number order,
+a scalar equal to its default left out, every nested message present):
 tests/test_protobuf_messages.py checks it value for value. Doubles are written in full (the
 Parquet `steps` table holds the same values); a double enters a kernel as its bit pattern
 (uint64), so +0.0 (bits 0) is the one left out. The kernels' messages come back packed in
@@ -164,81 +167,103 @@ def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[s
     return lambda data: as_dict(decode(data))
 
 
-# --- the backward writer's primitives (numba) ------------------------------------------------
+# --- the writer's primitives (numba) ---------------------------------------------------------
 #
-# Each takes the buffer and the position where what it writes must end, and returns where it
-# starts: the next field (the one before it in the message) is written ending there. The field
-# writers have one explicit signature each: called with a field number numba would otherwise
-# compile one copy per literal number (20 copies, most of the encoders' compile time).
+# Each writes a field at buf[pos:] and returns where it ends; a nested message's length is
+# counted (`_size`, `_uint_size`, `_time_size`) before its content is written. A tag is one
+# byte (every field number here is below 16), given as the kernels write it. They carry no
+# explicit signature: compiled with the kernel that calls them, LLVM inlines them (an explicit
+# signature compiles a function apart, and every call stays a call: what made the backward
+# writer four times slower); numba's own inline="always" ran as fast and compiled 1.2 s longer.
+
+
+@njit(cache=True)
+def _size(value: np.uint64) -> int:
+    """Bytes of `value` as a varint."""
+    n = 1
+    value >>= _U64(7)
+    while value:
+        n += 1
+        value >>= _U64(7)
+    return n
 
 
 @njit(cache=True)
 def _varint(buf: np.ndarray, pos: int, value: np.uint64) -> int:
-    """`value` as a varint ending at pos."""
-    n = 1
-    rest = value >> _U64(7)
-    while rest:
-        n += 1
-        rest >>= _U64(7)
-    pos -= n
-    for i in range(n - 1):
-        buf[pos + i] = (value & _U64(0x7F)) | _U64(0x80)
+    """`value` as a varint at pos."""
+    while value >= _U64(0x80):
+        buf[pos] = (value & _U64(0x7F)) | _U64(0x80)
         value >>= _U64(7)
-    buf[pos + n - 1] = value
-    return pos
+        pos += 1
+    buf[pos] = value
+    return pos + 1
 
 
-@njit("int64(uint8[::1], int64, int64, uint64)", cache=True)
-def _uint(buf: np.ndarray, pos: int, field: int, value: np.uint64) -> int:
-    """A varint field (uint32, int32, int64, enum), left out where 0 (its default)."""
+@njit(cache=True)
+def _uint(buf: np.ndarray, pos: int, tag: int, value: np.uint64) -> int:
+    """A varint field (uint32, int32, int64, enum) of one-byte `tag`, left out where 0 (its
+    default); it takes `_uint_size` bytes."""
     if value == 0:
         return pos
-    pos = _varint(buf, pos, value)
-    return _varint(buf, pos, _U64(field << 3))
+    buf[pos] = tag
+    return _varint(buf, pos + 1, value)
 
 
-@njit("int64(uint8[::1], int64, int64, uint64)", cache=True)
-def _double(buf: np.ndarray, pos: int, field: int, bits: np.uint64) -> int:
-    """A double field from its bit pattern, left out where +0.0 (bits 0, its default)."""
+@njit(cache=True)
+def _uint_size(value: np.uint64) -> int:
+    """Bytes of a varint field of `value` (0 where left out)."""
+    return 1 + _size(value) if value else 0
+
+
+@njit(cache=True)
+def _double(buf: np.ndarray, pos: int, tag: int, bits: np.uint64) -> int:
+    """A double field of one-byte `tag` from its bit pattern (9 bytes), left out where +0.0
+    (bits 0, its default)."""
     if bits == 0:
         return pos
-    pos -= 8
+    buf[pos] = tag
     for i in range(8):
-        buf[pos + i] = (bits >> _U64(8 * i)) & _U64(0xFF)
-    return _varint(buf, pos, _U64((field << 3) | 1))
+        buf[pos + 1 + i] = (bits >> _U64(8 * i)) & _U64(0xFF)
+    return pos + 9
 
 
-@njit("int64(uint8[::1], int64, int64, uint8[::1], int64[::1], int64)", cache=True)
-def _text(buf: np.ndarray, pos: int, field: int, table: np.ndarray, at: np.ndarray,
-          k: int) -> int:
-    """A string field: entry k of a table of strings (their UTF-8 bytes `table`, entry k's
-    being table[at[k]:at[k + 1]]), left out where empty."""
-    start, n = at[k], at[k + 1] - at[k]
-    if n == 0:
-        return pos
-    pos -= n
+@njit(cache=True)
+def _head(buf: np.ndarray, pos: int, tag: int, length: int) -> int:
+    """The tag and length prefix of a length-delimited field (a string, a nested message)."""
+    buf[pos] = tag
+    return _varint(buf, pos + 1, _U64(length))
+
+
+@njit(cache=True)
+def _copy(buf: np.ndarray, pos: int, table: np.ndarray, start: int, n: int) -> int:
+    """table[start:start + n] at pos (a loop over two views, which LLVM vectorises; a slice
+    assignment compiles slowly)."""
     to, source = buf[pos:pos + n], table[start:start + n]
-    for j in range(n):  # (over two views, as `_stamped`; a slice assignment compiles slowly)
+    for j in range(n):
         to[j] = source[j]
-    pos = _varint(buf, pos, _U64(n))
-    return _varint(buf, pos, _U64((field << 3) | 2))
+    return pos + n
 
 
-@njit("int64(uint8[::1], int64, int64, int64)", cache=True)
-def _nested(buf: np.ndarray, pos: int, field: int, end: int) -> int:
-    """The length prefix and tag of a nested message whose content lies in [pos, end)."""
-    pos = _varint(buf, pos, _U64(end - pos))
-    return _varint(buf, pos, _U64((field << 3) | 2))
+@njit(cache=True)
+def _time_size(sec: np.uint64, nsec: np.uint64) -> int:
+    """Bytes of a google.protobuf.Timestamp's content {seconds = 1, nanos = 2}."""
+    return (1 + _size(sec) if sec else 0) + (1 + _size(nsec) if nsec else 0)
 
 
-@njit("int64(uint8[::1], int64, int64, uint64, uint64)", cache=True)
-def _time(buf: np.ndarray, pos: int, field: int, sec: np.uint64, nsec: np.uint64) -> int:
-    """A google.protobuf.Timestamp (or Duration) field {seconds = 1, nanos = 2}, present even
-    where both are 0."""
-    end = pos
-    pos = _uint(buf, pos, 2, nsec)
-    pos = _uint(buf, pos, 1, sec)
-    return _nested(buf, pos, field, end)
+@njit(cache=True)
+def _time(buf: np.ndarray, pos: int, tag: int, sec: np.uint64, nsec: np.uint64) -> int:
+    """A google.protobuf.Timestamp (or Duration) field of one-byte `tag`, present even where
+    both are 0 (2 + `_time_size` bytes: the content is under 128)."""
+    buf[pos] = tag
+    buf[pos + 1] = _time_size(sec, nsec)
+    pos += 2
+    if sec:
+        buf[pos] = 0x08
+        pos = _varint(buf, pos + 1, sec)
+    if nsec:
+        buf[pos] = 0x10
+        pos = _varint(buf, pos + 1, nsec)
+    return pos
 
 
 # --- the messages ------------------------------------------------------------------------------
@@ -248,34 +273,41 @@ def _time(buf: np.ndarray, pos: int, field: int, sec: np.uint64, nsec: np.uint64
 def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.ndarray,
                       y: np.ndarray, qz: np.ndarray, qw: np.ndarray, frames: np.ndarray,
                       frames_at: np.ndarray, starts: np.ndarray) -> int:
-    """foxglove.FrameTransforms of n steps, written backwards ending at len(buf); returns where
-    the first begins (message s is buf[starts[s]:starts[s + 1]]).
+    """foxglove.FrameTransforms of n steps written from buf[0]; returns where the last ends
+    (message s is buf[starts[s]:starts[s + 1]]).
 
     sec, nsec: (n,) each step's time; x, y, qz, qw: (n, N) bits of each robot's position and
     heading quaternion (0, 0, qz, qw); frames: the parent frame (entry 0) and robot i's frame
-    (entry i + 1), as `_text` tables them.
-    FrameTransform: timestamp 1, parent_frame_id 2, child_frame_id 3, translation 4 (Vector3
-    x 1, y 2, z 3), rotation 5 (Quaternion x 1, y 2, z 3, w 4).
+    (entry i + 1), as `strings` tables them.
+    FrameTransforms: transforms 1. FrameTransform: timestamp 1, parent_frame_id 2,
+    child_frame_id 3, translation 4 (Vector3 x 1, y 2, z 3), rotation 5 (Quaternion x 1, y 2,
+    z 3, w 4).
     """
-    pos = len(buf)
+    pos = 0
     n, robots = x.shape
-    starts[n] = pos
-    for s in range(n - 1, -1, -1):
-        for i in range(robots - 1, -1, -1):
-            transform = pos
-            end = pos
-            pos = _double(buf, pos, 4, qw[s, i])
-            pos = _double(buf, pos, 3, qz[s, i])
-            pos = _nested(buf, pos, 5, end)
-            end = pos
-            pos = _double(buf, pos, 2, y[s, i])
-            pos = _double(buf, pos, 1, x[s, i])
-            pos = _nested(buf, pos, 4, end)
-            pos = _text(buf, pos, 3, frames, frames_at, i + 1)
-            pos = _text(buf, pos, 2, frames, frames_at, 0)
-            pos = _time(buf, pos, 1, sec[s], nsec[s])
-            pos = _nested(buf, pos, 1, transform)
+    parent = frames_at[1] - frames_at[0]
+    for s in range(n):
         starts[s] = pos
+        stamp = 2 + _time_size(sec[s], nsec[s])
+        for i in range(robots):
+            child = frames_at[i + 2] - frames_at[i + 1]
+            moved = (9 if x[s, i] else 0) + (9 if y[s, i] else 0)
+            turned = (9 if qz[s, i] else 0) + (9 if qw[s, i] else 0)
+            size = (stamp + (2 + parent if parent else 0) + (2 + child if child else 0)
+                    + 2 + moved + 2 + turned)
+            pos = _head(buf, pos, 0x0A, size)
+            pos = _time(buf, pos, 0x0A, sec[s], nsec[s])
+            if parent:
+                pos = _copy(buf, _head(buf, pos, 0x12, parent), frames, frames_at[0], parent)
+            if child:
+                pos = _copy(buf, _head(buf, pos, 0x1A, child), frames, frames_at[i + 1], child)
+            buf[pos], buf[pos + 1] = 0x22, moved
+            pos = _double(buf, pos + 2, 0x09, x[s, i])
+            pos = _double(buf, pos, 0x11, y[s, i])
+            buf[pos], buf[pos + 1] = 0x2A, turned
+            pos = _double(buf, pos + 2, 0x19, qz[s, i])
+            pos = _double(buf, pos, 0x21, qw[s, i])
+    starts[n] = pos
     return pos
 
 
@@ -285,21 +317,24 @@ def _robot_states(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, step: np.n
                   starts: np.ndarray) -> int:
     """balch.RobotStates (`ROBOT_STATES_PROTO`) of n steps, written as `_frame_transforms`
     writes. sec, nsec, step: (n,); reward: (n, N) bits; behaviour, state: (n, N) as uint64 (an
-    int32 below 0 is written sign-extended, as protobuf writes it)."""
-    pos = len(buf)
+    int32 below 0 is written sign-extended, as protobuf writes it).
+    RobotStates: timestamp 1, step 2, robots 3. RobotState: robot 1, behaviour 5, state 7,
+    reward 8."""
+    pos = 0
     n, robots = reward.shape
-    starts[n] = pos
-    for s in range(n - 1, -1, -1):
-        for i in range(robots - 1, -1, -1):
-            end = pos
-            pos = _double(buf, pos, 8, reward[s, i])
-            pos = _uint(buf, pos, 7, state[s, i])
-            pos = _uint(buf, pos, 5, behaviour[s, i])
-            pos = _uint(buf, pos, 1, _U64(i))
-            pos = _nested(buf, pos, 3, end)
-        pos = _uint(buf, pos, 2, step[s])
-        pos = _time(buf, pos, 1, sec[s], nsec[s])
+    for s in range(n):
         starts[s] = pos
+        pos = _time(buf, pos, 0x0A, sec[s], nsec[s])
+        pos = _uint(buf, pos, 0x10, step[s])
+        for i in range(robots):
+            size = (_uint_size(_U64(i)) + _uint_size(behaviour[s, i])
+                    + _uint_size(state[s, i]) + (9 if reward[s, i] else 0))
+            buf[pos], buf[pos + 1] = 0x1A, size  # (under 128: at most 3 + 11 + 11 + 9)
+            pos = _uint(buf, pos + 2, 0x08, _U64(i))
+            pos = _uint(buf, pos, 0x28, behaviour[s, i])
+            pos = _uint(buf, pos, 0x38, state[s, i])
+            pos = _double(buf, pos, 0x41, reward[s, i])
+    starts[n] = pos
     return pos
 
 
@@ -313,51 +348,71 @@ def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.
     as `_frame_transforms` writes.
 
     sec, nsec: (U,) each message's time (also its entities' timestamp); ids: entity j's id
-    (a `_text` table of E); frame: the entities' frame (a table of one); spheres_at: (U E + 1,)
+    (a `strings` table of E); frame: the entities' frame (a table of one); spheres_at: (U E + 1,)
     entity j of message u holds spheres spheres_at[u E + j] to spheres_at[u E + j + 1]; x, y:
     (S,) bits of each sphere's centre; look: (S,) its row of z (L,), size (L, 3) and colour
     (L, 4) (bits). Every entity lives until replaced (lifetime present, 0), is not frame-locked
-    and has no metadata. SceneEntity: timestamp 1, frame_id 2, id 3, lifetime 4, spheres 9;
-    SpherePrimitive: pose 1 (Pose: position 1, orientation 2), size 2, color 3 (r 1, g 2, b 3,
-    a 4); the orientation is the identity (w = 1).
+    and has no metadata. SceneUpdate: entities 2. SceneEntity: timestamp 1, frame_id 2, id 3,
+    lifetime 4, spheres 9; SpherePrimitive: pose 1 (Pose: position 1, orientation 2), size 2,
+    color 3 (r 1, g 2, b 3, a 4); the orientation is the identity (w = 1).
     """
     one = _U64(0x3FF0000000000000)  # 1.0
-    pos = len(buf)
+    looks = len(z)
+    lift = np.zeros(looks, dtype=np.int64)  # each look's bytes of z, of its size, its colour
+    scale = np.zeros(looks, dtype=np.int64)
+    tint = np.zeros(looks, dtype=np.int64)
+    for k in range(looks):
+        lift[k] = 9 if z[k] else 0
+        for c in range(3):
+            scale[k] += 9 if size[k, c] else 0
+        for c in range(4):
+            tint[k] += 9 if colour[k, c] else 0
+    pos = 0
     count = len(sec)
     entities = len(ids_at) - 1
-    starts[count] = pos
-    for u in range(count - 1, -1, -1):
-        for j in range(entities - 1, -1, -1):
-            entity = pos
-            e = u * entities + j
-            for p in range(spheres_at[e + 1] - 1, spheres_at[e] - 1, -1):
-                sphere = pos
-                k = look[p]
-                end = pos
-                for c in range(3, -1, -1):
-                    pos = _double(buf, pos, c + 1, colour[k, c])
-                pos = _nested(buf, pos, 3, end)
-                end = pos
-                for c in range(2, -1, -1):
-                    pos = _double(buf, pos, c + 1, size[k, c])
-                pos = _nested(buf, pos, 2, end)
-                pose = pos
-                end = pos
-                pos = _double(buf, pos, 4, one)
-                pos = _nested(buf, pos, 2, end)
-                end = pos
-                pos = _double(buf, pos, 3, z[k])
-                pos = _double(buf, pos, 2, y[p])
-                pos = _double(buf, pos, 1, x[p])
-                pos = _nested(buf, pos, 1, end)
-                pos = _nested(buf, pos, 1, pose)
-                pos = _nested(buf, pos, 9, sphere)
-            pos = _time(buf, pos, 4, _U64(0), _U64(0))
-            pos = _text(buf, pos, 3, ids, ids_at, j)
-            pos = _text(buf, pos, 2, frame, frame_at, 0)
-            pos = _time(buf, pos, 1, sec[u], nsec[u])
-            pos = _nested(buf, pos, 2, entity)
+    framed = frame_at[1] - frame_at[0]
+    for u in range(count):
         starts[u] = pos
+        stamp = 2 + _time_size(sec[u], nsec[u])
+        for j in range(entities):
+            e = u * entities + j
+            named = ids_at[j + 1] - ids_at[j]
+            spheres = 0
+            for p in range(spheres_at[e], spheres_at[e + 1]):
+                k = look[p]
+                centre = (9 if x[p] else 0) + (9 if y[p] else 0) + lift[k]
+                inner = 2 + (2 + centre + 2 + 9) + 2 + scale[k] + 2 + tint[k]
+                spheres += 1 + _size(_U64(inner)) + inner
+            entity = (stamp + (2 + framed if framed else 0) + (2 + named if named else 0) + 2
+                      + spheres)
+            pos = _head(buf, pos, 0x12, entity)
+            pos = _time(buf, pos, 0x0A, sec[u], nsec[u])
+            if framed:
+                pos = _copy(buf, _head(buf, pos, 0x12, framed), frame, frame_at[0], framed)
+            if named:
+                pos = _copy(buf, _head(buf, pos, 0x1A, named), ids, ids_at[j], named)
+            buf[pos], buf[pos + 1] = 0x22, 0  # lifetime 0: until replaced
+            pos += 2
+            for p in range(spheres_at[e], spheres_at[e + 1]):
+                k = look[p]
+                centre = (9 if x[p] else 0) + (9 if y[p] else 0) + lift[k]
+                pose = 2 + centre + 2 + 9  # (each part under 128 bytes: one-byte lengths)
+                pos = _head(buf, pos, 0x4A, 2 + pose + 2 + scale[k] + 2 + tint[k])
+                buf[pos], buf[pos + 1], buf[pos + 2], buf[pos + 3] = 0x0A, pose, 0x0A, centre
+                pos = _double(buf, pos + 4, 0x09, x[p])
+                pos = _double(buf, pos, 0x11, y[p])
+                pos = _double(buf, pos, 0x19, z[k])
+                buf[pos], buf[pos + 1] = 0x12, 9  # the orientation
+                pos = _double(buf, pos + 2, 0x21, one)
+                buf[pos], buf[pos + 1] = 0x12, scale[k]
+                pos += 2
+                for c in range(3):
+                    pos = _double(buf, pos, 0x09 + 8 * c, size[k, c])
+                buf[pos], buf[pos + 1] = 0x1A, tint[k]
+                pos += 2
+                for c in range(4):
+                    pos = _double(buf, pos, 0x09 + 8 * c, colour[k, c])
+    starts[count] = pos
     return pos
 
 
@@ -366,23 +421,20 @@ def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarra
              table: np.ndarray, table_at: np.ndarray, wrap: int, starts: np.ndarray) -> int:
     """Messages whose first field is a timestamp, written as `_frame_transforms` writes: message
     u is field 1, a google.protobuf.Timestamp (sec[u], nsec[u]), followed by entry rows[u] of a
-    table of the other fields already serialized (as `_text` tables them); where wrap > 0, it is
-    itself field `wrap` of an outer message with no other field (a SceneUpdate's one entity)."""
-    pos = len(buf)
+    table of the other fields already serialized (as `strings` tables them); where wrap > 0, it
+    is itself field `wrap` (below 16) of an outer message with no other field (a SceneUpdate's
+    one entity)."""
+    pos = 0
     count = len(sec)
-    starts[count] = pos
-    for u in range(count - 1, -1, -1):
-        end = pos
+    for u in range(count):
+        starts[u] = pos
         k = rows[u]
         start, size = table_at[k], table_at[k + 1] - table_at[k]
-        pos -= size
-        to, source = buf[pos:pos + size], table[start:start + size]
-        for j in range(size):  # (over two views: LLVM vectorises it, as not over buf, table)
-            to[j] = source[j]
-        pos = _time(buf, pos, 1, sec[u], nsec[u])
         if wrap > 0:
-            pos = _nested(buf, pos, wrap, end)
-        starts[u] = pos
+            pos = _head(buf, pos, (wrap << 3) | 2, 2 + _time_size(sec[u], nsec[u]) + size)
+        pos = _time(buf, pos, 0x0A, sec[u], nsec[u])
+        pos = _copy(buf, pos, table, start, size)
+    starts[count] = pos
     return pos
 
 
@@ -439,9 +491,9 @@ class Packed(NamedTuple):
         return [data[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
-def _packed(buf: np.ndarray, first: int, starts: np.ndarray) -> Packed:
-    """The messages a kernel wrote backwards into buf from `first` to its end."""
-    return Packed(buf[first:], starts - first)
+def _packed(buf: np.ndarray, end: int, starts: np.ndarray) -> Packed:
+    """The messages a kernel wrote into buf, from its start to `end`."""
+    return Packed(buf[:end], starts)
 
 
 def _times(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -462,9 +514,9 @@ def frame_transforms(ns: np.ndarray, xy: np.ndarray, heading: np.ndarray,
     buf = np.empty(n * robots * (80 + 2 * longest) + 64, dtype=np.uint8)
     starts = np.empty(n + 1, dtype=np.int64)
     xy = np.asarray(xy, dtype=float)
-    first = _frame_transforms(buf, sec, nsec, bits(xy[..., 0]), bits(xy[..., 1]),
+    end = _frame_transforms(buf, sec, nsec, bits(xy[..., 0]), bits(xy[..., 1]),
                               bits(np.sin(half)), bits(np.cos(half)), *frames, starts)
-    return _packed(buf, first, starts)
+    return _packed(buf, end, starts)
 
 
 def robot_states(ns: np.ndarray, step: np.ndarray, behaviour: np.ndarray, state: np.ndarray,
@@ -474,9 +526,9 @@ def robot_states(ns: np.ndarray, step: np.ndarray, behaviour: np.ndarray, state:
     sec, nsec = _times(ns)
     buf = np.empty(n * (robots * 40 + 40) + 64, dtype=np.uint8)
     starts = np.empty(n + 1, dtype=np.int64)
-    first = _robot_states(buf, sec, nsec, np.asarray(step, dtype=np.uint64), _signed(behaviour),
+    end = _robot_states(buf, sec, nsec, np.asarray(step, dtype=np.uint64), _signed(behaviour),
                           _signed(state), bits(reward), starts)
-    return _packed(buf, first, starts)
+    return _packed(buf, end, starts)
 
 
 def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
@@ -495,10 +547,10 @@ def sphere_updates(ns: np.ndarray, ids: tuple[np.ndarray, np.ndarray],
     tail = len(ids[0]) + entities * (48 + len(frame[0]))
     buf = np.empty(len(entity) * 140 + count * (tail + 8) + 64, dtype=np.uint8)
     starts = np.empty(count + 1, dtype=np.int64)
-    first = _sphere_updates(buf, sec, nsec, *ids, *frame, spheres_at, bits(np.asarray(x)[order]),
+    end = _sphere_updates(buf, sec, nsec, *ids, *frame, spheres_at, bits(np.asarray(x)[order]),
                             bits(np.asarray(y)[order]), np.asarray(look, dtype=np.int64)[order],
                             bits(z), bits(size), bits(colour), starts)
-    return _packed(buf, first, starts)
+    return _packed(buf, end, starts)
 
 
 def stamped(ns: np.ndarray, rows: np.ndarray, rest: tuple[np.ndarray, np.ndarray],
@@ -513,5 +565,5 @@ def stamped(ns: np.ndarray, rows: np.ndarray, rest: tuple[np.ndarray, np.ndarray
     longest = int(np.diff(rest[1]).max()) if len(rest[1]) > 1 else 0
     buf = np.empty(count * (longest + 40) + 64, dtype=np.uint8)
     starts = np.empty(count + 1, dtype=np.int64)
-    first = _stamped(buf, sec, nsec, rows, *rest, wrap, starts)
-    return _packed(buf, first, starts)
+    end = _stamped(buf, sec, nsec, rows, *rest, wrap, starts)
+    return _packed(buf, end, starts)
