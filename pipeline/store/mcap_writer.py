@@ -575,15 +575,23 @@ def _event_logs(events: dict[str, np.ndarray], dt_ns: int, behaviour_names: Sequ
                 kind_names: Sequence[str]) -> tuple[np.ndarray, protobuf.Packed]:
     """(step, foxglove.Log) of every event, stably sorted by step; each logged at
     (step + 1) * dt_ns by robot `robot/<robot>`, at level INFO. events: columns as in
-    TrialRecord.events."""
+    TrialRecord.events.
+
+    Each distinct text (kind, a, b) is formatted and serialized once (Log's level and message,
+    fields 2 and 3) and each robot's name once (field 4): a log's fields after its timestamp
+    are the two joined, as the protobuf library serializes them (in field order), and a few
+    hundred texts are formatted where there were 1,300 distinct (text, robot) pairs."""
     step = np.asarray(events["step"], dtype=np.int64)
     order = np.argsort(step, kind="stable")
     step = step[order]
-    distinct, which = _distinct(*(np.asarray(events[c])[order]
-                                  for c in ("kind", "a", "b", "robot")))
-    logs = [Log(level=_LOG_INFO, name=f"robot/{robot}", message=_event_text(
-        EVENT_KINDS[kind], a, b, behaviour_names, kind_names)).SerializeToString()
-        for kind, a, b, robot in distinct]
+    kind, a, b, robot = (np.asarray(events[c])[order] for c in ("kind", "a", "b", "robot"))
+    texts, text = _distinct(kind, a, b)
+    said = [Log(level=_LOG_INFO, message=_event_text(
+        EVENT_KINDS[k], i, j, behaviour_names, kind_names)).SerializeToString()
+        for k, i, j in texts]
+    pairs, which = _distinct(text, robot)
+    names = {r: Log(name=f"robot/{r}").SerializeToString() for r in set(robot.tolist())}
+    logs = [said[t] + names[r] for t, r in pairs]
     return step, protobuf.stamped((step + 1) * dt_ns, which, protobuf.strings(logs))
 
 
