@@ -197,9 +197,10 @@ class ShardSink:
             self._fs.create_dir(final.rpartition("/")[0], recursive=True)
             stream = self._fs.open_output_stream(_temporary(final))
             self._streams[table] = stream
+            schema = arrow_schemas.SHARD_TABLES[table]
             self._writers[table] = pq.ParquetWriter(
-                stream, arrow_schemas.SHARD_TABLES[table], compression=arrow_schemas.COMPRESSION
-            )
+                stream, schema, compression=arrow_schemas.COMPRESSION,
+                use_dictionary=arrow_schemas.dictionary_columns(schema))
         self._writers[table].write_table(pa.concat_tables(self._buffers[table]))
         self._buffers[table] = []
         self._buffered[table] = 0
