@@ -221,8 +221,8 @@ def repel_zone(away: np.ndarray, sphere: float) -> np.ndarray:
 def as_xy(z: np.ndarray) -> np.ndarray:
     """Complex positions (...) as a new (..., 2) float array of x, y (one copy: a complex128
     array's memory is already x, y pairs)."""
-    z = np.ascontiguousarray(z, dtype=np.complex128)
-    return z.view(np.float64).reshape(z.shape + (2,)).copy()
+    z = np.array(z, dtype=np.complex128, order="C")  # (a copy, however z lies)
+    return z.view(np.float64).reshape(z.shape + (2,))
 
 
 def noise(angle: np.ndarray) -> np.ndarray:

@@ -115,6 +115,9 @@ def test_as_xy_is_a_copy_of_x_and_y_in_pairs():
     assert np.array_equal(xy[..., 0], flipped.real) and np.array_equal(xy[..., 1], flipped.imag)
     xy[0, 0, 0] = 99.0
     assert z[0, 1].real == -0.25  # a copy, not a view of the positions
+    whole = schemas.as_xy(z)  # contiguous: a copy too
+    whole[0, 0, 0] = 99.0
+    assert z[0, 0].real == 1.5
 
 
 def test_a_term_out_of_range_is_skipped_without_changing_a_bit():

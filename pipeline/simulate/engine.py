@@ -703,13 +703,14 @@ class _Trace:
     def trace(self, w: int, dt: float, worlds: Any, scene: Scene,
               behaviour_names: tuple[str, ...], steps: int, robots: int) -> TrialTrace:
         """World w's first `steps` steps (the steps its trial lasted) of its first `robots`
-        robots (its own, where worlds of several team sizes share the batch)."""
+        robots (its own, where worlds of several team sizes share the batch). The decoded
+        columns are the task's new arrays (copied again only where they hold more robots)."""
         columns = worlds.trace_decode(tuple(buffer[:steps, w] for buffer in self.raw))
         target = columns["robot_target"]
         return TrialTrace(
             dt,
-            columns["robot_xy"][:, :robots].copy(),
-            columns["robot_heading"][:, :robots].copy(),
+            np.ascontiguousarray(columns["robot_xy"][:, :robots]),
+            np.ascontiguousarray(columns["robot_heading"][:, :robots]),
             self.behaviour[:steps, w, :robots].copy(),
             self.state[:steps, w, :robots].copy(),
             self.reward[:steps, w, :robots].copy(),
@@ -718,5 +719,5 @@ class _Trace:
             worlds.object_kinds()[w].copy(),
             scene,
             behaviour_names,
-            target[:, :robots].copy() if target is not None else None,
+            np.ascontiguousarray(target[:, :robots]) if target is not None else None,
         )
