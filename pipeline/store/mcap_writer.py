@@ -54,14 +54,15 @@ computed": the store's checkpoints hold each file's sha256). Each channel's mess
 sequence numbers from 0, publish time = log time. No wall-clock time anywhere: the same trial
 gives the same bytes.
 
-What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 6.8 MB of
-records, 1.9 MB written; 31 ms of CPU where the same channels in JSON, rendered from templates,
-took 75 ms for 16 MB of text): a quarter is zstd's pass over the chunks, nearly a third the
-compiled encoders (`protobuf_messages`: the per-step channels and `/objects/<kind>` a block of
-`BLOCK_STEPS` steps a call, straight from the trace's columns; a robot's entity and an event's
-log serialized once per distinct message, then only their timestamps written), a seventh
-placing the records (`mcap_records.place_messages`), the rest the events' texts, the blocks'
-numpy glue and the chunks' message indexes. `_McapFile.add_parts` takes a block's messages at
+What writing costs (a 3000-step trial of 8 learning foragers: about 16,500 messages, 5.2 MB of
+records, 1.56 MB written; 19 ms of CPU, where the same channels in JSON, rendered from
+templates, took 75 ms for 16 MB of text): nearly a third is zstd's pass over the chunks (5.8
+ms), an eighth the compiled encoders (`protobuf_messages`: the per-step channels and
+`/objects/<kind>` a block of `BLOCK_STEPS` steps a call, straight from the trace's columns; a
+robot's entity and an event's log serialized once per distinct message, then only their
+timestamps written), a sixteenth placing the records (`mcap_records.place_messages`), the rest
+the events' texts, the blocks' numpy glue, the chunks' joins and message indexes and the
+stream's writes. `_McapFile.add_parts` takes a block's messages at
 once, a packed buffer per channel: one kernel call a channel writes each message's record
 header and data where the record lies in one buffer of the block's records, in time order;
 each chunk is a slice of that buffer (compressed from it where it is one slice), its message
@@ -87,7 +88,6 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -654,6 +654,9 @@ def _show(entity: SceneEntity, i: int, behaviour: str, label: str,
 # --- the MCAP file ----------------------------------------------------------------------------
 
 _MAGIC = b"\x89MCAP0\r\n"
+_CHUNK_HEAD = struct.Struct("<BQQQQI")
+"""A Chunk record's opcode, length, message start and end time, uncompressed size and CRC; its
+compression (a 4-byte-prefixed string) and its records (8-byte-prefixed) follow."""
 _MESSAGE_INDEX = struct.Struct("<BQHI")
 """A MessageIndex record's opcode, length, channel and the byte length of its (time, offset)
 pairs, which follow."""
@@ -833,11 +836,12 @@ class _McapFile:
         data = self._parts[0] if whole else b"".join(self._parts)  # (compressed from the view)
         packed = self._compress(data) if self._compress is not None else data
         start = self._offset
-        self._write(_record(Chunk(
-            compression=self._compression, data=packed,
-            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            uncompressed_crc=zlib.crc32(data) if self._chunk_crc else 0,
-            uncompressed_size=len(data))))
+        name = self._compression.encode()
+        body = _CHUNK_HEAD.size - 9 + 4 + len(name) + 8 + len(packed)
+        self._write(_CHUNK_HEAD.pack(Opcode.CHUNK, body, self._chunk_start, self._chunk_end,
+                                     len(data), zlib.crc32(data) if self._chunk_crc else 0)
+                    + struct.pack("<I", len(name)) + name + struct.pack("<Q", len(packed)))
+        self._write(packed)  # (as `mcap.records.Chunk` lays it out, the records not copied)
         chunk_length = self._offset - start
         indexes, offsets, at = [], {}, self._offset
         for c, body in _message_indexes(*(np.concatenate(column)
