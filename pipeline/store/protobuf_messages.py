@@ -77,6 +77,24 @@ message RobotStates {
 _U64 = np.uint64
 
 
+# The tags the kernels write, (field << 3) | wire type (VAR 0: a varint, F64 1: a double, LEN 2:
+# a string or nested message), as typed ints: a Python int passed to a helper is a literal, and
+# numba compiles the helper once per literal value.
+_VAR_1 = np.int64(0x08)
+_F64_1 = np.int64(0x09)
+_LEN_1 = np.int64(0x0A)
+_VAR_2 = np.int64(0x10)
+_F64_2 = np.int64(0x11)
+_LEN_2 = np.int64(0x12)
+_F64_3 = np.int64(0x19)
+_LEN_3 = np.int64(0x1A)
+_F64_4 = np.int64(0x21)
+_VAR_5 = np.int64(0x28)
+_VAR_7 = np.int64(0x38)
+_F64_8 = np.int64(0x41)
+_LEN_9 = np.int64(0x4A)
+
+
 def _robot_states_file() -> descriptor_pb2.FileDescriptorProto:
     """`ROBOT_STATES_PROTO` as a FileDescriptorProto."""
     f = descriptor_pb2.FieldDescriptorProto
@@ -171,10 +189,12 @@ def dict_decoder(schema: Any, message_encoding: str) -> Callable[[bytes], dict[s
 #
 # Each writes a field at buf[pos:] and returns where it ends; a nested message's length is
 # counted (`_size`, `_uint_size`, `_time_size`) before its content is written. A tag is one
-# byte (every field number here is below 16), given as the kernels write it. They carry no
-# explicit signature: compiled with the kernel that calls them, LLVM inlines them (an explicit
-# signature compiles a function apart, and every call stays a call: what made the backward
-# writer four times slower); numba's own inline="always" ran as fast and compiled 1.2 s longer.
+# byte (every field number here is below 16: `_VAR_1` and the like). They carry no explicit
+# signature: compiled with the kernel that calls them, LLVM inlines them (an explicit signature
+# compiles a function apart, and every call stays a call: what made the backward writer four
+# times slower); numba's own inline="always" ran as fast and compiled 1.2 s longer. Their int
+# arguments are typed (the tags, the first position), never literals: numba would compile a
+# helper once per literal value (20 copies, 0.9 s more on a fresh install).
 
 
 @njit(cache=True)
@@ -283,7 +303,7 @@ def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.
     child_frame_id 3, translation 4 (Vector3 x 1, y 2, z 3), rotation 5 (Quaternion x 1, y 2,
     z 3, w 4).
     """
-    pos = 0
+    pos = np.int64(0)  # (typed: a literal 0 would compile the helpers once more)
     n, robots = x.shape
     parent = frames_at[1] - frames_at[0]
     for s in range(n):
@@ -295,18 +315,18 @@ def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.
             turned = (9 if qz[s, i] else 0) + (9 if qw[s, i] else 0)
             size = (stamp + (2 + parent if parent else 0) + (2 + child if child else 0)
                     + 2 + moved + 2 + turned)
-            pos = _head(buf, pos, 0x0A, size)
-            pos = _time(buf, pos, 0x0A, sec[s], nsec[s])
+            pos = _head(buf, pos, _LEN_1, size)
+            pos = _time(buf, pos, _LEN_1, sec[s], nsec[s])
             if parent:
-                pos = _copy(buf, _head(buf, pos, 0x12, parent), frames, frames_at[0], parent)
+                pos = _copy(buf, _head(buf, pos, _LEN_2, parent), frames, frames_at[0], parent)
             if child:
-                pos = _copy(buf, _head(buf, pos, 0x1A, child), frames, frames_at[i + 1], child)
+                pos = _copy(buf, _head(buf, pos, _LEN_3, child), frames, frames_at[i + 1], child)
             buf[pos], buf[pos + 1] = 0x22, moved
-            pos = _double(buf, pos + 2, 0x09, x[s, i])
-            pos = _double(buf, pos, 0x11, y[s, i])
+            pos = _double(buf, pos + 2, _F64_1, x[s, i])
+            pos = _double(buf, pos, _F64_2, y[s, i])
             buf[pos], buf[pos + 1] = 0x2A, turned
-            pos = _double(buf, pos + 2, 0x19, qz[s, i])
-            pos = _double(buf, pos, 0x21, qw[s, i])
+            pos = _double(buf, pos + 2, _F64_3, qz[s, i])
+            pos = _double(buf, pos, _F64_4, qw[s, i])
     starts[n] = pos
     return pos
 
@@ -320,20 +340,20 @@ def _robot_states(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, step: np.n
     int32 below 0 is written sign-extended, as protobuf writes it).
     RobotStates: timestamp 1, step 2, robots 3. RobotState: robot 1, behaviour 5, state 7,
     reward 8."""
-    pos = 0
+    pos = np.int64(0)  # (typed: a literal 0 would compile the helpers once more)
     n, robots = reward.shape
     for s in range(n):
         starts[s] = pos
-        pos = _time(buf, pos, 0x0A, sec[s], nsec[s])
-        pos = _uint(buf, pos, 0x10, step[s])
+        pos = _time(buf, pos, _LEN_1, sec[s], nsec[s])
+        pos = _uint(buf, pos, _VAR_2, step[s])
         for i in range(robots):
             size = (_uint_size(_U64(i)) + _uint_size(behaviour[s, i])
                     + _uint_size(state[s, i]) + (9 if reward[s, i] else 0))
             buf[pos], buf[pos + 1] = 0x1A, size  # (under 128: at most 3 + 11 + 11 + 9)
-            pos = _uint(buf, pos + 2, 0x08, _U64(i))
-            pos = _uint(buf, pos, 0x28, behaviour[s, i])
-            pos = _uint(buf, pos, 0x38, state[s, i])
-            pos = _double(buf, pos, 0x41, reward[s, i])
+            pos = _uint(buf, pos + 2, _VAR_1, _U64(i))
+            pos = _uint(buf, pos, _VAR_5, behaviour[s, i])
+            pos = _uint(buf, pos, _VAR_7, state[s, i])
+            pos = _double(buf, pos, _F64_8, reward[s, i])
     starts[n] = pos
     return pos
 
@@ -367,7 +387,7 @@ def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.
             scale[k] += 9 if size[k, c] else 0
         for c in range(4):
             tint[k] += 9 if colour[k, c] else 0
-    pos = 0
+    pos = np.int64(0)  # (typed: a literal 0 would compile the helpers once more)
     count = len(sec)
     entities = len(ids_at) - 1
     framed = frame_at[1] - frame_at[0]
@@ -385,25 +405,25 @@ def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.
                 spheres += 1 + _size(_U64(inner)) + inner
             entity = (stamp + (2 + framed if framed else 0) + (2 + named if named else 0) + 2
                       + spheres)
-            pos = _head(buf, pos, 0x12, entity)
-            pos = _time(buf, pos, 0x0A, sec[u], nsec[u])
+            pos = _head(buf, pos, _LEN_2, entity)
+            pos = _time(buf, pos, _LEN_1, sec[u], nsec[u])
             if framed:
-                pos = _copy(buf, _head(buf, pos, 0x12, framed), frame, frame_at[0], framed)
+                pos = _copy(buf, _head(buf, pos, _LEN_2, framed), frame, frame_at[0], framed)
             if named:
-                pos = _copy(buf, _head(buf, pos, 0x1A, named), ids, ids_at[j], named)
+                pos = _copy(buf, _head(buf, pos, _LEN_3, named), ids, ids_at[j], named)
             buf[pos], buf[pos + 1] = 0x22, 0  # lifetime 0: until replaced
             pos += 2
             for p in range(spheres_at[e], spheres_at[e + 1]):
                 k = look[p]
                 centre = (9 if x[p] else 0) + (9 if y[p] else 0) + lift[k]
                 pose = 2 + centre + 2 + 9  # (each part under 128 bytes: one-byte lengths)
-                pos = _head(buf, pos, 0x4A, 2 + pose + 2 + scale[k] + 2 + tint[k])
+                pos = _head(buf, pos, _LEN_9, 2 + pose + 2 + scale[k] + 2 + tint[k])
                 buf[pos], buf[pos + 1], buf[pos + 2], buf[pos + 3] = 0x0A, pose, 0x0A, centre
-                pos = _double(buf, pos + 4, 0x09, x[p])
-                pos = _double(buf, pos, 0x11, y[p])
-                pos = _double(buf, pos, 0x19, z[k])
+                pos = _double(buf, pos + 4, _F64_1, x[p])
+                pos = _double(buf, pos, _F64_2, y[p])
+                pos = _double(buf, pos, _F64_3, z[k])
                 buf[pos], buf[pos + 1] = 0x12, 9  # the orientation
-                pos = _double(buf, pos + 2, 0x21, one)
+                pos = _double(buf, pos + 2, _F64_4, one)
                 buf[pos], buf[pos + 1] = 0x12, scale[k]
                 pos += 2
                 for c in range(3):
@@ -424,7 +444,7 @@ def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarra
     table of the other fields already serialized (as `strings` tables them); where wrap > 0, it
     is itself field `wrap` (below 16) of an outer message with no other field (a SceneUpdate's
     one entity)."""
-    pos = 0
+    pos = np.int64(0)  # (typed: a literal 0 would compile the helpers once more)
     count = len(sec)
     for u in range(count):
         starts[u] = pos
@@ -432,7 +452,7 @@ def _stamped(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, rows: np.ndarra
         start, size = table_at[k], table_at[k + 1] - table_at[k]
         if wrap > 0:
             pos = _head(buf, pos, (wrap << 3) | 2, 2 + _time_size(sec[u], nsec[u]) + size)
-        pos = _time(buf, pos, 0x0A, sec[u], nsec[u])
+        pos = _time(buf, pos, _LEN_1, sec[u], nsec[u])
         pos = _copy(buf, pos, table, start, size)
     starts[count] = pos
     return pos
