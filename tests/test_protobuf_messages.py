@@ -33,15 +33,16 @@ def test_frame_transforms_are_what_protobuf_serializes():
     n, robots = 40, 5
     ns = np.concatenate(([0, 999_999_999, 10**9], rng.integers(0, 10**13, n - 3)))
     xy, heading = _values(rng, (n, robots, 2)), _values(rng, (n, robots))
-    frames = pb.strings(["world", *(f"robot/{i}" for i in range(robots))])
-    ours = pb.frame_transforms(ns, xy, heading, frames).messages()
+    names = ["world", *(f"robot/{i}" for i in range(robots - 1)), "r" * 200]  # (a long one:
+    # a length of two bytes)
+    ours = pb.frame_transforms(ns, xy, heading, pb.strings(names)).messages()
     assert len(ours) == n
     for s in range(n):
         expected = FrameTransforms()
         for i in range(robots):
             t = expected.transforms.add()
             _stamp(t.timestamp, int(ns[s]))
-            t.parent_frame_id, t.child_frame_id = "world", f"robot/{i}"
+            t.parent_frame_id, t.child_frame_id = "world", names[i + 1]
             t.translation.x, t.translation.y = xy[s, i]
             t.rotation.z, t.rotation.w = np.sin(heading[s, i] / 2), np.cos(heading[s, i] / 2)
         assert ours[s] == expected.SerializeToString(), s
@@ -71,7 +72,7 @@ def test_robot_states_are_what_protobuf_serializes():
 
 def test_sphere_updates_are_what_protobuf_serializes():
     rng = np.random.default_rng(3)
-    count, ids = 25, ["objects/red", "objects/blue", "targets"]
+    count, ids = 25, ["objects/red", "objects/" + "b" * 150, "targets"]  # (one id long)
     spheres = 200
     entity = rng.integers(0, count * len(ids), spheres)
     entity[:5] = 0  # several in one entity; many entities stay empty

@@ -255,6 +255,12 @@ def _head(buf: np.ndarray, pos: int, tag: int, length: int) -> int:
 
 
 @njit(cache=True)
+def _text_size(n: int) -> int:
+    """Bytes of a string field of n bytes (0 where left out, empty)."""
+    return 1 + _size(_U64(n)) + n if n else 0
+
+
+@njit(cache=True)
 def _copy(buf: np.ndarray, pos: int, table: np.ndarray, start: int, n: int) -> int:
     """table[start:start + n] at pos (a loop over two views, which LLVM vectorises; a slice
     assignment compiles slowly)."""
@@ -313,8 +319,7 @@ def _frame_transforms(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, x: np.
             child = frames_at[i + 2] - frames_at[i + 1]
             moved = (9 if x[s, i] else 0) + (9 if y[s, i] else 0)
             turned = (9 if qz[s, i] else 0) + (9 if qw[s, i] else 0)
-            size = (stamp + (2 + parent if parent else 0) + (2 + child if child else 0)
-                    + 2 + moved + 2 + turned)
+            size = stamp + _text_size(parent) + _text_size(child) + 2 + moved + 2 + turned
             pos = _head(buf, pos, _LEN_1, size)
             pos = _time(buf, pos, _LEN_1, sec[s], nsec[s])
             if parent:
@@ -403,8 +408,7 @@ def _sphere_updates(buf: np.ndarray, sec: np.ndarray, nsec: np.ndarray, ids: np.
                 centre = (9 if x[p] else 0) + (9 if y[p] else 0) + lift[k]
                 inner = 2 + (2 + centre + 2 + 9) + 2 + scale[k] + 2 + tint[k]
                 spheres += 1 + _size(_U64(inner)) + inner
-            entity = (stamp + (2 + framed if framed else 0) + (2 + named if named else 0) + 2
-                      + spheres)
+            entity = stamp + _text_size(framed) + _text_size(named) + 2 + spheres
             pos = _head(buf, pos, _LEN_2, entity)
             pos = _time(buf, pos, _LEN_1, sec[u], nsec[u])
             if framed:
