@@ -9,8 +9,11 @@ Pinned to one CPU core, after a warm-up trial, it times three things (issue 12, 
   the task's top speed, set through `pymunk.batch` as the task sets them; in each cycle every
   world takes the physics steps the task gave it in the full run, `substeps` near a contact and
   one elsewhere; no perception, behaviour, rules or learning), and the full rate's ratio to it;
-- with `--trace`, a worker's peak memory: the timed trial traced into the store's real sink (as
-  a Ray worker runs a segment), in a fresh subprocess whose `ru_maxrss` is read.
+- with `--trace`, what tracing costs and a worker's peak memory: the timed trial traced into the
+  store's real sink (as a Ray worker runs a segment: its `steps` rows and MCAP replay written
+  and committed), its CPU seconds beside the same trial's untraced into no sink (timed
+  interleaved with it; their ratio is issue 12's "a traced trial / an untraced trial"), in a
+  fresh subprocess whose `ru_maxrss` is read.
 
 `--plan STUDY` instead times a short slice of every distinct batch shape of the study's own plan
 (task, team size, batch size, learning) and estimates the plan's core-time from those rates.
@@ -282,14 +285,18 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
         return _traced_full(runs) if trace else _time_full(runs, _NullSink())
 
     warm = _bench_batch(task, condition, learning, robots, batch, min(steps, 100), seed)
-    full_trial(warm)  # compiles (or loads) every kernel both timings call, outside them
+    full_trial(warm)  # compiles (or loads) every kernel the timings call, outside them
+    if trace:
+        _time_full(warm, _NullSink())
     time_physics(warm, 2, [])
     timed = _bench_batch(task, condition, learning, robots, batch, steps, seed)
-    fulls, physics = [], []
-    for _ in range(repeat):  # interleaved, so that a change of load hits both figures
+    fulls, physics, untraced = [], [], []
+    for _ in range(repeat):  # interleaved, so that a change of load hits every figure
         took, cycles, masks = full_trial(timed)
         fulls.append(took)
         physics.append(time_physics(timed, steps, masks))
+        if trace:
+            untraced.append(_time_full(timed, _NullSink())[0])
     peak = _peak_rss_mib()
     (wall, cpu), (physics_wall, physics_cpu) = _median(fulls), _median(physics)
     robot_steps = world.robots_per_world(robots) * cycles
@@ -315,7 +322,9 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
         "traced": trace,
     }
     if trace:
-        out["peak_rss_mib"] = peak
+        plain = _median(untraced)[1]
+        out |= {"untraced_cpu_s": round(plain, 4), "trace_ratio": round(cpu / plain, 3),
+                "peak_rss_mib": peak}
     return out
 
 
@@ -466,18 +475,22 @@ def _print_measurements(results: list[dict], task: str, steps: int) -> None:
     table = Table(title=f"{task}: robot-steps per second, one core ({steps} cycles per world"
                         f"{', traced' if traced else ''})")
     columns = ["team", "robots", "batch", "CPU s", "full", "physics", "ratio"]
-    for col in columns + (["peak MiB", "base MiB"] if traced else []):
+    for col in columns + (["untraced s", "trace ratio", "peak MiB", "base MiB"]
+                          if traced else []):
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(
             r["team"], str(r["robots"]), str(r["batch"]), f"{r['cpu_s']:.2f}",
             f"{r['robot_steps_per_s_per_core']:,.0f}",
             f"{r['physics_robot_steps_per_s_per_core']:,.0f}", f"{r['ratio']:.2f}",
-            *([f"{r['peak_rss_mib']:,.0f}", f"{r['baseline_rss_mib']:,.0f}"] if traced else []),
+            *([f"{r['untraced_cpu_s']:.2f}", f"{r['trace_ratio']:.2f}",
+               f"{r['peak_rss_mib']:,.0f}", f"{r['baseline_rss_mib']:,.0f}"] if traced else []),
         )
     Console().print(table)
     typer.echo("full: the engine (perception, behaviour, learning, events, physics); physics: "
-               "the same worlds' pymunk alone; ratio: full / physics")
+               "the same worlds' pymunk alone; ratio: full / physics"
+               + ("; traced: into the store, committed; untraced: into no sink" if traced
+                  else ""))
 
 
 def _print_plan(figures: dict) -> None:
@@ -530,7 +543,8 @@ def bench(
     ] = 1,
     trace: Annotated[
         bool, typer.Option("--trace", help="Trace the timed trial into the store's sink, in a "
-                                           "fresh process, and report its peak RSS.")
+                                           "fresh process; report its CPU time against the "
+                                           "same trial untraced, and its peak RSS.")
     ] = False,
     plan: Annotated[
         str | None, typer.Option(help="Time the batch shapes of this study's plan instead (a "

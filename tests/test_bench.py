@@ -44,6 +44,11 @@ def test_traced_run_reports_its_peak_memory() -> None:
     assert figures["traced"] is True
     assert figures["peak_rss_mib"] >= figures["baseline_rss_mib"] > 0
     assert figures["ratio"] > 0
+    # the same trial untraced, timed beside it: tracing (steps rows, a replay, the commit)
+    # costs more
+    assert 0 < figures["untraced_cpu_s"] < figures["cpu_s"]
+    assert figures["trace_ratio"] == pytest.approx(
+        figures["cpu_s"] / figures["untraced_cpu_s"], rel=0.01)
 
 
 def test_plan_lists_the_smoke_study_batch_shapes() -> None:
