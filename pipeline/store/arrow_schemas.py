@@ -44,6 +44,7 @@ def dictionary_columns(schema: pa.Schema) -> list[str]:
     rows (24,000) take 5.6 ms to write, for 414 KB, where plain they take 2.1 ms, for 269 KB."""
     return [f.name for f in schema if pa.types.is_string(f.type)]
 
+
 PARTITIONING = pa.schema([pa.field("task", pa.string())])
 """Hive partitioning of the shard tables: one directory `task=<task>` per task."""
 

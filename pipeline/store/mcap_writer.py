@@ -958,12 +958,12 @@ def write_trial(
         block = messages.block(start, stop)
         first, last = np.searchsorted(event_steps, (start, stop))
         block[EVENTS_TOPIC] = (event_steps[first:last], event_logs.part(first, last))
-        parts = [(np.full(len(steps), ids[topic]), (steps + 1) * dt_ns, packed)
-                 for topic, (steps, packed) in block.items()]
+        parts = [(np.full(len(at), ids[topic]), (at + 1) * dt_ns, packed)
+                 for topic, (at, packed) in block.items()]
         for topic, (_, packed) in block.items():
             counts[topic] += len(packed)
         # by step, then channel (the order of `ids`), each channel's messages in their order
-        step = np.concatenate([steps for steps, _ in block.values()]).astype(np.int64)
+        step = np.concatenate([at for at, _ in block.values()]).astype(np.int64)
         channel = np.concatenate([c for c, _, _ in parts])
         mcap.add_parts(parts, np.argsort(step * (len(ids) + 1) + channel, kind="stable"))
     mcap.finish()
