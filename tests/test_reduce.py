@@ -315,3 +315,45 @@ def test_swept_values_become_columns_of_the_final_tables(tmp_path):
     answer = query.run_query(str(tmp_path), "SELECT gamma, count(*) AS n FROM trials "
                              "GROUP BY gamma ORDER BY gamma", fmt="json")
     assert json.loads(answer) == [{"gamma": 0.1, "n": 2}, {"gamma": 1.0, "n": 2}]
+
+
+def _in_the_way(path) -> None:
+    """A folder (not empty) where a reduction's file must go: its rename there fails."""
+    path.mkdir(parents=True)
+    (path / "kept").write_text("in the way")
+
+
+def test_a_reduction_that_fails_leaves_no_file_behind(tmp_path):
+    """A part's write fails half way (its last table's path taken): the tables written before
+    it are deleted again, no sources.json, nothing no record names; with the path free the
+    same call writes every part."""
+    for condition in HAND:
+        _hand_batch(tmp_path, condition, 1)
+    parts = tmp_path / "tables" / "parts" / "hand-coded"
+    _in_the_way(parts / "diversity.parquet")
+    with pytest.raises(OSError):
+        reduce.reduce_experiment(str(tmp_path), "hand-coded")
+    assert [p.name for p in parts.iterdir()] == ["diversity.parquet"]
+    shutil.rmtree(parts / "diversity.parquet")
+    written = reduce.reduce_experiment(str(tmp_path), "hand-coded")
+    assert sorted(p.name for p in parts.iterdir()) == sorted(
+        [f"{name}.parquet" for name in reduce.PART_TABLES] + ["sources.json"])
+    assert len(written) == len(reduce.PART_TABLES) + 1
+
+
+def test_a_stage_whose_record_cannot_be_written_deletes_its_tables(tmp_path):
+    """The reduction's files are written but its record is not (here `checkpoints/reduced` is
+    a file, as a full disk fails the record's write): the files go, so that no file is left
+    without a record, and the stage counts as not reduced."""
+    from pipeline.run.executor import reduce_stage
+    from pipeline.store.folder import Store
+
+    for condition in HAND:
+        _hand_batch(tmp_path, condition, 1)
+    (tmp_path / "checkpoints").mkdir(exist_ok=True)
+    (tmp_path / "checkpoints" / "reduced").write_text("not a folder")
+    store = Store(tmp_path)
+    with pytest.raises(OSError):
+        reduce_stage(store, "hand-coded")
+    assert list((tmp_path / "tables" / "parts" / "hand-coded").iterdir()) == []
+    assert not store.is_reduced("experiment-hand-coded")

@@ -123,16 +123,15 @@ def reduce_study(store_root: str) -> list[str]:
         if _stored_fingerprint(fs, base, experiment) != source["fingerprint"]:
             _reduce_part(fs, base, experiment, source)
     tables = _study_tables(fs, base, sorted(sources))
-    written = []
+    files = []
     for name, table in tables.items():
         table = arrow_schemas.swept_columns(table)
-        for suffix, data in (("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
-                             ("md", to_markdown(name, table).encode())):
-            written.append(f"tables/{name}.{suffix}")
-            _write_file(fs, f"{base}/{written[-1]}", data)
-    written.append("tables/index.md")
-    _write_file(fs, f"{base}/tables/index.md", _index(tables).encode())
-    return written
+        files += [(f"tables/{name}.{suffix}", data) for suffix, data in (
+            ("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
+            ("md", to_markdown(name, table).encode()))]
+    files.append(("tables/index.md", _index(tables).encode()))
+    _write_files(fs, [(f"{base}/{rel}", data) for rel, data in files])
+    return [rel for rel, _ in files]
 
 
 def render_tables(store_root: str) -> str:
@@ -232,14 +231,12 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
     policies = _read(fs, files["policies"], "policies", ds.field("run_id").isin(run_ids))
     tables = experiment_tables(runs, trials, policies)
     directory = _part_dir(base, experiment)
-    written = []
-    for name, table in tables.items():
-        _write_file(fs, f"{directory}/{name}.parquet", _parquet_bytes(table))
-        written.append(f"{directory}/{name}.parquet")
-    _write_file(fs, f"{directory}/sources.json",
-                json.dumps({"fingerprint": source["fingerprint"]}, indent=1).encode())
-    written.append(f"{directory}/sources.json")
-    return [path[len(base) + 1:] for path in written]
+    files = [(f"{directory}/{name}.parquet", _parquet_bytes(table))
+             for name, table in tables.items()]
+    files.append((f"{directory}/sources.json",
+                  json.dumps({"fingerprint": source["fingerprint"]}, indent=1).encode()))
+    _write_files(fs, files)
+    return [path[len(base) + 1:] for path, _ in files]
 
 
 def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
@@ -618,6 +615,21 @@ def _condition_means(cells: list[dict]) -> dict[tuple[str, str], tuple[float, fl
 
 
 # --- files ----------------------------------------------------------------------------------
+
+def _write_files(fs: pafs.FileSystem, files: list[tuple[str, bytes]]) -> None:
+    """Write (path, bytes) pairs in order (each `_write_file`); where one fails (a full disk),
+    delete those already written and re-raise, so that a failed reduction leaves no file that
+    no record names (`pipeline.store.integrity` would call it orphaned) and runs again."""
+    done: list[str] = []
+    try:
+        for path, data in files:
+            _write_file(fs, path, data)
+            done.append(path)
+    except BaseException:
+        for path in done:
+            fs.delete_file(path)
+        raise
+
 
 def _write_file(fs: pafs.FileSystem, path: str, data: bytes) -> None:
     """Write bytes under a dot-prefixed temporary name, then rename into place."""

@@ -162,12 +162,19 @@ def run_segment(
 
 def reduce_stage(store: Store, experiment: str | None) -> str:
     """Reduce one experiment's shards into its tables, or (None) the whole study's, and record
-    the files written (`Store.mark_reduced`); returns the stage name."""
+    the files written (`Store.mark_reduced`); returns the stage name. Where the record cannot be
+    written (a full disk), the files are deleted again: nothing is left that no record names,
+    and the next run reduces the stage anew (a reduction that fails removes its own files)."""
     if experiment is None:
         files, stage = reduce_study(str(store.root)), "study"
     else:
         files, stage = reduce_experiment(str(store.root), experiment), f"experiment-{experiment}"
-    store.mark_reduced(stage, files)
+    try:
+        store.mark_reduced(stage, files)
+    except BaseException:
+        for rel in files:
+            (store.root / rel).unlink(missing_ok=True)
+        raise
     return stage
 
 
