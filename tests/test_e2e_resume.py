@@ -16,6 +16,7 @@ import pytest
 from conftest import kill_group, run_pipeline, start_pipeline, study_content
 
 from pipeline.store.folder import Store
+from pipeline.store.integrity import INTERRUPTED
 
 pytestmark = pytest.mark.slow
 
@@ -60,11 +61,13 @@ def test_driver_killed_then_resumed_on_one_worker_gives_the_uninterrupted_result
     finally:
         kill_group(proc)
     left = json.loads(run_pipeline("status", str(folder), "--json").stdout)
-    # a kill that lands mid-write leaves that write's temporary, which status names as a stray
-    # (the next run removes it); anything else found would be damage
+    # a kill that lands mid-write leaves that write's temporary, and one between a commit's
+    # files and its record leaves files its intent names: status names both as strays (the next
+    # run removes them); anything else found (an orphan of unknown origin) would be damage
     found = left["integrity"]["damaged"] + left["integrity"]["stray"]
     assert left["state"] == ("damaged" if found else "stopped"), left
-    assert all(f["problem"].startswith("temporary") for f in found), found
+    assert all(f["problem"].startswith("temporary") or f["problem"] == INTERRUPTED
+               for f in found), found
     assert not left["integrity"]["damaged"], found
     assert not Store(folder).is_reduced("study")
 

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 from pipeline.run.executor import segments_to_run
@@ -85,3 +88,64 @@ def test_repair_preparation_removes_strays_and_forgets_stale_reductions(tmp_path
     assert not (tmp_path / "trials/task=t/copy-s00000.parquet").exists()
     assert not store.is_reduced("study")
     assert any("segment 1 of b" in line for line in lines)
+
+
+def _killed(code: str) -> None:
+    """Run `code` in a child Python that dies (os._exit, as SIGKILL: no cleanup runs) where the
+    code says."""
+    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
+                           text=True, timeout=120)
+    assert child.returncode == 137, child.stderr
+
+
+def test_a_driver_killed_between_a_segments_files_and_its_record_leaves_no_orphan(
+        tmp_path: Path) -> None:
+    """The commit of segment 2 dies as its record is written: its files, batch state and intent
+    are strays an interrupted commit left, attributed to segment 2 (not orphans of unknown
+    origin); a file no intent names is still an orphan; the repair removes them all."""
+    store = _store(tmp_path)
+    (tmp_path / "trials/task=t/copy-s00000.parquet").write_bytes(b"orphan")
+    _killed(f"""
+        import os
+        from pipeline.store import folder
+        real = folder.write_atomic
+        def killed_at_the_record(path, data):
+            if path.suffix == ".json":
+                os._exit(137)
+            real(path, data)
+        folder.write_atomic = killed_at_the_record
+        files = [("trials/task=t/b-s00002.parquet", b"trial rows 2", 2),
+                 ("mcap/r/trial-2.mcap", b"replay", None)]
+        folder.Store({str(tmp_path)!r}).commit_segment("b", 2, files, b"state", {{"segment": 2}})
+    """)
+    found = integrity.inspect(store, [("b", 3)], hashes=True)
+    assert not found.problems
+    assert [h.done for h in found.segments["b"]] == [True, True, False]
+    left = {f.path: (f.problem, f.owner) for f in found.strays}
+    assert left.pop("trials/task=t/copy-s00000.parquet")[0].startswith("orphaned")
+    assert left == {path: (integrity.INTERRUPTED, "segment 2 of b") for path in [
+        "checkpoints/b/segment-0002.pkl", "checkpoints/intents/segment.b.0002.intent",
+        "mcap/r/trial-2.mcap", "trials/task=t/b-s00002.parquet"]}
+
+    integrity.prepare_repair(store, found, {})
+    assert integrity.inspect(store, [("b", 3)], hashes=True).clean
+    store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
+                         {"segment": 2})
+    again = integrity.inspect(store, [("b", 3)], hashes=True)
+    assert again.clean and [h.done for h in again.segments["b"]] == [True, True, True]
+    assert store.intents() == []
+
+
+def test_a_commit_that_finishes_or_fails_leaves_no_intent(tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    assert store.intents() == []
+    (tmp_path / "checkpoints" / "b" / "segment-0002.pkl").mkdir()  # the state's rename fails
+    try:
+        store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
+                             {"segment": 2})
+    except OSError as e:
+        assert "segment 2 of b" in str(e)
+    else:
+        raise AssertionError("the commit should have failed")
+    assert store.intents() == []
+    assert not (tmp_path / "mcap/r/trial-2.mcap").exists()

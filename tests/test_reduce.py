@@ -357,3 +357,43 @@ def test_a_stage_whose_record_cannot_be_written_deletes_its_tables(tmp_path):
         reduce_stage(store, "hand-coded")
     assert list((tmp_path / "tables" / "parts" / "hand-coded").iterdir()) == []
     assert not store.is_reduced("experiment-hand-coded")
+
+
+def test_a_driver_killed_before_a_reductions_record_leaves_no_orphan(tmp_path):
+    """The driver dies (os._exit, no cleanup) once an experiment's part tables are written and
+    before their record: integrity names each part as left by the reduction's interrupted
+    commit, the repair removes them, and the stage reduces again to the same files."""
+    import subprocess
+    import sys
+    import textwrap
+
+    from pipeline.run.executor import reduce_stage
+    from pipeline.store import integrity
+    from pipeline.store.folder import Store
+
+    for condition in HAND:
+        _hand_batch(tmp_path, condition, 1)
+    code = f"""
+        import os
+        from pipeline.run.executor import reduce_stage
+        from pipeline.store.folder import Store
+        Store.mark_reduced = lambda self, stage, files: os._exit(137)
+        reduce_stage(Store({str(tmp_path)!r}), "hand-coded")
+    """
+    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
+                           text=True, timeout=120)
+    assert child.returncode == 137, child.stderr
+    store = Store(tmp_path)
+    found = integrity.inspect(store)
+    assert not found.problems and not store.is_reduced("experiment-hand-coded")
+    parts = sorted(f"tables/parts/hand-coded/{name}.parquet" for name in reduce.PART_TABLES)
+    assert {f.path: (f.problem, f.owner) for f in found.strays} == {
+        path: (integrity.INTERRUPTED, "reduction experiment-hand-coded") for path in [
+            *parts, "tables/parts/hand-coded/sources.json",
+            "checkpoints/intents/reduction.experiment-hand-coded.intent"]}
+    integrity.prepare_repair(store, found, {})
+    assert integrity.inspect(store).clean
+
+    assert reduce_stage(store, "hand-coded") == "experiment-hand-coded"
+    assert store.is_reduced("experiment-hand-coded") and store.intents() == []
+    assert integrity.inspect(store, hashes=True).clean

@@ -42,7 +42,7 @@ import io
 import json
 import math
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -100,7 +100,18 @@ _SORT = {
 }
 
 
-def reduce_experiment(store_root: str, experiment: str) -> list[str]:
+Declare = Callable[[list[str]], None]
+"""Called with the files a reduction is about to write (relative to the store) before it writes
+the first: `pipeline.run.executor.reduce_stage` names them in the stage's intent
+(`Store.declare_writes`), so that a driver killed mid-reduction leaves files integrity can place."""
+
+
+def _declare_nothing(files: list[str]) -> None:
+    """The default `Declare`: a reduction called outside a driver names its files to no one."""
+
+
+def reduce_experiment(store_root: str, experiment: str,
+                      declare: Declare = _declare_nothing) -> list[str]:
     """Write the per-experiment tables of `experiment` to `tables/parts/<experiment>/`; returns
     the files written, relative to the store.
 
@@ -111,17 +122,17 @@ def reduce_experiment(store_root: str, experiment: str) -> list[str]:
     sources = _sources(fs, base)
     if experiment not in sources:
         raise ValueError(f"experiment {experiment!r} has no finished runs in {store_root}")
-    return _reduce_part(fs, base, experiment, sources[experiment])
+    return _reduce_part(fs, base, experiment, sources[experiment], declare)
 
 
-def reduce_study(store_root: str) -> list[str]:
+def reduce_study(store_root: str, declare: Declare = _declare_nothing) -> list[str]:
     """Bring every experiment's part up to date, then write the final tables and `index.md`;
     returns the final tables' files, relative to the store."""
     fs, base = arrow_schemas.resolve_store(store_root)
     sources = _sources(fs, base)
     for experiment, source in sorted(sources.items()):
         if _stored_fingerprint(fs, base, experiment) != source["fingerprint"]:
-            _reduce_part(fs, base, experiment, source)
+            _reduce_part(fs, base, experiment, source, declare)
     tables = _study_tables(fs, base, sorted(sources))
     files = []
     for name, table in tables.items():
@@ -130,6 +141,7 @@ def reduce_study(store_root: str) -> list[str]:
             ("parquet", _parquet_bytes(table)), ("csv", _csv_bytes(table)),
             ("md", to_markdown(name, table).encode()))]
     files.append(("tables/index.md", _index(tables).encode()))
+    declare([rel for rel, _ in files])
     _write_files(fs, [(f"{base}/{rel}", data) for rel, data in files])
     return [rel for rel, _ in files]
 
@@ -219,7 +231,7 @@ def _part_dir(base: str, experiment: str) -> str:
 # --- per-experiment tables ------------------------------------------------------------------
 
 def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
-                 source: dict[str, Any]) -> list[str]:
+                 source: dict[str, Any], declare: Declare) -> list[str]:
     """Compute an experiment's part tables from its shards and write them, sources.json last;
     returns the files written, relative to the store."""
     files = source["files"]
@@ -235,6 +247,7 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
              for name, table in tables.items()]
     files.append((f"{directory}/sources.json",
                   json.dumps({"fingerprint": source["fingerprint"]}, indent=1).encode()))
+    declare([path[len(base) + 1:] for path, _ in files])
     _write_files(fs, files)
     return [path[len(base) + 1:] for path, _ in files]
 

@@ -36,7 +36,7 @@ import ray
 from pipeline.results.reduce import reduce_experiment, reduce_study
 from pipeline.run.progress import Progress
 from pipeline.simulate import engine
-from pipeline.store.folder import Store
+from pipeline.store.folder import Store, reduction_intent
 from pipeline.store.integrity import Inspection, SegmentHealth
 from pipeline.store.sinks import ShardSink
 from pipeline.study.plan import BatchPlan, Plan, next_batches
@@ -162,18 +162,28 @@ def run_segment(
 
 def reduce_stage(store: Store, experiment: str | None) -> str:
     """Reduce one experiment's shards into its tables, or (None) the whole study's, and record
-    the files written (`Store.mark_reduced`); returns the stage name. Where the record cannot be
+    the files written (`Store.mark_reduced`); returns the stage name. The files are named in the
+    stage's intent before they are written (`Store.declare_writes`): a driver killed before the
+    record leaves files integrity knows an interrupted commit left. Where the record cannot be
     written (a full disk), the files are deleted again: nothing is left that no record names,
     and the next run reduces the stage anew (a reduction that fails removes its own files)."""
-    if experiment is None:
-        files, stage = reduce_study(str(store.root)), "study"
-    else:
-        files, stage = reduce_experiment(str(store.root), experiment), f"experiment-{experiment}"
+    stage = "study" if experiment is None else f"experiment-{experiment}"
+    intent = reduction_intent(stage)
+
+    def declare(files: list[str]) -> None:
+        store.declare_writes(intent, f"reduction {stage}", files)
+
+    files: list[str] = []
     try:
+        if experiment is None:
+            files = reduce_study(str(store.root), declare)
+        else:
+            files = reduce_experiment(str(store.root), experiment, declare)
         store.mark_reduced(stage, files)
     except BaseException:
         for rel in files:
             (store.root / rel).unlink(missing_ok=True)
+        store.clear_intent(intent)
         raise
     return stage
 

@@ -11,6 +11,10 @@ ARCHITECTURE.md, "The pipeline": Store. Layout of ``DIR/<study name>/``:
                       it marks the segment done
     checkpoints/reduced/experiment-<name>, checkpoints/reduced/study   a finished reduction's
                       record of the files it wrote
+    checkpoints/intents/<key>.intent   the files a commit is writing, named before the first is
+                      written and removed once its record is: a driver killed in between
+                      (SIGKILL, power loss) leaves files that integrity can say an interrupted
+                      commit left, rather than orphans of unknown origin
     runs/ trials/ events/ steps/ policies/ mcap/ tables/   the data the records name
 
 Only the driver writes here (workers hand a segment's files back through Ray's object store), so
@@ -38,6 +42,8 @@ from pipeline.study.spec import Study
 STUDY_FILE = "study.toml"
 MANIFEST_FILE = "manifest.json"
 LOCK_FILE = ".lock"
+INTENTS_DIR = "intents"
+INTENT_SUFFIX = ".intent"
 HASH_PREFIX = "# sha256: "
 
 
@@ -70,6 +76,16 @@ def write_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def segment_intent(batch_id: str, segment: int) -> str:
+    """The intent key of a segment's commit (`Store.declare_writes`)."""
+    return f"segment.{batch_id}.{segment:04d}"
+
+
+def reduction_intent(stage: str) -> str:
+    """The intent key of a reduction stage's files (`Store.declare_writes`)."""
+    return f"reduction.{stage}"
 
 
 def file_record(rel: str, data: bytes, rows: int | None) -> dict[str, Any]:
@@ -309,15 +325,19 @@ class Store:
         """
         record_path = self.checkpoint_path(batch_id, segment, "json")
         record_path.unlink(missing_ok=True)
+        intent = segment_intent(batch_id, segment)
+        state_path = self.checkpoint_path(batch_id, segment)
         written: list[Path] = []
         rel = ""
         try:
+            self.declare_writes(intent, f"segment {segment} of {batch_id}",
+                                [rel for rel, _, _ in files]
+                                + [str(state_path.relative_to(self.root))])
             for rel, data, _ in files:
                 path = self.root / rel
                 path.parent.mkdir(parents=True, exist_ok=True)
                 write_atomic(path, data)
                 written.append(path)
-            state_path = self.checkpoint_path(batch_id, segment)
             state_path.parent.mkdir(parents=True, exist_ok=True)
             rel = str(state_path.relative_to(self.root))
             write_atomic(state_path, state)
@@ -332,10 +352,12 @@ class Store:
         except BaseException as e:
             for path in written:
                 path.unlink(missing_ok=True)
+            self.clear_intent(intent)
             if isinstance(e, OSError) and e.errno is not None:
                 raise OSError(e.errno, f"{e.strerror}, writing {rel} (segment {segment} of "
                               f"{batch_id})") from e
             raise
+        self.clear_intent(intent)
         return record
 
     def segment_record(self, batch_id: str, segment: int) -> dict[str, Any] | None:
@@ -359,6 +381,40 @@ class Store:
         folder.mkdir(parents=True, exist_ok=True)
         records = [file_record(rel, (self.root / rel).read_bytes(), None) for rel in files]
         write_atomic(folder / stage, sealed({"stage": stage, "files": records}))
+        self.clear_intent(reduction_intent(stage))
+
+    def intent_path(self, key: str) -> Path:
+        return self.checkpoints / INTENTS_DIR / f"{key}{INTENT_SUFFIX}"
+
+    def declare_writes(self, key: str, owner: str, files: list[str]) -> None:
+        """Name files (relative to the store) that the commit `key` is about to write, before
+        the first is written; a second call adds to the first. `owner` says whose they are
+        (`segment 3 of <batch>`, `reduction study`). The intent is removed (`clear_intent`)
+        once the commit's record is written or its files deleted again."""
+        path = self.intent_path(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            named = unseal(path.read_bytes())["files"]
+        except (FileNotFoundError, CorruptRecord, KeyError):
+            named = []
+        write_atomic(path, sealed({"owner": owner, "files": named + [f for f in files
+                                                                     if f not in named]}))
+
+    def clear_intent(self, key: str) -> None:
+        self.intent_path(key).unlink(missing_ok=True)
+
+    def intents(self) -> list[tuple[str, dict[str, Any] | None]]:
+        """(path relative to the store, its record or None where it cannot be read) of every
+        intent left in the folder."""
+        folder = self.checkpoints / INTENTS_DIR
+        out = []
+        for path in sorted(folder.glob(f"*{INTENT_SUFFIX}")) if folder.is_dir() else []:
+            try:
+                record = unseal(path.read_bytes())
+            except (OSError, CorruptRecord):
+                record = None
+            out.append((str(path.relative_to(self.root)), record))
+        return out
 
     def reduced_path(self, stage: str) -> Path:
         return self.checkpoints / "reduced" / stage

@@ -10,9 +10,11 @@ with its size, rows and sha256, and is sealed with a hash of itself
   missing, of another size, or (with `hashes`) of other content. Its segment or reduction counts as
   not done, and `pipeline run` rebuilds it (a segment's bits come back identical: every draw is
   keyed by run and trial, ARCHITECTURE.md "Randomness and determinism").
-- a *stray* is a file no record names: a temporary left by a crash, an orphaned shard or replay
-  (a crash between writing files and the record, or a copy from elsewhere), a batch state that no
-  longer matches its record. `pipeline run` removes strays.
+- a *stray* is a file no record names: a temporary left by a crash, a file an interrupted commit
+  left (a driver killed between writing a commit's files and its record: the commit's intent,
+  `Store.declare_writes`, names them), an orphaned shard or replay (a copy from elsewhere, or a
+  crash that left no intent), a batch state that no longer matches its record. `pipeline run`
+  removes strays.
 
 Readers (`pipeline query`, `tables`) refuse a folder with either (`check_readable`), naming the
 files and the command that repairs them. While a driver holds the folder, files in the making are
@@ -231,12 +233,29 @@ def inspect(store: Store, batches: Iterable[tuple[str, int]] | None = None,
             found.broken_reductions.add(path.name)
 
     if strays:
-        found.strays += _unrecorded(root, expected)
+        found.strays += _unrecorded(root, expected, _interrupted(store))
     return found
 
 
-def _unrecorded(root: Path, expected: set[str]) -> list[Finding]:
-    """Files under the folder that no record names."""
+INTERRUPTED = "left by an interrupted commit; the next run removes it"
+"""The problem of a file that a commit's intent names and no record does."""
+
+
+def _interrupted(store: Store) -> dict[str, str]:
+    """Path relative to the store -> owner, of every file a left intent names and of the
+    intents themselves (`Store.declare_writes`)."""
+    out = {}
+    for rel, record in store.intents():
+        owner = record.get("owner", "no record") if record else "no record"
+        out[rel] = owner
+        for path in record.get("files", []) if record else []:
+            out.setdefault(path, owner)
+    return out
+
+
+def _unrecorded(root: Path, expected: set[str], interrupted: dict[str, str]) -> list[Finding]:
+    """Files under the folder that no record names; `interrupted`: those an interrupted
+    commit's intent names (path -> owner)."""
     out = []
     for directory, subdirs, names in os.walk(root):
         if directory == str(root):
@@ -245,11 +264,14 @@ def _unrecorded(root: Path, expected: set[str]) -> list[Finding]:
             rel = os.path.relpath(os.path.join(directory, name), root)
             if rel in expected:
                 continue
+            owner = "no record"
             if name.startswith(".") and name.endswith(TEMPORARY_SUFFIX):
                 problem = "temporary left by an interrupted write"
+            elif rel in interrupted:
+                problem, owner = INTERRUPTED, interrupted[rel]
             else:
                 problem = "orphaned: no checkpoint or reduction records it"
-            out.append(Finding(rel, problem, "no record"))
+            out.append(Finding(rel, problem, owner))
     return sorted(out, key=lambda f: f.path)
 
 
