@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +95,14 @@ def kill_group(proc: subprocess.Popen[str]) -> None:
     except ProcessLookupError:
         pass
     proc.wait()
+
+
+def run_until_killed(code: str) -> None:
+    """Run `code` (indented as it likes) in a child Python, which must die with status 137 where
+    the code calls `os._exit(137)`: no cleanup runs, as under SIGKILL."""
+    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
+                           text=True, timeout=120, env=cli_env())
+    assert child.returncode == 137, child.stderr
 
 
 def _rows(table: Any) -> list[tuple[tuple[str, str], ...]]:

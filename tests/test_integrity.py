@@ -3,10 +3,9 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
+
+from conftest import run_until_killed
 
 from pipeline.run.executor import segments_to_run
 from pipeline.store import integrity
@@ -90,14 +89,6 @@ def test_repair_preparation_removes_strays_and_forgets_stale_reductions(tmp_path
     assert any("segment 1 of b" in line for line in lines)
 
 
-def _killed(code: str) -> None:
-    """Run `code` in a child Python that dies (os._exit, as SIGKILL: no cleanup runs) where the
-    code says."""
-    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                           text=True, timeout=120)
-    assert child.returncode == 137, child.stderr
-
-
 def test_a_driver_killed_between_a_segments_files_and_its_record_leaves_no_orphan(
         tmp_path: Path) -> None:
     """The commit of segment 2 dies as its record is written: its files, batch state and intent
@@ -105,7 +96,7 @@ def test_a_driver_killed_between_a_segments_files_and_its_record_leaves_no_orpha
     origin); a file no intent names is still an orphan; the repair removes them all."""
     store = _store(tmp_path)
     (tmp_path / "trials/task=t/copy-s00000.parquet").write_bytes(b"orphan")
-    _killed(f"""
+    run_until_killed(f"""
         import os
         from pipeline.store import folder
         real = folder.write_atomic

@@ -363,9 +363,7 @@ def test_a_driver_killed_before_a_reductions_record_leaves_no_orphan(tmp_path):
     """The driver dies (os._exit, no cleanup) once an experiment's part tables are written and
     before their record: integrity names each part as left by the reduction's interrupted
     commit, the repair removes them, and the stage reduces again to the same files."""
-    import subprocess
-    import sys
-    import textwrap
+    from conftest import run_until_killed
 
     from pipeline.run.executor import reduce_stage
     from pipeline.store import integrity
@@ -373,16 +371,13 @@ def test_a_driver_killed_before_a_reductions_record_leaves_no_orphan(tmp_path):
 
     for condition in HAND:
         _hand_batch(tmp_path, condition, 1)
-    code = f"""
+    run_until_killed(f"""
         import os
         from pipeline.run.executor import reduce_stage
         from pipeline.store.folder import Store
         Store.mark_reduced = lambda self, stage, files: os._exit(137)
         reduce_stage(Store({str(tmp_path)!r}), "hand-coded")
-    """
-    child = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                           text=True, timeout=120)
-    assert child.returncode == 137, child.stderr
+    """)
     store = Store(tmp_path)
     found = integrity.inspect(store)
     assert not found.problems and not store.is_reduced("experiment-hand-coded")
