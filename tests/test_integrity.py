@@ -140,3 +140,19 @@ def test_a_commit_that_finishes_or_fails_leaves_no_intent(tmp_path: Path) -> Non
         raise AssertionError("the commit should have failed")
     assert store.intents() == []
     assert not (tmp_path / "mcap/r/trial-2.mcap").exists()
+
+
+def test_a_commit_whose_intent_cannot_be_written_writes_nothing_and_says_where(
+        tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    (tmp_path / "checkpoints" / "intents").rmdir()  # empty: the commits before cleared theirs
+    (tmp_path / "checkpoints" / "intents").write_text("not a folder")
+    try:
+        store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
+                             {"segment": 2})
+    except OSError as e:
+        assert "checkpoints/intents/segment.b.0002.intent (segment 2 of b)" in str(e)
+    else:
+        raise AssertionError("the commit should have failed")
+    assert not (tmp_path / "mcap/r/trial-2.mcap").exists()
+    assert store.segment_record("b", 2) is None

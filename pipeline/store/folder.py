@@ -25,6 +25,7 @@ temporary. `pipeline.store.integrity` checks the folder against the records.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -328,7 +329,7 @@ class Store:
         intent = segment_intent(batch_id, segment)
         state_path = self.checkpoint_path(batch_id, segment)
         written: list[Path] = []
-        rel = ""
+        rel = str(self.intent_path(intent).relative_to(self.root))
         try:
             self.declare_writes(intent, f"segment {segment} of {batch_id}",
                                 [rel for rel, _, _ in files]
@@ -401,7 +402,11 @@ class Store:
                                                                      if f not in named]}))
 
     def clear_intent(self, key: str) -> None:
-        self.intent_path(key).unlink(missing_ok=True)
+        """Remove a commit's intent. It never raises: it runs while a failed commit cleans up,
+        whose error must be the one raised, and an intent it cannot remove is only a stray that
+        integrity names and the next run removes."""
+        with contextlib.suppress(OSError):
+            self.intent_path(key).unlink(missing_ok=True)
 
     def intents(self) -> list[tuple[str, dict[str, Any] | None]]:
         """(path relative to the store, its record or None where it cannot be read) of every
