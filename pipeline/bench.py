@@ -310,11 +310,11 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
         "batch": batch,
         "steps": steps,
         "robot_steps": robot_steps,
-        "wall_s": round(wall, 4),
-        "cpu_s": round(cpu, 4),
+        "wall_s": round(wall, 6),
+        "cpu_s": round(cpu, 6),
         "robot_steps_per_s_per_core": round(full_rate, 1),
-        "physics_wall_s": round(physics_wall, 4),
-        "physics_cpu_s": round(physics_cpu, 4),
+        "physics_wall_s": round(physics_wall, 6),
+        "physics_cpu_s": round(physics_cpu, 6),
         "physics_robot_steps_per_s_per_core": round(physics_rate, 1),
         "ratio": round(full_rate / physics_rate, 4),
         "physics_fine_share": round(_fine_share(masks, steps), 3),
@@ -323,7 +323,7 @@ def measure(task: str, robots: int, batch: int, team: str, steps: int, seed: int
     }
     if trace:
         plain = _median(untraced)[1]
-        out |= {"untraced_cpu_s": round(plain, 4), "trace_ratio": round(cpu / plain, 3),
+        out |= {"untraced_cpu_s": round(plain, 6), "trace_ratio": round(cpu / plain, 3),
                 "peak_rss_mib": peak}
     return out
 
