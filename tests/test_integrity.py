@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from conftest import run_until_killed
 
 from pipeline.run.executor import segments_to_run
@@ -127,17 +128,19 @@ def test_a_driver_killed_between_a_segments_files_and_its_record_leaves_no_orpha
     assert store.intents() == []
 
 
+def _failed_commit_of_segment_2(store: Store) -> str:
+    """The error of committing segment 2 of batch b (one replay), which must fail."""
+    with pytest.raises(OSError) as failed:
+        store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
+                             {"segment": 2})
+    return str(failed.value)
+
+
 def test_a_commit_that_finishes_or_fails_leaves_no_intent(tmp_path: Path) -> None:
     store = _store(tmp_path)
     assert store.intents() == []
     (tmp_path / "checkpoints" / "b" / "segment-0002.pkl").mkdir()  # the state's rename fails
-    try:
-        store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
-                             {"segment": 2})
-    except OSError as e:
-        assert "segment 2 of b" in str(e)
-    else:
-        raise AssertionError("the commit should have failed")
+    assert "segment 2 of b" in _failed_commit_of_segment_2(store)
     assert store.intents() == []
     assert not (tmp_path / "mcap/r/trial-2.mcap").exists()
 
@@ -147,12 +150,7 @@ def test_a_commit_whose_intent_cannot_be_written_writes_nothing_and_says_where(
     store = _store(tmp_path)
     (tmp_path / "checkpoints" / "intents").rmdir()  # empty: the commits before cleared theirs
     (tmp_path / "checkpoints" / "intents").write_text("not a folder")
-    try:
-        store.commit_segment("b", 2, [("mcap/r/trial-2.mcap", b"replay", None)], b"state",
-                             {"segment": 2})
-    except OSError as e:
-        assert "checkpoints/intents/segment.b.0002.intent (segment 2 of b)" in str(e)
-    else:
-        raise AssertionError("the commit should have failed")
+    error = _failed_commit_of_segment_2(store)
+    assert "checkpoints/intents/segment.b.0002.intent (segment 2 of b)" in error
     assert not (tmp_path / "mcap/r/trial-2.mcap").exists()
     assert store.segment_record("b", 2) is None
