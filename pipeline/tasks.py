@@ -87,6 +87,9 @@ class Task:
     team: ModuleType
     results: ModuleType | None = None
     compiled_trial: str | None = None
+    learner_defaults: tuple[tuple[str, Any], ...] = ()
+    """The task's own defaults of Q-learner parameters (`learners.qlearning.QParams` names),
+    where its reading differs from the learner's shared default (SPEC.md section 6)."""
     """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays
     whole trials of the task's worlds (learning or hand-coded) in one compiled call, the
     engine's cycle with the same numbers (named, not imported: the engine's stage holds it)."""
@@ -178,7 +181,8 @@ def task_defaults(task: str) -> dict[str, Any]:
     """Every parameter a study may override for this task, with its default value: the task's,
     the Q-learner's (`learners.qlearning.QParams`) and the engine's (`ENGINE_PARAMS`)."""
     q_defaults = {f.name: f.default for f in fields(qlearning.QParams)}
-    return {**get(task).defaults(), **q_defaults, **ENGINE_PARAMS}
+    t = get(task)
+    return {**t.defaults(), **q_defaults, **dict(t.learner_defaults), **ENGINE_PARAMS}
 
 
 def param_problems(task: str, params: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -200,7 +204,8 @@ def split_params(run: Any) -> tuple[Any, qlearning.QParams, dict[str, Any]]:
     unknown = set(given) - task_names - q_names - set(ENGINE_PARAMS)
     if unknown:
         raise ValueError(f"unknown parameters for {run.task}: {sorted(unknown)}")
-    q_p = qlearning.QParams(**{k: v for k, v in given.items() if k in q_names})
+    q_given = {**dict(task.learner_defaults), **{k: v for k, v in given.items() if k in q_names}}
+    q_p = qlearning.QParams(**q_given)
     engine_p = {**ENGINE_PARAMS, **{k: v for k, v in given.items() if k in ENGINE_PARAMS}}
     return task.make_params(given), q_p, engine_p
 

@@ -193,3 +193,19 @@ def test_without_a_sweep_run_ids_and_keys_are_unchanged() -> None:
     assert run.sweep == () and run.sweep_json == "{}"
     assert run.run_id == "foraging.e.homogeneous.n1.w0"
     assert run.key == ("foraging", "e", "homogeneous", 1, 0)
+
+
+def test_a_tasks_learner_defaults_resolve_and_reach_its_runs(monkeypatch) -> None:
+    """A task's own Q-learner default (Task.learner_defaults) is what a study resolves and what
+    its runs' QParams carry, unless the study overrides it."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+    monkeypatch.setitem(tasks.TASKS, "foraging",
+                        replace(tasks.TASKS["foraging"], learner_defaults=(("query", "every"),)))
+    assert tasks.task_defaults("foraging")["query"] == "every"
+    s = studies.parse(GOOD, "good.toml")
+    assert dict(s.experiments[0].params)["query"] == "every"
+    overridden = GOOD.replace("trial_steps = 50", "trial_steps = 50\nquery = \"step\"")
+    assert dict(studies.parse(overridden, "o.toml").experiments[0].params)["query"] == "step"
+    _, q_p, _ = tasks.split_params(SimpleNamespace(task="foraging", params={}))
+    assert q_p.query == "every"
