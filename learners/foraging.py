@@ -13,15 +13,16 @@ specialists, Fig. 6.5; without it a homogeneous or territorial robot whose targe
 teammate drifts at the noise gain of 0.2 until another attractor of that colour comes into view).
 Where a robot in its search behaviour sees both colours it goes for red.
 
-Territorial team (6.2, Fig. 6.6): the sorter is "responsible for collecting attractors within a
-three meter circle centered on the homebase", so it triggers acquire on an attractor visible
-inside the zone: a colour visible and none of it visible outside the zone (Table 6.2 has no
-inside-zone feature; the two together say every one in view is inside), and the task steers it
-to and lets it capture only attractors inside the zone (`inside_only`). Alone it "starves"
-(6.3.2). The roamers trigger on the outside-zone features, and the task steers them to and lets
-them capture only attractors outside the zone (`outside_only`), so each attractor a roamer hands
-off on the boundary stays there for the sorter (6.2.2: the features "allow territorial agents to
-search for attractors inside or outside the zone while ignoring the others").
+Territorial team (6.2, Fig. 6.6), as the task's `territorial_scope` reads it. "percept" (6.2.3:
+the sorter's approach is "similar to the approach for homogeneous foragers ... the sorting agent
+utilizes a stay_near_home behavior rather than wander"; Balch's Clay capture node filters what
+the roamers see): the sorter runs the homogeneous FSA searching with stay_near_home; the roamers
+trigger on the outside-zone features and do not see attractors within the home zone plus
+`roamer_margin` (`blind_within`), so what a roamer hands off stays for the sorter; grippers
+unscoped. "gripper": the sorter triggers on an attractor visible inside the zone (a colour
+visible and none of it outside) and the task lets it steer to and capture only attractors inside
+the zone (`inside_only`), the roamers only outside (`outside_only`). Alone the sorter "starves"
+(6.3.2).
 """
 
 from __future__ import annotations
@@ -100,9 +101,11 @@ class HandCodedTeam:
     """A hand-coded foraging team: roles (N,) and their FSAs, vectorised over (B, N).
 
     roles: caste label per robot (the team's social entropy comes from these, thesis 6.3.2).
-    outside_only, inside_only: (N,) bool, the robots the task must let steer to and capture only
-    attractors outside / inside the home zone (the territorial roamers / sorter;
-    `ForagingWorlds(..., outside_only=..., inside_only=...)`).
+    scope: where a territorial team's zone scope sits (the task's `territorial_scope`):
+    "percept" or "gripper". outside_only, inside_only: (N,) bool, the robots the task must let
+    steer to and capture only attractors outside / inside the home zone (the "gripper" reading's
+    roamers / sorter; `ForagingWorlds(..., outside_only=..., inside_only=...)`); roamers: (N,)
+    bool, the territorial roamers.
     """
 
     def __init__(
@@ -111,8 +114,10 @@ class HandCodedTeam:
         n_robots: int,
         behaviour_names: tuple[str, ...],
         feature_names: tuple[str, ...],
+        scope: str = "percept",
     ) -> None:
         self.name = name
+        self.scope = scope
         self.b = Behaviours.from_names(behaviour_names)
         self.feature_names = feature_names
         n = n_robots
@@ -125,8 +130,10 @@ class HandCodedTeam:
         else:
             raise ValueError(f"unknown hand-coded foraging team {name!r}")
         territorial = name == "territorial"
-        self.outside_only = territorial & (self.roles == 1)
-        self.inside_only = territorial & (self.roles == 0)
+        self.roamers = territorial & (self.roles == 1)
+        scoped = territorial and scope == "gripper"
+        self.outside_only = scoped & (self.roles == 1)
+        self.inside_only = scoped & (self.roles == 0)
         self._table = fsa.transition_table(self._rules, len(behaviour_names),
                                            1 << len(feature_names), n)
 
@@ -161,9 +168,13 @@ class HandCodedTeam:
             reds = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, blue=False)
             blues = _forager(cur, f, b, b.wander, rv, bv, at_red, at_blue, red=False)
             return np.where(self.roles == 0, reds, blues)
-        red_inside = rv & ~f["red_visible_outside_homezone"]
-        blue_inside = bv & ~f["blue_visible_outside_homezone"]
-        sorter = _forager(cur, f, b, b.stay_near_home, red_inside, blue_inside, at_red, at_blue)
+        if self.scope == "percept":
+            sorter = _forager(cur, f, b, b.stay_near_home, rv, bv, at_red, at_blue)
+        else:
+            red_inside = rv & ~f["red_visible_outside_homezone"]
+            blue_inside = bv & ~f["blue_visible_outside_homezone"]
+            sorter = _forager(cur, f, b, b.stay_near_home, red_inside, blue_inside, at_red,
+                              at_blue)
         zone = f["close_to_homezone"]
         roamer = _forager(
             cur,
@@ -190,15 +201,22 @@ LEARNING_ACTIONS = ("wander", "stay_near_home", "acquire_red", "acquire_blue", "
 
 def make_team(name: str, team_size: int, p: Any, behaviours: tuple[str, ...],
               features: tuple[str, ...]) -> HandCodedTeam:
-    """The hand-coded team `name` of `team_size` robots (the task surface, `pipeline.tasks`)."""
-    return HandCodedTeam(name, team_size, behaviours, features)
+    """The hand-coded team `name` of `team_size` robots (the task surface, `pipeline.tasks`);
+    p: the task's parameters (None: the default territorial scope, "percept")."""
+    return HandCodedTeam(name, team_size, behaviours, features,
+                         getattr(p, "territorial_scope", "percept"))
 
 
 def world_options(p: Any, team_size: int, team: HandCodedTeam | None) -> dict[str, Any]:
-    """What the worlds need to know of the team: the territorial scopes (thesis 6.2.2)."""
+    """What the worlds need to know of the team: the territorial scopes (thesis 6.2.2, 6.2.3):
+    the "gripper" reading's steering and capture scopes, the "percept" reading's roamers blind
+    within the home zone plus roamer_margin of the homebase."""
     if team is None:
         return {}
-    return {"outside_only": team.outside_only, "inside_only": team.inside_only}
+    blind = np.where(team.roamers & (team.scope == "percept"),
+                     p.home_zone_radius + p.roamer_margin, -1.0)
+    return {"outside_only": team.outside_only, "inside_only": team.inside_only,
+            "blind_within": blind}
 
 
 def opponent(p: Any, team_size: int, behaviours: tuple[str, ...],

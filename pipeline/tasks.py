@@ -153,7 +153,7 @@ class Task:
 
 TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging,
-                     compiled_trial="foraging_trial"),
+                     compiled_trial="foraging_trial", learner_defaults=(("query", "step"),)),
     "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
     "movement": Task(sim.tasks.movement, learners.movement, analysis.movement),
 }

@@ -18,7 +18,7 @@ from test_engine import Collect
 from pipeline.contract import RunSpec
 from pipeline.simulate.engine import Batch, run_batch
 
-PINNED = "daa2edd33cf7bdf8c4bacde1f7561cb24a7f0a937ea7680c8643d98dfac01768"
+PINNED = "b56724373046212d3b6cc56a0cf34ad281d8517dee6c4330b37cf96d5cb92122"
 
 
 def _digest(sink: Collect) -> str:

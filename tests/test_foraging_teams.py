@@ -42,8 +42,21 @@ def test_colour_specialists_ignore_the_other_colour():
     assert step(t, [DB, DB, DB], blue_in_gripper=True, close_to_blue_bin=True) == [W, W, W]
 
 
-def test_territorial_sorter_and_roamers():
+def test_territorial_sorter_runs_the_homogeneous_fsa_near_home():
+    """Thesis 6.2.3 ("percept" reading): the sorter searches with stay_near_home and goes for
+    any attractor in view, as a homogeneous forager; the roamers' scope is in what they see."""
     t = team_mod.HandCodedTeam("territorial", 3, B, F)
+    assert t.outside_only.tolist() == t.inside_only.tolist() == [False] * 3
+    assert t.roamers.tolist() == [False, True, True]
+    outside = dict(red_visible=True, red_visible_outside_homezone=True)
+    assert step(t, [SNH, W, W], **outside) == [AR, AR, AR]
+    assert step(t, [SNH, W, W], red_visible=True) == [AR, W, W]
+    assert step(t, [AR, AR, AR], **outside) == [AR, AR, AR]
+
+
+def test_territorial_sorter_and_roamers():
+    """The "gripper" reading of the zone scope."""
+    t = team_mod.HandCodedTeam("territorial", 3, B, F, "gripper")
     assert t.roles.tolist() == [0, 1, 1]
     assert t.initial(1).tolist() == [[SNH, W, W]]
     assert t.outside_only.tolist() == [False, True, True]

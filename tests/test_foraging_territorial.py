@@ -1,18 +1,26 @@
 """The territorial team as chapter 6 describes it: the sorter collects inside the home zone and
 alone "starves" (6.2, 6.3.2); roamers search outside the zone and hand each attractor off on its
-boundary once (6.2.2)."""
+boundary once (6.2.2). These test the "gripper" reading of the zone scope with the disc body
+(`territorial_scope`, `DISC_BODY`); tests/test_foraging_readings.py tests the defaults."""
 
 import numpy as np
 import pytest
 
 from learners.foraging import HandCodedTeam
 from sim.tasks import foraging
-from tests.foraging_scenes import bit, scene
+from tests.foraging_scenes import DISC_BODY, bit
+from tests.foraging_scenes import scene as _scene
 
-P = foraging.ForagingParams()
+OLD = {**DISC_BODY, "territorial_scope": "gripper"}
+P = foraging.ForagingParams(**OLD)
 HOME = complex(*P.home)
 RED = foraging.RED
 MOVE_TO_RED = foraging.SCHEMAS.index("move_to_red_attractor")
+
+
+def scene(*args, **kwargs):
+    """A constructed scene (`tests.foraging_scenes.scene`) with these readings."""
+    return _scene(*args, **{**OLD, **kwargs})
 
 
 def trial(team_name, n_robots, seed):
@@ -22,7 +30,8 @@ def trial(team_name, n_robots, seed):
     layout = foraging.make_layout(
         P, np.random.default_rng(seed), np.random.default_rng(seed + 100), n_robots
     )
-    team = HandCodedTeam(team_name, n_robots, foraging.BEHAVIOURS, foraging.FEATURES)
+    team = HandCodedTeam(team_name, n_robots, foraging.BEHAVIOURS, foraging.FEATURES,
+                         "gripper")
     w = foraging.ForagingWorlds(
         P, [layout], [np.random.default_rng(seed)], team.outside_only, team.inside_only
     )

@@ -1,10 +1,13 @@
-"""Gripper rules of multi-foraging (SPEC.md section 3): capture, carry, drop, delivery, hand-off."""
+"""Gripper rules of multi-foraging (SPEC.md section 3): capture, carry, drop, delivery, hand-off,
+with the capture disc round the centre (`DISC_BODY`; tests/test_foraging_readings.py tests the
+gripper point)."""
 
 import numpy as np
 
 from learners.foraging import HandCodedTeam
 from sim.tasks import foraging
-from tests.foraging_scenes import scene
+from tests.foraging_scenes import DISC_BODY
+from tests.foraging_scenes import scene as _scene
 
 RED, BLUE = foraging.RED, foraging.BLUE
 AR, AB, DR, DB, WANDER = (
@@ -14,8 +17,13 @@ AR, AB, DR, DB, WANDER = (
     foraging.DELIVER_BLUE,
     foraging.WANDER,
 )
-P = foraging.ForagingParams()
+P = foraging.ForagingParams(**DISC_BODY)
 RED_BIN, BLUE_BIN = (complex(*b) for b in P.bins)
+
+
+def scene(*args, **kwargs):
+    """A constructed scene (`tests.foraging_scenes.scene`) with the disc body."""
+    return _scene(*args, **{**DISC_BODY, "territorial_scope": "gripper", **kwargs})
 
 
 def act(w, behaviour):
@@ -96,7 +104,7 @@ def test_territorial_hand_off_at_the_home_zone_boundary():
     """A roamer drops a red attractor on the zone boundary and leaves it; the sorter delivers it."""
     home = complex(*P.home)
     roamer = home + 3.6j
-    team = HandCodedTeam("territorial", 2, foraging.BEHAVIOURS, foraging.FEATURES)
+    team = HandCodedTeam("territorial", 2, foraging.BEHAVIOURS, foraging.FEATURES, "gripper")
     w = scene(
         [(home.real + 2.0, home.imag - 2.0), (roamer.real, roamer.imag)],
         [(roamer.real, roamer.imag - 0.36)],

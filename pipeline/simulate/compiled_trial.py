@@ -74,7 +74,7 @@ def foraging_trial(worlds: foraging.ForagingWorlds, states: np.ndarray, behaviou
     if trace is not None:
         records = (*trace.raw, trace.behaviour, trace.state, trace.reward)
     else:
-        records = (np.zeros((0, B, N), np.complex128), np.zeros((0, B, N), np.complex128),
+        records = (*(np.zeros((0, B, N), np.complex128) for _ in range(3)),
                    np.zeros((0, B, worlds.M), np.complex128), np.zeros((0, B, worlds.M), np.int8),
                    *(np.zeros((0, B, N), np.int16) for _ in range(2)), np.zeros((0, B, N)))
     given = worlds.kernel_inputs()
@@ -160,16 +160,17 @@ def _switch_and_step(t, new, behaviour, period, noise, first_step, step_args, fo
 @njit(cache=True)
 def _record(t, now, behaviour, state, reward, records):
     """A traced cycle t: the worlds' `trace_raw` arrays as they are now (positions, headings,
-    attractors and their status, updated in place by the kernels), behaviours, states and
-    (learning) rewards."""
-    pos, heading, attractors, status = now
-    rec_pos, rec_heading, rec_attractors, rec_status, rec_behaviour, rec_state, rec_reward = \
-        records
+    turrets, attractors and their status, updated in place by the kernels), behaviours, states
+    and (learning) rewards."""
+    pos, heading, turret, attractors, status = now
+    (rec_pos, rec_heading, rec_turret, rec_attractors, rec_status, rec_behaviour, rec_state,
+     rec_reward) = records
     B, N = behaviour.shape
     for b in range(B):
         for n in range(N):
             rec_pos[t, b, n] = pos[b, n]
             rec_heading[t, b, n] = heading[b, n]
+            rec_turret[t, b, n] = turret[b, n]
             rec_behaviour[t, b, n] = behaviour[b, n]
             rec_state[t, b, n] = state[b, n]
             if reward.shape[0] > 0:

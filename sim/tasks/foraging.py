@@ -6,7 +6,10 @@ Performance is the number of attractors delivered in a trial (thesis 6.1.2).
 Choices where the thesis and the spec are silent (each a parameter):
 - Attractors are not physical bodies: robots pass over attractors lying on the floor. A carried
   attractor sits at the gripper, one robot radius plus one attractor radius ahead of the robot
-  along its heading, and is dropped there when the gripper opens.
+  along its turret, and is dropped there when the gripper opens.
+- The robot's body (SPEC.md 3, TeamBots SimpleN150): the wheels turn at most max_steer and the
+  robot drives along them; the turret, on which vision and the gripper sit, turns at most
+  max_turret towards its target (thesis 6.6.1; `turret`).
 - The gripper opens at the moment wander or stay_near_home becomes active, before the robot moves
   that cycle; captures are checked after the move. Two robots reaching one attractor in the same
   cycle: the lower-numbered robot gets it.
@@ -22,11 +25,14 @@ Choices where the thesis and the spec are silent (each a parameter):
   placed uniformly without overlapping each other or the 1.5 m disc around the homebase (the
   bins must stay reachable); attractors and robot starts uniformly where free.
 - Territorial robots (6.2.2: the outside-zone features "allow territorial agents to search for
-  attractors inside or outside the zone while ignoring the others"): a robot flagged
-  `outside_only` (a roamer) steers to and captures only attractors outside the home zone, so it
-  does not re-grab what it has just handed off on the zone's boundary; one flagged
-  `inside_only` (the sorter, "responsible for collecting attractors within a three meter
-  circle", 6.2) only attractors inside it. The perceptual features stay those of Table 6.2.
+  attractors inside or outside the zone while ignoring the others"): by default
+  (`territorial_scope` "percept") a roamer does not see attractors within `blind_within` of the
+  homebase (the home zone plus roamer_margin, Balch's Clay capture node), so it does not
+  re-grab what it has just handed off on the zone's boundary. In the "gripper" reading a robot
+  flagged `outside_only` (a roamer) steers to and captures only attractors outside the home
+  zone, one flagged `inside_only` (the sorter, "responsible for collecting attractors within a
+  three meter circle", 6.2) only attractors inside it. The perceptual features stay those of
+  Table 6.2.
 
 Array shapes: B worlds, N robots, M attractors, K obstacles (plus 4 walls).
 """
@@ -109,6 +115,11 @@ EVENTS = ("pickup", "drop", "delivery")
 them."""
 
 
+CAPTURES = ("gripper_point", "disc")
+TURRETS = ("target", "wheels")
+TERRITORIAL_SCOPES = ("percept", "gripper")
+
+
 @dataclass(frozen=True)
 class ForagingParams:
     """Task parameters (SPEC.md section 3, Table A.1). Units: m, s, rad."""
@@ -140,6 +151,32 @@ class ForagingParams:
     inside the half side of 0.5 m."""
     close_to_bin: float = 0.75
     grip_reach: float = 0.1
+    """Capture disc (capture = "disc"): an attractor within robot_radius + grip_reach of the
+    robot's centre, in any direction."""
+    capture: str = "gripper_point"
+    """Where the gripper captures: "gripper_point", an attractor whose centre lies within
+    gripper_capture_radius of the point one robot radius ahead along the turret (TeamBots
+    MultiForageN150 GRIPPER_CAPTURE_RADIUS, SimpleN150Sim's gpos = (RADIUS, 0)); "disc", the
+    grip_reach disc round the centre."""
+    gripper_capture_radius: float = 0.06
+    max_steer: float = 0.7854
+    """The wheels' turn rate (rad/s; TeamBots SimpleN150 MAX_STEER): the heading turns towards
+    the command at most this fast and the robot drives along its heading; 0: instant turns."""
+    turret: str = "target"
+    """Thesis 6.6.1: the turret was decoupled from the wheels, "delivery behaviors keep the
+    turret pointed towards the delivery door, acquire behaviors keep it facing the attractor",
+    "folded back into the behaviors for the simulation results": "target" aims it at the
+    acquired attractor / the bin (along the wheels otherwise); "wheels": it is the heading.
+    Vision and the gripper look along the turret."""
+    max_turret: float = 0.7854
+    """The turret's turn rate (rad/s; TeamBots SimpleN150 MAX_TURRET); 0: instant turns."""
+    territorial_scope: str = "percept"
+    """Where the territorial team's zone scope sits (thesis 6.2.3, Balch's Clay capture node):
+    "percept", the roamers do not see attractors within home_zone_radius + roamer_margin of the
+    homebase and the sorter runs the homogeneous FSA with stay_near_home ("the sorting agent
+    utilizes a stay_near_home behavior rather than wander"), grippers unscoped; "gripper", the
+    roamers steer to and capture only attractors outside the zone, the sorter only inside."""
+    roamer_margin: float = 0.5
     noise_persistence: float = 5.0
     avoid_sphere: float = 1.5
     avoid_margin: float = 0.1
@@ -192,6 +229,7 @@ _POSITIVE = (
     "home_zone_radius",
     "bin_side",
     "close_to_bin",
+    "gripper_capture_radius",
     "noise_persistence",
     "avoid_sphere",
     "avoid_home_sphere",
@@ -205,6 +243,9 @@ _NON_NEGATIVE = (
     "obstacle_clear_of_home",
     "bin_offset",
     "grip_reach",
+    "max_steer",
+    "max_turret",
+    "roamer_margin",
     "avoid_margin",
     "home_dead",
     "attractor_dead",
@@ -219,7 +260,8 @@ _AT_LEAST_ONE = ("trial_steps", "physics_substeps")
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible foraging parameter value."""
     out = bound_problems(values, _POSITIVE, _NON_NEGATIVE, _AT_LEAST_ONE)
-    out += choice_problems(values, {"vector_sum": schemas.VECTOR_SUMS})
+    out += choice_problems(values, {"vector_sum": schemas.VECTOR_SUMS, "capture": CAPTURES,
+                                    "turret": TURRETS, "territorial_scope": TERRITORIAL_SCOPES})
     if values["field_of_view"] > 2 * np.pi:
         out.append(("field_of_view", "is more than a full turn (radians)", "use at most 6.2832"))
     if values["avoid_margin"] >= values["avoid_sphere"]:
@@ -421,14 +463,16 @@ class ForagingWorlds:
     array (the rest are never stepped, seen or counted).
 
     Positions are complex x + iy. State: pos (B, N) robots; heading (B, N) unit complex, the
-    direction of each robot's last non-zero command; attractors (B, M) positions; status (B, M)
-    ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the carried attractor or -1;
-    held_colour (B, N) its colour or -1.
+    wheels' direction (turned towards each non-zero command, `max_steer`); turret (B, N) unit
+    complex, the direction vision and the gripper look (`turret`); attractors (B, M)
+    positions; status (B, M) ON_FLOOR / CARRIED / DELIVERED; holding (B, N) index of the
+    carried attractor or -1; held_colour (B, N) its colour or -1.
     noise_rngs: one Generator per world, for the noise schema's directions this trial.
     outside_only, inside_only: optional (N,) bool (every world) or (B, N) bool (one row per world,
     when the worlds of a batch hold different teams), the robots that steer to and capture only
     attractors outside (territorial roamers) or inside (the sorter) the home zone, thesis 6.2.2;
-    None: none of them.
+    None: none of them. blind_within: optional (N,) or (B, N) float, each robot does not see
+    attractors this close to the homebase (the "percept" scope's roamers); None: all see all.
     The compiled step and observe hold the state arrays: they change in place, never rebound.
     """
 
@@ -439,6 +483,7 @@ class ForagingWorlds:
         noise_rngs: list[np.random.Generator],
         outside_only: np.ndarray | None = None,
         inside_only: np.ndarray | None = None,
+        blind_within: np.ndarray | None = None,
     ):
         self.p = p
         self.B = B = len(layouts)
@@ -455,6 +500,8 @@ class ForagingWorlds:
             np.asarray(none if outside_only is None else outside_only, bool), (B, N)))
         self.inside_only = np.ascontiguousarray(np.broadcast_to(
             np.asarray(none if inside_only is None else inside_only, bool), (B, N)))
+        self.blind_within = np.ascontiguousarray(np.broadcast_to(np.asarray(
+            -1.0 if blind_within is None else blind_within, np.float64), (B, N)))
         xy = np.stack([lay.attractors for lay in layouts])  # (B, M, 2)
         self.attractors = xy[..., 0] + 1j * xy[..., 1]
         self.colours = np.stack([lay.colours for lay in layouts])  # (B, M)
@@ -474,6 +521,7 @@ class ForagingWorlds:
         )
         self.pos = self.physics.read()
         self.heading = np.ones((B, N), dtype=np.complex128)
+        self.turret = np.ones((B, N), dtype=np.complex128)
         self.step_index = 0
         self._noise_period = max(1, int(round(p.noise_persistence / p.dt)))
         draws = p.trial_steps // self._noise_period + 1
@@ -482,6 +530,7 @@ class ForagingWorlds:
         self._home = complex(*p.home)
         self._bins = p.bins[:, 0] + 1j * p.bins[:, 1]  # (2,) red, blue
         self._cos_half_fov = np.cos(p.field_of_view / 2)
+        self._max_turn = p.max_steer * p.dt  # the wheels' turn per cycle (0: instant)
         self._last_bin_dist = np.zeros((B, N))
         self._counts = np.zeros((B, 3), dtype=np.int64)  # pickups, drops, deliveries
         # Worlds where some robot is this close to a wall, an obstacle or another robot step
@@ -516,15 +565,24 @@ class ForagingWorlds:
             p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
             p.home_dead, p.avoid_delivered_sphere, p.attractor_controlled, p.attractor_dead,
             p.bin_controlled, p.bin_dead, p.speed, schemas.VECTOR_SUMS.index(p.vector_sum),
-            self.vectors, self.static_gap, self._fine, self._velocity, self.heading,
-            self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
+            self._max_turn, self.vectors, self.static_gap, self._fine, self._velocity,
+            self.heading, self.physics._rows, self.physics.io.out, p.dt, p.physics_substeps,
             *self.physics.io.addresses(), self._last_bin_dist, self.outside_only,
             self.inside_only, p.home_zone_radius, p.robot_radius + p.attractor_radius,
-            p.robot_radius + p.grip_reach, ev.picked, ev.progress, self._grasp, self._found)
+            *self._grip(p), ev.picked, ev.progress, self._grasp, self.turret,
+            p.turret == "target", p.max_turret * p.dt, self._found)
         self._observe_args = (
-            self.robots, self.pos, self.heading, self.attractors, self.status, self._is_red,
-            self.outside_only, self.inside_only, self.held_colour, self._home,
-            self._bins, p.vision_range, self._cos_half_fov, p.home_zone_radius, p.close_to_bin)
+            self.robots, self.pos, self.turret, self.attractors, self.status, self._is_red,
+            self.outside_only, self.inside_only, self.blind_within, self.held_colour,
+            self._home, self._bins, p.vision_range, self._cos_half_fov, p.home_zone_radius,
+            p.close_to_bin)
+
+    @staticmethod
+    def _grip(p: ForagingParams) -> tuple[float, float]:
+        """(offset ahead along the turret, radius) of the gripper's capture region."""
+        if p.capture == "gripper_point":
+            return p.robot_radius, p.gripper_capture_radius
+        return 0.0, p.robot_radius + p.grip_reach
 
     def kernel_inputs(self) -> KernelInputs:
         """What a compiled trial hands this batch's kernels cycle after cycle
@@ -547,9 +605,10 @@ class ForagingWorlds:
         """Perceptual features packed into the 9-bit state of Table 6.2: (B, N) int64.
 
         Vision (thesis 3.5, 6.3): attractors on the floor within vision_range and within half the
-        field of view of the heading. Also keeps the nearest visible red and blue attractor for
-        the move_to schemas of this cycle (territorial robots steer only to attractors on their
-        side of the zone's boundary). One compiled pass over the batch (`observe_kernel`).
+        field of view of the turret (6.6.1), past each robot's `blind_within` of the homebase.
+        Also keeps the nearest visible red and blue attractor for the move_to schemas of this
+        cycle ("gripper" scope: territorial robots steer only to attractors on their side of the
+        zone's boundary). One compiled pass over the batch (`observe_kernel`).
         """
         state = np.empty((self.B, self.N), dtype=np.int64)
         observe_kernel(*self._observe_args, state, self._to_red, self._to_blue)
@@ -574,7 +633,7 @@ class ForagingWorlds:
             p.avoid_sphere, p.avoid_margin, self._home, p.avoid_home_sphere, p.home_controlled,
             p.home_dead, self._bins, p.avoid_delivered_sphere, p.attractor_controlled,
             p.attractor_dead, p.bin_controlled, p.bin_dead, p.speed,
-            schemas.VECTOR_SUMS.index(p.vector_sum),
+            schemas.VECTOR_SUMS.index(p.vector_sum), self._max_turn,
             self.vectors, self.static_gap, self._fine, self._velocity, self.heading)
 
     def schema_vectors(self) -> np.ndarray:
@@ -645,17 +704,19 @@ class ForagingWorlds:
         return [((EVENTS, kind), b, n, m, colour)]
 
     def trace_raw(self) -> tuple[np.ndarray, ...]:
-        """What a traced step records, as it is (the engine copies it): robot positions and
-        headings (B, N) complex, attractor positions (B, M) complex, their status (B, M)."""
-        return self.pos, self.heading, self.attractors, self.status
+        """What a traced step records, as it is (the engine copies it): robot positions, wheel
+        headings and turret headings (B, N) complex, attractor positions (B, M) complex, their
+        status (B, M)."""
+        return self.pos, self.heading, self.turret, self.attractors, self.status
 
     @staticmethod
     def trace_decode(raw: tuple[np.ndarray, ...]) -> dict[str, np.ndarray | None]:
         """One world's recorded steps (`trace_raw`'s arrays, each (T, ...)) as a trace's
-        columns: robot_xy (T, N, 2), robot_heading (T, N) radians, object_xy (T, M, 2),
-        object_active (T, M) (not delivered); no robot_target."""
-        pos, heading, attractors, status = raw
+        columns: robot_xy (T, N, 2), robot_heading and robot_turret (T, N) radians, object_xy
+        (T, M, 2), object_active (T, M) (not delivered); no robot_target."""
+        pos, heading, turret, attractors, status = raw
         return {"robot_xy": schemas.as_xy(pos), "robot_heading": np.angle(heading),
+                "robot_turret": np.angle(turret),
                 "object_xy": schemas.as_xy(attractors), "object_active": status != DELIVERED,
                 "robot_target": None}
 
@@ -685,24 +746,28 @@ def _in_scope_one(outside_only: bool, inside_only: bool, outside: bool) -> bool:
 
 @njit(cache=True)
 def observe_kernel(robots, pos, heading, attractors, status, is_red, outside_only, inside_only,
-                   held_colour, home, bins, vision_range, cos_half_fov, home_zone_radius,
-                   close_to_bin, state, to_red, to_blue):
+                   blind_within, held_colour, home, bins, vision_range, cos_half_fov,
+                   home_zone_radius, close_to_bin, state, to_red, to_blue):
     """`ForagingWorlds.observe` for the whole batch.
 
-    robots (B,) each world's robots (state 0 past them); pos, heading (B, N) complex;
-    attractors (B, M) complex; status (B, M) int8; is_red (B, M) bool; outside_only, inside_only
-    (B, N) bool; held_colour (B, N). Writes state (B, N) (Table 6.2's bits) and to_red, to_blue
-    (B, N), the vectors to the nearest visible attractor of each colour the robot may go for
-    (zero where none; ties go to the lower index).
+    robots (B,) each world's robots (state 0 past them); pos (B, N) complex; heading (B, N)
+    the unit direction vision looks along (the turret); attractors (B, M) complex; status
+    (B, M) int8; is_red (B, M) bool; outside_only, inside_only (B, N) bool; blind_within (B, N)
+    each robot does not see attractors this close to the homebase (negative: sees all);
+    held_colour (B, N). Writes state (B, N) (Table 6.2's bits) and to_red, to_blue (B, N), the
+    vectors to the nearest visible attractor of each colour the robot may go for (zero where
+    none; ties go to the lower index).
     """
     B, N = pos.shape
     M = attractors.shape[1]
     beyond = (vision_range * (1.0 + 1e-9)) ** 2  # surely out of sight: skip the exact test
     outside = np.zeros(M, dtype=np.bool_)  # a world's attractors outside the home zone
+    from_home = np.zeros(M)  # and their distances from the homebase
     for b in range(B):
         for m in range(M):
             if status[b, m] == ON_FLOOR:  # (the others are not seen)
-                outside[m] = schemas.length_one(attractors[b, m] - home) > home_zone_radius
+                from_home[m] = schemas.length_one(attractors[b, m] - home)
+                outside[m] = from_home[m] > home_zone_radius
         for n in range(robots[b], N):
             state[b, n] = 0
         for n in range(robots[b]):
@@ -712,7 +777,7 @@ def observe_kernel(robots, pos, heading, attractors, status, is_red, outside_onl
             best_red = best_blue = np.inf
             vec_red = vec_blue = 0j
             for m in range(M):
-                if status[b, m] != ON_FLOOR:
+                if status[b, m] != ON_FLOOR or from_home[m] <= blind_within[b, n]:
                     continue
                 rel = attractors[b, m] - here
                 if rel.real * rel.real + rel.imag * rel.imag > beyond:
@@ -751,7 +816,7 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
                   gains, width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin,
                   home, home_sphere, home_controlled, home_dead, bins, delivered_sphere,
                   attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed,
-                  vector_sum, vectors, static_gap, fine, velocity, heading):
+                  vector_sum, max_turn, vectors, static_gap, fine, velocity, heading):
     """The schemas (Table A.1's columns, `SCHEMAS` order) and, with `steer`, the active
     assemblage's command for every robot of the batch.
 
@@ -760,7 +825,9 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
     Writes vectors (B, N, 10) (with steer, the schemas the active assemblage gives no gain are
     0j), static_gap (B, N, 4 + K) (robot surface to each wall and disc, np.inf beyond sonar
     range) and fine (B,) (worlds where a robot is within `horizon` of a wall, disc or robot);
-    with steer, velocity (B, N) and the headings (B, N) of robots that move.
+    with steer, velocity (B, N) and the headings (B, N) of robots that move: with max_turn > 0
+    (radians per cycle) the heading turns at most that far towards the command and the robot
+    drives along it at the command's speed (TeamBots SimpleN150), else it is the command's.
     """
     B = pos.shape[0]
     K = disc_centre.shape[1]
@@ -821,7 +888,11 @@ def _cycle_kernel(robots, pos, noise, to_red, to_blue, disc_centre, disc_radius,
                 velocity[b, n] = v
                 moving = schemas.length_one(v)
                 if moving > 0.0:
-                    heading[b, n] = schemas.unit_one(v, moving)
+                    want = schemas.unit_one(v, moving)
+                    if max_turn > 0.0:
+                        want = turn_towards_one(heading[b, n], want, max_turn)
+                        velocity[b, n] = moving * want
+                    heading[b, n] = want
 
 
 @njit(cache=True)
@@ -853,17 +924,18 @@ def step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colo
                 disc_centre, disc_radius, gains, width, height, radius, sonar_range, horizon,
                 avoid_sphere, avoid_margin, home, home_sphere, home_controlled, home_dead,
                 delivered_sphere, attractor_controlled, attractor_dead, bin_controlled,
-                bin_dead, speed, vector_sum, vectors, static_gap, fine, velocity, heading, rows,
-                out, dt, substeps, worlds, spaces, sets, set_arrays, gets, get_arrays,
-                each_body, step, set_iterator, get_iterator, last_bin_dist, outside_only,
-                inside_only, home_zone_radius, reach, grasp_range, picked, progress, claim,
-                found):
+                bin_dead, speed, vector_sum, max_turn, vectors, static_gap, fine, velocity,
+                heading, rows, out, dt, substeps, worlds, spaces, sets, set_arrays, gets,
+                get_arrays, each_body, step, set_iterator, get_iterator, last_bin_dist,
+                outside_only, inside_only, home_zone_radius, reach, grip_offset, grasp_range,
+                picked, progress, claim, turret, aim, max_turret_turn, found):
     """`ForagingWorlds.step` in one compiled call: grippers open (`_open_grippers_kernel`),
-    schemas and commands (`_cycle_kernel`), the physics (`sim.physics.drive_read_kernel`, the
-    new positions into pos), carrying and grasping (`_carry_and_grasp_kernel`), with the
-    cycle's events (dropped, delivered, picked, attractor, progress (B, N)) reset first; then
-    the events as columns of found (`_events_kernel`). Returns the cycle's pickups, drops and
-    deliveries in all (the columns written)."""
+    schemas and commands (`_cycle_kernel`), the turrets (`_aim_turrets_kernel`), the physics
+    (`sim.physics.drive_read_kernel`, the new positions into pos), carrying and grasping
+    (`_carry_and_grasp_kernel`), with the cycle's events (dropped, delivered, picked,
+    attractor, progress (B, N)) reset first; then the events as columns of found
+    (`_events_kernel`). Returns the cycle's pickups, drops and deliveries in all (the columns
+    written)."""
     dropped[:] = False
     delivered[:] = False
     picked[:] = False
@@ -878,15 +950,17 @@ def step_kernel(behaviour, noise, robots, holding, held_colour, attractors, colo
                   gains, width, height, radius, sonar_range, horizon, avoid_sphere, avoid_margin,
                   home, home_sphere, home_controlled, home_dead, bins, delivered_sphere,
                   attractor_controlled, attractor_dead, bin_controlled, bin_dead, speed, vector_sum,
-                  vectors, static_gap, fine, velocity, heading)
+                  max_turn, vectors, static_gap, fine, velocity, heading)
+    _aim_turrets_kernel(robots, behaviour, pos, heading, turret, to_red, to_blue, bins, aim,
+                        max_turret_turn)
     # np.bool_(False), not the literal False: one compile of the physics loop for every caller
     drive_read_kernel(rows, out, velocity, pos, robots, np.bool_(False), fine, dt, substeps,
                       worlds, spaces, sets, set_arrays, gets, get_arrays, each_body, step,
                       set_iterator, get_iterator)
-    _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colour, attractors,
+    _carry_and_grasp_kernel(robots, behaviour, pos, turret, holding, held_colour, attractors,
                             colours, status, bins, last_bin_dist, outside_only, inside_only, home,
-                            home_zone_radius, reach, grasp_range, picked, attractor, progress,
-                            claim, counts)
+                            home_zone_radius, reach, grip_offset, grasp_range, picked, attractor,
+                            progress, claim, counts)
     after = 0
     for b in range(counts.shape[0]):
         after += counts[b, 0] + counts[b, 1] + counts[b, 2]
@@ -942,18 +1016,18 @@ def _open_grippers_kernel(robots, behaviour, holding, held_colour, attractors, c
 
 
 @njit(cache=True)
-def _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colour, attractors,
+def _carry_and_grasp_kernel(robots, behaviour, pos, turret, holding, held_colour, attractors,
                             colours, status, bins, last_bin_dist, outside_only, inside_only, home,
-                            home_zone_radius, reach, grasp_range, picked, attractor, progress,
-                            claim, counts):
+                            home_zone_radius, reach, grip_offset, grasp_range, picked, attractor,
+                            progress, claim, counts):
     """After the move: carried attractors follow their grippers (`reach` ahead of the robot
-    along its heading) and progress (B, N) is +1 / -1 / 0 as the carrier moved towards / away
+    along its turret) and progress (B, N) is +1 / -1 / 0 as the carrier moved towards / away
     from the matching bin; then robots acquiring a colour capture the nearest attractor of it
-    on the floor within `grasp_range` of their centre (roamers only outside the home zone, the
-    sorter only inside). Every robot chooses from the same floor; where two choose one
-    attractor the lower-numbered robot gets it. claim: (N,) scratch. Writes picked (B, N),
-    attractor (B, N) of the captures, the holdings and counts[:, 0] (pickups). robots (B,): each
-    world's robots (its first columns)."""
+    on the floor within `grasp_range` of the capture point, `grip_offset` ahead along the turret
+    (outside_only / inside_only robots only outside / inside the home zone). Every robot
+    chooses from the same floor; where two choose one attractor the lower-numbered robot gets
+    it. claim: (N,) scratch. Writes picked (B, N), attractor (B, N) of the captures, the
+    holdings and counts[:, 0] (pickups). robots (B,): each world's robots (its first columns)."""
     B = behaviour.shape[0]
     M = attractors.shape[1]
     for b in range(B):
@@ -961,7 +1035,7 @@ def _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colou
         for n in range(N):
             k = holding[b, n]
             if k >= 0:
-                attractors[b, k] = pos[b, n] + reach * heading[b, n]
+                attractors[b, k] = pos[b, n] + reach * turret[b, n]
                 d_now = schemas.length_one(pos[b, n] - bins[colours[b, k]])
                 progress[b, n] = np.sign(last_bin_dist[b, n] - d_now)
                 last_bin_dist[b, n] = d_now
@@ -972,10 +1046,11 @@ def _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colou
             if wants < 0 or holding[b, n] >= 0:
                 continue
             best = np.inf
+            point = pos[b, n] + grip_offset * turret[b, n]
             for m in range(M):
                 if status[b, m] != ON_FLOOR or colours[b, m] != wants:
                     continue
-                d = schemas.length_one(attractors[b, m] - pos[b, n])
+                d = schemas.length_one(attractors[b, m] - point)
                 if d > grasp_range or d >= best:
                     continue
                 if outside_only[b, n] or inside_only[b, n]:
@@ -991,8 +1066,49 @@ def _carry_and_grasp_kernel(robots, behaviour, pos, heading, holding, held_colou
             status[b, k] = CARRIED
             holding[b, n] = k
             held_colour[b, n] = colours[b, k]
-            attractors[b, k] = pos[b, n] + reach * heading[b, n]
+            attractors[b, k] = pos[b, n] + reach * turret[b, n]
             last_bin_dist[b, n] = schemas.length_one(pos[b, n] - bins[colours[b, k]])
             picked[b, n] = True
             counts[b, 0] += 1
             attractor[b, n] = k
+
+
+@njit(cache=True)
+def turn_towards_one(h: complex, want: complex, max_turn: float) -> complex:
+    """The unit direction h turned towards the unit direction want by at most max_turn radians
+    (want itself when it is that close)."""
+    angle = np.arctan2(h.real * want.imag - h.imag * want.real,
+                       h.real * want.real + h.imag * want.imag)
+    if abs(angle) <= max_turn:
+        return want
+    turn = max_turn if angle > 0 else -max_turn
+    return h * complex(np.cos(turn), np.sin(turn))
+
+
+@njit(cache=True)
+def _aim_turrets_kernel(robots, behaviour, pos, heading, turret, to_red, to_blue, bins, aim,
+                        max_turn):
+    """Each robot's turret (B, N) unit complex, thesis 6.6.1: with aim, turned (at most max_turn
+    radians per cycle; 0: at once) towards its target, the attractor it acquires (to_red,
+    to_blue: the vectors to it, 0j if none in view) or the bin it delivers to, and towards the
+    wheels' heading otherwise; without aim, the heading itself."""
+    for b in range(behaviour.shape[0]):
+        for n in range(robots[b]):
+            want = heading[b, n]
+            if aim:
+                beh = behaviour[b, n]
+                to = 0j
+                if beh == ACQUIRE_RED:
+                    to = to_red[b, n]
+                elif beh == ACQUIRE_BLUE:
+                    to = to_blue[b, n]
+                elif beh == DELIVER_RED:
+                    to = bins[0] - pos[b, n]
+                elif beh == DELIVER_BLUE:
+                    to = bins[1] - pos[b, n]
+                length = schemas.length_one(to)
+                if length > 0.0:
+                    want = schemas.unit_one(to, length)
+                if max_turn > 0.0:
+                    want = turn_towards_one(turret[b, n], want, max_turn)
+            turret[b, n] = want
