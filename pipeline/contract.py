@@ -104,6 +104,8 @@ class TrialTrace:
     so a replay can be drawn from the trace alone.
     robot_target: (T, N, 2) float, where a task has them (movement's attachment sites), the
     point each robot steers to, NaN where none; None otherwise.
+    robot_turret: (T, N) float radians, where a task's robots turn a turret apart from their
+    wheels (foraging, thesis 6.6.1: vision and the gripper look along it); None otherwise.
     """
 
     dt: float
@@ -118,6 +120,7 @@ class TrialTrace:
     scene: Scene | None = None
     behaviour_names: tuple[str, ...] = ()
     robot_target: np.ndarray | None = None
+    robot_turret: np.ndarray | None = None
 
 
 EVENT_KINDS = ("pickup", "drop", "delivery", "switch", "policy_change", "goal", "own_goal",

@@ -89,7 +89,8 @@ def test_steps_to_draw_subsample_long_trials_and_keep_the_last():
 
 def test_frames_draw_the_robots_where_the_mcap_has_them(study, records):
     """Every 7th step of trial 0 and its last; in each drawn frame a disc of the robot's diameter
-    at each robot's position, and its heading line starting there."""
+    at each robot's position, and two lines starting there: its heading line (1.7 radii) and,
+    shorter (1.2 radii), its turret's (thesis 6.6.1)."""
     from matplotlib.figure import Figure
 
     record = records[0]
@@ -104,14 +105,18 @@ def test_frames_draw_the_robots_where_the_mcap_has_them(study, records):
         discs, _, lines, title = replay.draw_frame(ax, shown, frame)
         assert f"step {frame.step + 1} of 60" in title.get_text()
         centres, widths = discs.get_offsets(), discs.get_widths()
-        for (x, y), yaw in zip(record.trace.robot_xy[frame.step],
-                               record.trace.robot_heading[frame.step], strict=True):
+        for (x, y), yaw, turret in zip(record.trace.robot_xy[frame.step],
+                                       record.trace.robot_heading[frame.step],
+                                       record.trace.robot_turret[frame.step], strict=True):
             at = np.flatnonzero(np.hypot(centres[:, 0] - x, centres[:, 1] - y) < 1e-3)
             assert [widths[i] for i in at] == [pytest.approx(diameter, abs=1e-3)]
-            (line,) = [g for g in lines.get_segments() if np.hypot(*(g[0] - (x, y))) < 1e-3]
-            (dx, dy) = line[1] - line[0]  # along the heading
-            assert math.atan2(dy, dx) == pytest.approx(math.atan2(math.sin(yaw), math.cos(yaw)),
-                                                       abs=1e-4)
+            starting = [g for g in lines.get_segments() if np.hypot(*(g[0] - (x, y))) < 1e-3]
+            heading, aim = sorted(starting, key=lambda g: -np.hypot(*(g[1] - g[0])))
+            for line, angle, radii in ((heading, yaw, 1.7), (aim, turret, 1.2)):
+                (dx, dy) = line[1] - line[0]  # along the heading / the turret
+                assert math.hypot(dx, dy) == pytest.approx(radii * diameter / 2, abs=1e-3)
+                assert math.atan2(dy, dx) == pytest.approx(
+                    math.atan2(math.sin(angle), math.cos(angle)), abs=1e-4)
         in_play = int(record.trace.object_active[frame.step].sum())
         assert len(centres) == len(record.trace.robot_xy[frame.step]) + in_play
     Figure()  # the drawing needs no pyplot

@@ -706,7 +706,7 @@ class _Trace:
         robots (its own, where worlds of several team sizes share the batch). The decoded
         columns are the task's new arrays (copied again only where they hold more robots)."""
         columns = worlds.trace_decode(tuple(buffer[:steps, w] for buffer in self.raw))
-        target = columns["robot_target"]
+        target, turret = columns["robot_target"], columns.get("robot_turret")
         return TrialTrace(
             dt,
             np.ascontiguousarray(columns["robot_xy"][:, :robots]),
@@ -720,4 +720,5 @@ class _Trace:
             scene,
             behaviour_names,
             np.ascontiguousarray(target[:, :robots]) if target is not None else None,
+            np.ascontiguousarray(turret[:, :robots]) if turret is not None else None,
         )

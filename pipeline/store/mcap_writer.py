@@ -10,7 +10,11 @@ FileDescriptorSet of its message: `pipeline.store.protobuf_messages`, which enco
   areas). Its entities live until replaced (lifetime 0), and Foxglove, seeking, shows each
   topic's latest message before the time sought: the one layout message.
 - `/tf`, `foxglove.FrameTransforms`, one message per step: each robot's frame
-  `robot/<i>` in `world` (its position and heading as a turn about z).
+  `robot/<i>` in `world` (its position and heading as a turn about z) and, where the trace has
+  turrets (foraging, thesis 6.6.1), its frame `turret/<i>` (its position and turret heading).
+- `/scene/turrets`, `foxglove.SceneUpdate`, one message at the first step, where the trace has
+  turrets: entity `turret/<i>` in frame `turret/<i>`, frame-locked, an arrow along the turret
+  (`TURRET_ARROW`), the direction vision and the gripper look.
 - `/scene/robot/<i>`, `foxglove.SceneUpdate`, one channel per robot: its entity
   `robot/<i>` in its own frame, frame-locked (it follows the frame as `/tf` moves it): a
   cylinder of its radius coloured by its active behaviour, an arrow along its heading, a label
@@ -116,6 +120,9 @@ WALL_THICKNESS = 0.05
 TEAM_ARROWS = ((1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
 """Heading-arrow colour of each team's robots (the first team white, the second black)."""
 
+TURRET_ARROW = (1.0, 0.8, 0.0)
+"""Colour of the turret arrows (amber), shorter than the heading arrows and above them."""
+
 FALLBACK_ROBOT_RADIUS = 0.25
 """Robot radius (m) drawn when the trial's Scene is not known to the writer."""
 
@@ -168,6 +175,9 @@ ROBOTS_TOPIC = "/robots"
 
 EVENTS_TOPIC = "/events"
 """The channel of the events (`foxglove.Log`, one message an event)."""
+
+TURRET_TOPIC = "/scene/turrets"
+"""The channel of the turrets' entities (one message, at the first step)."""
 
 ROBOT_TOPIC_PREFIX = "/scene/robot/"
 """Robot i's entity is on channel `/scene/robot/<i>` (a message where its behaviour changes)."""
@@ -416,7 +426,12 @@ class _Messages:
         def name(b: int) -> str:
             return _behaviour_name(b, behaviour_names)
 
-        self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots))])
+        turrets = [f"turret/{i}" for i in range(robots)] if trace.robot_turret is not None else []
+        self.frames = protobuf.strings([FRAME, *(f"robot/{i}" for i in range(robots)), *turrets])
+        self.turrets = None if not turrets else SceneUpdate(entities=[
+            _scene_entity(_turret_entity(i, _time(dt_ns), robot_r))
+            for i in range(robots)]).SerializeToString()
+        """The `/scene/turrets` message, None where the trace has no turrets."""
         self.world = protobuf.strings([FRAME])
 
         entities, self.robot_rest_row = [], np.full((robots, len(played)), -1, dtype=np.int64)
@@ -478,6 +493,10 @@ class _Messages:
         ns = (every + 1) * self.dt_ns
         xy = np.asarray(trace.robot_xy[steps], dtype=float)
         heading = np.asarray(trace.robot_heading[steps], dtype=float)
+        if trace.robot_turret is not None:  # the turret frames after the robots'
+            xy = np.concatenate((xy, xy), axis=1)
+            heading = np.concatenate(
+                (heading, np.asarray(trace.robot_turret[steps], dtype=float)), axis=1)
         out = {
             TF_TOPIC: (every, protobuf.frame_transforms(ns, xy, heading, self.frames)),
             SCENE_TOPIC: (every, self._moving(start, stop, ns, objects)),
@@ -635,6 +654,22 @@ def _robot_entity(i: int, stamp: dict[str, Any], team: int, robot_r: float, beha
             "pose": at(ROBOT_HEIGHT + 2 * robot_r),
             "billboard": True, "font_size": 12.0, "scale_invariant": True,
             "color": _colour((0.0, 0.0, 0.0)), "text": label,
+        }],
+    )
+
+
+def _turret_entity(i: int, stamp: dict[str, Any], robot_r: float) -> dict[str, Any]:
+    """Entity `turret/<i>` in frame `turret/<i>` (frame-locked, `/tf`): an arrow along the
+    turret, where vision and the gripper look (thesis 6.6.1)."""
+    return _entity(
+        f"turret/{i}", stamp, frame=f"turret/{i}", locked=True,
+        arrows=[{
+            "pose": _pose_of(0.0, 0.0, round(ROBOT_HEIGHT + 0.02, 4)),
+            "shaft_length": round(0.8 * robot_r, 4),
+            "shaft_diameter": round(0.15 * robot_r, 4),
+            "head_length": round(0.4 * robot_r, 4),
+            "head_diameter": round(0.4 * robot_r, 4),
+            "color": _colour(TURRET_ARROW),
         }],
     )
 
@@ -944,6 +979,7 @@ def write_trial(
     topics = {LAYOUT_TOPIC: scene} if messages.layout is not None else {}
     topics |= {TF_TOPIC: "foxglove.FrameTransforms"}
     topics |= {robot_topic(i): scene for i in range(messages.robot_count)}
+    topics |= {TURRET_TOPIC: scene} if messages.turrets is not None else {}
     topics |= dict.fromkeys(messages.object_topics, scene)
     topics |= {SCENE_TOPIC: scene, ROBOTS_TOPIC: "balch.RobotStates", EVENTS_TOPIC: "foxglove.Log"}
     ids = {topic: mcap.register_channel(topic, protobuf.MESSAGE_ENCODING, schemas[name])
@@ -953,6 +989,9 @@ def write_trial(
     if messages.layout is not None:  # first, at step 0's time
         mcap.add_messages(np.array([ids[LAYOUT_TOPIC]]), np.array([dt_ns]), [messages.layout])
         counts[LAYOUT_TOPIC] = 1
+    if messages.turrets is not None:
+        mcap.add_messages(np.array([ids[TURRET_TOPIC]]), np.array([dt_ns]), [messages.turrets])
+        counts[TURRET_TOPIC] = 1
     for start in range(0, steps, BLOCK_STEPS):
         stop = min(start + BLOCK_STEPS, steps)
         block = messages.block(start, stop)
