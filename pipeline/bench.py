@@ -46,6 +46,7 @@ from pipeline import tasks
 from pipeline.contract import RunRecord, RunSpec, TrialRecord
 from pipeline.simulate import engine, seeding
 from pipeline.store.sinks import ShardSink
+from pipeline.study import estimate
 from pipeline.study import plan as planning
 from pipeline.study import spec as studies
 
@@ -383,9 +384,8 @@ def plan_shapes(plan: planning.Plan) -> dict[tuple, list[planning.BatchPlan]]:
     shapes: dict[tuple, list[planning.BatchPlan]] = {}
     for b in plan.batches:
         r = b.runs[0]
-        sizes = sorted({run.team_size for run in b.runs})
-        size = sizes[0] if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]}"
-        shapes.setdefault((r.task, size, len(b.runs), r.learning), []).append(b)
+        key = estimate.shape(r.task, [run.team_size for run in b.runs], r.learning)
+        shapes.setdefault(key, []).append(b)
     return shapes
 
 

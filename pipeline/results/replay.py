@@ -88,6 +88,40 @@ STATIC_IDS = ("walls", "obstacles", "zones")
 `/layout`, or in every `/scene` message of a file written before `/layout` existed."""
 
 
+ROBOT_PALETTE = (
+    (0.00, 0.62, 0.55),
+    (0.58, 0.40, 0.80),
+    (0.45, 0.75, 0.25),
+    (0.95, 0.55, 0.80),
+    (0.55, 0.35, 0.20),
+    (0.45, 0.45, 0.45),
+    (0.35, 0.85, 0.95),
+    (0.10, 0.40, 0.25),
+    (0.80, 0.70, 0.95),
+    (0.05, 0.05, 0.05),
+)
+"""A robot's colour by its behaviour's index (the trial's `behaviours` metadata; cycled): none
+near an object's colour (red and blue attractors, the ball) or a bin's, so that a robot never
+looks like what it goes for (the MCAP's own colours, which Foxglove shows, are left as written)."""
+
+TEAM_FILLS = ((0.30, 0.55, 1.00), (1.00, 0.45, 0.35))
+"""A robot's fill by its team where a world holds two (soccer: west, east); its behaviour's
+colour is then its rim."""
+
+BALL_COLOUR = (1.0, 0.9, 0.0, 1.0)
+"""The ball's colour: yellow, which no robot fill or rim uses."""
+
+RIM_WIDTH = 2.5
+"""Line width (points) of a robot's rim in its behaviour's colour (where teams fill it)."""
+
+BALL_SCALE = 2.0
+"""How much larger than its size the ball is drawn, so that it shows beside the robots."""
+
+ZONE_ALPHA = 0.5
+"""Zones are the translucent static shapes (`mcap_writer` draws them at alpha 0.3; walls and
+obstacles are opaque)."""
+
+
 class ReplayError(ValueError):
     """A replay that cannot be drawn as asked (unknown run, untraced trial, bad output): exit 2,
     nothing written."""
@@ -106,6 +140,7 @@ class Patch:
     angle: float
     rgba: tuple[float, float, float, float]
     z: float
+    edge: tuple[float, float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -127,6 +162,10 @@ class Frame:
     time_s: float
     patches: dict[str, list[Patch]]
     segments: dict[str, list[Segment]]
+    robots: dict[str, tuple[str, str]] = field(default_factory=dict)
+    """Robot entity id -> (behaviour, team label) at this step."""
+    score: tuple[int, int] | None = None
+    """Soccer: goals of the first team (the experimental one) and of the second so far."""
 
 
 @dataclass
@@ -134,8 +173,9 @@ class Replay:
     """A trial read back from its MCAP file: `steps` in all, `frames` the drawn ones.
 
     static: the walls, obstacles and zones (drawn once); behaviours: behaviour name -> robot
-    colour, in order of first appearance; teams: team label -> heading colour, only where the
-    world holds more than one team (soccer).
+    colour (`ROBOT_PALETTE`), in order of first appearance; teams: team label -> robot fill
+    (`TEAM_FILLS`), only where the world holds more than one team (soccer); zones: legend label
+    -> colour of the foraging zones (home zone, bins); objects: kind -> colour.
     """
 
     path: Path
@@ -145,6 +185,8 @@ class Replay:
     frames: list[Frame]
     behaviours: dict[str, tuple[float, ...]] = field(default_factory=dict)
     teams: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    zones: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    objects: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     @property
     def title(self) -> str:
@@ -355,17 +397,100 @@ def _frame_poses(message: dict[str, Any]) -> dict[str, tuple[float, float, float
     return out
 
 
-def _legend_entries(replay: Replay, entity: dict[str, Any]) -> None:
-    """Note a robot entity's behaviour colour and, from its label `<team> <i>: <behaviour>`, its
-    team's heading colour."""
+def _legend_entries(replay: Replay, frame: Frame, entity: dict[str, Any]) -> None:
+    """Note a robot entity's behaviour and, from its label `<team> <i>: <behaviour>`, its team
+    (in the frame and, in order of first appearance, the replay)."""
     if not entity["id"].startswith("robot/") or not entity["cylinders"]:
         return
     behaviour = {m["key"]: m["value"] for m in entity["metadata"]}.get("behaviour", "?")
-    replay.behaviours.setdefault(behaviour, _rgba(entity["cylinders"][0]["color"]))
-    if entity["texts"] and entity["arrows"]:
+    team = ""
+    if entity["texts"]:
         label = entity["texts"][0]["text"].split(":", 1)[0].rsplit(" ", 1)
-        if len(label) == 2:
-            replay.teams.setdefault(label[0], _rgba(entity["arrows"][0]["color"]))
+        team = label[0] if len(label) == 2 else ""
+    frame.robots[entity["id"]] = (behaviour, team)
+    replay.behaviours.setdefault(behaviour, ())
+    replay.teams.setdefault(team, ())
+
+
+def _palette_index(names: dict[str, str]) -> dict[str, int]:
+    """Behaviour name -> its index in the trial's `behaviours` metadata record."""
+    return {name: int(k) for k, name in names.items() if k.isdigit()}
+
+
+def _recolour(replay: Replay, names: dict[str, str]) -> None:
+    """Colour the robots as this module draws them: by behaviour (`ROBOT_PALETTE`, by the
+    behaviour's index in the metadata `names`, else its order of appearance), or in a world of
+    two teams by team (`TEAM_FILLS`) with the behaviour's colour as the rim; the ball larger
+    and in `BALL_COLOUR`; movement's target markers in their robot's colour."""
+    index = _palette_index(names)
+    order = list(replay.behaviours)
+    colour = {b: (*ROBOT_PALETTE[index.get(b, order.index(b)) % len(ROBOT_PALETTE)], 1.0)
+              for b in order}
+    replay.behaviours = colour
+    teams = [t for t in replay.teams if t]
+    replay.teams = ({t: (*TEAM_FILLS[k % len(TEAM_FILLS)], 1.0) for k, t in enumerate(teams)}
+                    if len(teams) >= 2 else {})
+    written = _written_colours(replay, names)
+    for frame in replay.frames:
+        for key, (behaviour, team) in frame.robots.items():
+            fill, rim = colour[behaviour], None
+            if team in replay.teams:
+                fill, rim = replay.teams[team], colour[behaviour]
+            frame.patches[key] = [replace(p, rgba=fill, edge=rim) if p.kind == "disc" else p
+                                  for p in frame.patches[key]]
+        for key, patches in frame.patches.items():
+            if key == "objects/ball":
+                frame.patches[key] = [replace(p, rgba=BALL_COLOUR, width=p.width * BALL_SCALE,
+                                              height=p.height * BALL_SCALE) for p in patches]
+            elif not key.startswith(("robot/", "objects/")):
+                frame.patches[key] = [replace(p, rgba=(*written[p.rgba[:3]][:3], p.rgba[3]))
+                                      if p.rgba[:3] in written else p for p in patches]
+    replay.objects = {key.removeprefix("objects/"): ps[0].rgba for f in replay.frames
+                      for key, ps in f.patches.items() if key.startswith("objects/") and ps}
+    replay.zones = _zone_labels(replay)
+
+
+def _written_colours(replay: Replay, names: dict[str, str]) -> dict[tuple, tuple]:
+    """The writer's colour of each behaviour (`mcap_writer.BEHAVIOUR_COLOURS`, by index) ->
+    this module's (for the markers drawn in a robot's behaviour colour)."""
+    from pipeline.store.mcap_writer import BEHAVIOUR_COLOURS
+
+    out = {}
+    for name, k in _palette_index(names).items():
+        if name in replay.behaviours:
+            out[tuple(BEHAVIOUR_COLOURS[k % len(BEHAVIOUR_COLOURS)])] = replay.behaviours[name]
+    return out
+
+
+def _zone_labels(replay: Replay) -> dict[str, tuple[float, ...]]:
+    """Foraging's zones for the legend: the disc the "home zone", each square the bin of the
+    object kind nearest its colour (`red bin`, `blue bin`)."""
+    if not replay.metadata.get("run_id", "").startswith("foraging.") or not replay.objects:
+        return {}
+    out = {}
+    for p in replay.static:
+        if p.rgba[3] > ZONE_ALPHA:
+            continue
+        if p.kind == "disc":
+            out["home zone"] = p.rgba
+        else:
+            kind = min(replay.objects, key=lambda k: sum(
+                (a - b) ** 2 for a, b in zip(replay.objects[k][:3], p.rgba[:3], strict=True)))
+            out[f"{kind} bin"] = p.rgba
+    return dict(sorted(out.items()))
+
+
+def _goal(text: str) -> int:
+    """+1 / -1 for an event text `goal a=<+1|-1> ...` or `own_goal a=...` (scored / conceded
+    by the experimental team, `pipeline.contract.EVENT_KINDS`), else 0."""
+    kind, _, rest = text.partition(" a=")
+    if kind not in ("goal", "own_goal"):
+        return 0
+    try:
+        value = int(rest.split(" ", 1)[0])
+    except ValueError:
+        return 0
+    return (value > 0) - (value < 0)
 
 
 class _Entity:
@@ -413,8 +538,8 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
     `world`.
     """
     with open(path, "rb") as stream:
-        metadata = next((m.metadata for m in make_reader(stream).iter_metadata()
-                         if m.name == "trial"), {})
+        records = {m.name: dict(m.metadata) for m in make_reader(stream).iter_metadata()}
+    metadata, names = records.get("trial", {}), records.get("behaviours", {})
     total, dt_ns = _step_clock(path, dict(metadata))
     wanted = set(steps_to_draw(total, kind, every, frames))
     replay = Replay(path, dict(metadata), total, [], [])
@@ -430,8 +555,12 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                 patches, segments = _posed(patches, segments, now["poses"][entity["frame_id"]])
             frame.patches.setdefault(entity["id"], []).extend(patches)
             frame.segments.setdefault(entity["id"], []).extend(segments)
-            _legend_entries(replay, entity)
+            _legend_entries(replay, frame, entity)
+        frame.score = tuple(score) if any(score) or soccer else None
         replay.frames.append(frame)
+
+    soccer = replay.metadata.get("run_id", "").startswith("soccer.")
+    score = [0, 0]
 
     step = -1
     decoders: dict[int, Any] = {}  # channel id -> its messages' decoder (JSON or protobuf)
@@ -454,7 +583,12 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                     draw(step)
                 step = at
             topic = channel.topic
-            if topic in (ROBOTS_TOPIC, EVENTS_TOPIC):
+            if topic == EVENTS_TOPIC:
+                if soccer:
+                    goal = _goal(decoded(schema, channel, message.data).get("message", ""))
+                    score[0 if goal > 0 else 1] += goal != 0
+                continue
+            if topic == ROBOTS_TOPIC:
                 continue
             if topic == TF_TOPIC:
                 if at in wanted:
@@ -479,8 +613,7 @@ def read_replay(path: Path, kind: str = ".gif", every: int | None = None,
                 mine.update(update.entities())
     if step in wanted:
         draw(step)
-    if len(replay.teams) < 2:
-        replay.teams = {}
+    _recolour(replay, names)
     return replay
 
 
@@ -534,7 +667,8 @@ def _discs(ax: Any, discs: list[Patch], animated: bool) -> Any:
         [p.width for p in discs], [p.height for p in discs], [p.angle for p in discs],
         units="xy", offsets=[(p.x, p.y) for p in discs] or None,
         offset_transform=ax.transData, facecolors=[p.rgba for p in discs],
-        edgecolors=[_edge(p.rgba) for p in discs], linewidths=0.4, zorder=2,
+        edgecolors=[p.edge or _edge(p.rgba) for p in discs],
+        linewidths=[RIM_WIDTH if p.edge else 0.4 for p in discs], zorder=2,
         animated=animated))
 
 
@@ -581,20 +715,46 @@ def draw_frame(ax: Any, replay: Replay, frame: Frame, animated: bool = False) ->
     rects.set_animated(animated)
     discs = _discs(ax, [p for p in patches if p.kind == "disc"], animated)
     lines = _lines(ax, segments, animated)
-    ax.set_title(f"t = {frame.time_s:.1f} s (step {frame.step + 1} of {replay.steps})",
-                 fontsize=8)
+    ax.set_title(f"t = {frame.time_s:.1f} s (step {frame.step + 1} of {replay.steps})"
+                 + _score_text(replay, frame), fontsize=8)
     ax.title.set_animated(animated)
     return [discs, rects, lines, ax.title]
 
 
-def _legend(fig: Any, replay: Replay) -> None:
-    """Behaviour colours (and, for two teams, their heading colours) under the frames."""
-    from matplotlib.lines import Line2D
+def _score_text(replay: Replay, frame: Frame) -> str:
+    """`, west 1 : 0 east (control)`: the soccer score so far, the first team's first."""
+    if frame.score is None:
+        return ""
+    names = list(replay.teams) or ["team", "opponents"]
+    return f", {names[0]} {frame.score[0]} : {frame.score[1]} {names[-1]}"
 
-    handles = [Line2D([], [], marker="o", linestyle="", markersize=7, markerfacecolor=c,
-                      markeredgecolor="0.1", label=name) for name, c in replay.behaviours.items()]
-    handles += [Line2D([], [], color=c, linewidth=2, label=f"{team} (heading)")
+
+def _legend_handles(replay: Replay) -> list[Any]:
+    """Legend entries: each behaviour (a disc, or with teams a rim), team (a fill), object kind
+    and foraging zone (the home zone, the bins)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch as Swatch
+
+    rims = bool(replay.teams)
+    handles = [Line2D([], [], marker="o", linestyle="", markersize=7,
+                      markerfacecolor="none" if rims else c, markeredgewidth=2 if rims else 1,
+                      markeredgecolor=c if rims else "0.1", label=name)
+               for name, c in replay.behaviours.items()]
+    handles += [Line2D([], [], marker="o", linestyle="", markersize=8, markerfacecolor=c,
+                       markeredgecolor="0.1", label=f"{team} (fill)")
                 for team, c in replay.teams.items()]
+    handles += [Line2D([], [], marker="o", linestyle="", markersize=6 if k != "ball" else 8,
+                       markerfacecolor=c, markeredgecolor="0.1",
+                       label=k if k == "ball" else f"{k} attractor")
+                for k, c in replay.objects.items()]
+    handles += [Swatch(facecolor=c, edgecolor="0.3", label=name)
+                for name, c in replay.zones.items()]
+    return handles
+
+
+def _legend(fig: Any, replay: Replay) -> None:
+    """Behaviours, teams, objects and zones under the frames (`_legend_handles`)."""
+    handles = _legend_handles(replay)
     if handles:
         fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
                    fontsize=7, facecolor=BACKGROUND)
@@ -615,7 +775,7 @@ def figure(replay: Replay, panels: int = 1) -> tuple[Any, list[Any]]:
     panel = min(PANEL_INCHES / math.sqrt(aspect), MAX_PANEL_INCHES)
     columns = min(panels, 3, max(1, int(STRIP_INCHES // panel)))
     rows = math.ceil(panels / columns)
-    legend_rows = math.ceil((len(replay.behaviours) + len(replay.teams)) / 4)
+    legend_rows = math.ceil(len(_legend_handles(replay)) / 4)
     width = columns * (panel + 0.4) + 0.2
     height = rows * (panel * aspect + 0.55) + 0.3 + 0.22 * legend_rows
     fig = Figure(figsize=(_even_inches(width), _even_inches(height)), dpi=DPI,

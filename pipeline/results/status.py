@@ -1,5 +1,8 @@
 """`pipeline status`: what a study folder holds, what is left, the time left, and what is damaged.
 
+Time left: the estimate the running driver shows (`pipeline.study.estimate`), from the plan's
+cost model and the measured seconds the segment records hold, on the last start's workers.
+
 Reads manifest.json and the checkpoint records (ARCHITECTURE.md, "Store") and checks every
 recorded file's presence and size, or with `verify` its sha256 too (`pipeline.store.integrity`);
 takes no lock, so it can watch a running driver (whose files in the making are then not strays).
@@ -11,6 +14,7 @@ from typing import Any
 
 from pipeline.store import integrity
 from pipeline.store.folder import Store
+from pipeline.study import estimate
 
 
 def format_duration(seconds: float | None) -> str:
@@ -33,7 +37,9 @@ def report(store: Store, verify: bool = False) -> dict[str, Any]:
     found = integrity.inspect(store, integrity.planned_batches(store), hashes=verify,
                               strays=not running)
     experiments: dict[str, dict[str, Any]] = {}
-    seconds = cost_done = cost_left = 0.0
+    seconds = 0.0
+    left_segments: dict[str, list[int]] = {}
+    measured: dict[str, dict[int, float]] = {}
     for b in plan["batches"]:
         e = experiments.setdefault(
             b["experiment"],
@@ -48,20 +54,22 @@ def report(store: Store, verify: bool = False) -> dict[str, Any]:
         )
         health = found.segments[b["id"]]
         trials = [(stop - start) * len(b["worlds"]) for start, stop in b["segments"]]
-        costs = b["segment_costs"]
         done = [h.done for h in health]
         e["batches"] += 1
         e["batches_done"] += all(done)
         e["trials"] += sum(trials)
         e["trials_done"] += sum(t for t, d in zip(trials, done, strict=True) if d)
         seconds += sum(h.record.get("seconds", 0.0) for h in health if h.done and h.record)
-        cost_done += sum(c for c, d in zip(costs, done, strict=True) if d)
-        cost_left += sum(c for c, d in zip(costs, done, strict=True) if not d)
+        left_segments[b["id"]] = [k for k, d in enumerate(done) if not d]
+        measured[b["id"]] = {k: h.record["seconds"] for k, h in enumerate(health)
+                             if h.done and h.record and "seconds" in h.record}
+    workers = manifest["starts"][-1]["workers"]
+    left, each = estimate.from_plan(plan["batches"], left_segments, measured,
+                                    workers).seconds_left()
     for e in experiments.values():
         e["reduced"] = store.is_reduced(f"experiment-{e['name']}")
-    workers = manifest["starts"][-1]["workers"]
+        e["time_left_s"] = round(each.get(e["name"], 0.0), 1)
     complete = store.is_reduced("study") and found.clean
-    left = None if not cost_done else cost_left * seconds / cost_done / max(workers, 1)
     if running:
         state = "running"
     elif not found.clean:
@@ -76,7 +84,7 @@ def report(store: Store, verify: bool = False) -> dict[str, Any]:
         "trials_done": sum(e["trials_done"] for e in experiments.values()),
         "compute_seconds": round(seconds, 3),
         "workers": workers,
-        "time_left_s": None if left is None else round(left, 1),
+        "time_left_s": round(left, 1),
         "experiments": list(experiments.values()),
         "integrity": found.to_json(),
         "repair": integrity.repair_command(store) if not found.clean else None,
@@ -95,7 +103,9 @@ def render(r: dict[str, Any]) -> str:
     ]
     width = max([16, *(len(e["name"]) for e in r["experiments"])])
     for e in r["experiments"]:
-        tag = "reduced" if e["reduced"] else f"{e['batches_done']}/{e['batches']} batches done"
+        tag = "reduced" if e["reduced"] else (
+            f"{e['batches_done']}/{e['batches']} batches done, about "
+            f"{format_duration(e['time_left_s'])} left")
         done = f"trials {e['trials_done']:,}/{e['trials']:,}"
         lines.append(f"  {e['name']:<{width}} {e['task']:<10} {done}  {tag}")
     check = r["integrity"]

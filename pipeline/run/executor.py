@@ -20,15 +20,18 @@ with the same bits.
 from __future__ import annotations
 
 import gc
+import logging
 import os
 import pickle
 import socket
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import ray
@@ -39,6 +42,8 @@ from pipeline.simulate import engine
 from pipeline.store.folder import Store, reduction_intent
 from pipeline.store.integrity import Inspection, SegmentHealth
 from pipeline.store.sinks import ShardSink
+from pipeline.study import estimate
+from pipeline.study.estimate import TimeLeft
 from pipeline.study.plan import BatchPlan, Plan, next_batches
 from pipeline.study.spec import trace_selector
 
@@ -46,30 +51,80 @@ OBJECT_STORE_BYTES = 256 * 1024**2
 """The embedded Ray's object store: tasks exchange only small summaries (ARCHITECTURE)."""
 TASK_RETRIES = 3
 CONNECT_TIMEOUT_S = 10
+STOP_POLL_S = 0.2
+"""Longest wait for a task before the driver looks at a stop request again (Ctrl-C)."""
 
 
 @contextmanager
-def ray_session(workers: int | None, address: str | None) -> Iterator[int]:
+def ray_session(workers: int | None, address: str | None,
+                log: Path | None = None) -> Iterator[int]:
     """Start an embedded Ray (all cores, or `workers`), or join the cluster at `address` (or
-    RAY_ADDRESS); yields the number of CPUs to plan for, and shuts Ray down afterwards."""
+    RAY_ADDRESS); yields the number of CPUs to plan for, and shuts Ray down afterwards. Ray's
+    own output (its banners and log lines) goes to the run log `log` (`ray_output_to`)."""
     address = address or os.environ.get("RAY_ADDRESS") or None
-    if address:
-        _check_reachable(address)
-        ray.init(address=address, configure_logging=False)
-        cpus = workers or int(ray.cluster_resources().get("CPU", 1))
-    else:
-        cpus = workers or os.cpu_count() or 1
-        ray.init(
-            address="local",
-            num_cpus=cpus,
-            include_dashboard=False,
-            object_store_memory=OBJECT_STORE_BYTES,
-            configure_logging=False,
-        )
+    with ray_output_to(log):
+        if address:
+            _check_reachable(address)
+            ray.init(address=address, configure_logging=False, log_to_driver=False)
+            cpus = workers or int(ray.cluster_resources().get("CPU", 1))
+        else:
+            cpus = workers or os.cpu_count() or 1
+            ray.init(
+                address="local",
+                num_cpus=cpus,
+                include_dashboard=False,
+                object_store_memory=OBJECT_STORE_BYTES,
+                configure_logging=False,
+                log_to_driver=False,
+            )
+        try:
+            yield cpus
+        finally:
+            ray.shutdown()
+
+
+@contextmanager
+def ray_output_to(log: Path | None) -> Iterator[None]:
+    """Send what Ray writes in this process to the file `log` (appended; nothing changes when
+    None): its Python loggers' records, which `ray.init(configure_logging=False)` leaves
+    without a handler, so `logging.lastResort` (the handler of last resort) takes them, and
+    whatever its C++ core writes to file descriptor 2, which is pointed at the log while
+    `sys.stderr` keeps the terminal. The workers' own output stays in Ray's session logs
+    (`log_to_driver=False`)."""
+    if log is None:
+        yield
+        return
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "a", buffering=1) as stream:
+        stream.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} pipeline run, pid "
+                     f"{os.getpid()}\n")
+        handler = logging.StreamHandler(stream)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        last_resort, logging.lastResort = logging.lastResort, handler
+        sys.stderr.flush()
+        terminal = os.dup(2)
+        os.dup2(stream.fileno(), 2)
+        saved = sys.stderr
+        if _writes_to_fd_2(saved):
+            sys.stderr = open(os.dup(terminal), "w", buffering=1)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(terminal, 2)
+            os.close(terminal)
+            if sys.stderr is not saved:
+                sys.stderr.close()
+                sys.stderr = saved
+            logging.lastResort = last_resort
+
+
+def _writes_to_fd_2(stream: Any) -> bool:
+    """Whether a text stream writes to file descriptor 2 (not so under a test's capture)."""
     try:
-        yield cpus
-    finally:
-        ray.shutdown()
+        return stream.fileno() == 2
+    except (AttributeError, OSError, ValueError):
+        return False
 
 
 class ClusterUnreachable(ConnectionError):
@@ -220,6 +275,7 @@ class Driver:
             self.health[b.batch_id] = health
             self.queue[b.batch_id] = segments_to_run(health)
         self.in_flight: dict[ray.ObjectRef, BatchPlan] = {}
+        self.submitted: dict[str, float] = {}  # batch id -> when its segment in flight was sent
         self.reductions: dict[Future[str], str] = {}
         self._reducer: ThreadPoolExecutor | None = None
 
@@ -233,6 +289,29 @@ class Driver:
                     trials += b.trials(k)
                     cost += b.cost(k)
         return int(trials), cost
+
+    def time_left(self) -> TimeLeft:
+        """The time-left estimate of what is queued (`pipeline.study.estimate`), its ratios
+        of measured to predicted time seeded from the segments committed before."""
+        seconds = {b: {k: h.record["seconds"] for k, h in enumerate(health)
+                       if h.done and h.record and "seconds" in h.record}
+                   for b, health in self.health.items()}
+        batches = [b.to_json() for b in self.plan.batches]
+        return estimate.from_plan(batches, self.queue, seconds, self.window)
+
+    def trials_by_experiment(self) -> dict[str, tuple[int, int]]:
+        """Experiment -> (trials that need not run again, trials in all), in study order."""
+        out = {}
+        for name, batches in self.plan.experiments().items():
+            total = sum(b.trials() for b in batches)
+            left = sum(b.trials(k) for b in batches for k in self.queue[b.batch_id])
+            out[name] = (total - left, total)
+        return out
+
+    def running(self) -> dict[str, float]:
+        """Batch id -> seconds since its segment in flight was sent."""
+        now = time.monotonic()
+        return {bid: now - t for bid, t in self.submitted.items()}
 
     def rerun_segments(self) -> int:
         """Segments already committed once that will run again (repairs)."""
@@ -263,6 +342,7 @@ class Driver:
                 state,
             )
             self.in_flight[ref] = b
+            self.submitted[b.batch_id] = time.monotonic()
 
     def _submit_reductions(self) -> None:
         if self._reducer is None:
@@ -292,12 +372,13 @@ class Driver:
         if before is not None and _hashes(before) != _hashes(record):
             progress.log(f"warning: segment {k} of {b.batch_id} came back with other bits "
                          "than its earlier commit (determinism broken?)")
-        progress.advance(summary["trials"], b.cost(k))
+        self.submitted.pop(b.batch_id, None)
+        progress.advance(b.batch_id, k, summary["trials"], summary.get("seconds"))
 
     def run(self, progress: Progress, stop: Callable[[], bool]) -> bool:
         """Run everything that is not done yet; raises the first task failure. Returns False
-        when `stop()` turned true first (checked about once a second); tasks in flight are then
-        cancelled and their segments simply run again next time."""
+        when `stop()` turned true first (checked every STOP_POLL_S seconds at most); tasks in
+        flight are then cancelled and their segments simply run again next time."""
         try:
             while True:
                 if stop():
@@ -308,13 +389,13 @@ class Driver:
                 if not self.in_flight and not self.reductions:
                     return True
                 if self.in_flight:
-                    timeout = 0.1 if self.reductions else 1.0
+                    timeout = 0.1 if self.reductions else STOP_POLL_S
                     ready, _ = ray.wait(list(self.in_flight), num_returns=1, timeout=timeout)
                 else:
                     ready = []
-                    wait_futures(list(self.reductions), timeout=1.0,
+                    wait_futures(list(self.reductions), timeout=STOP_POLL_S,
                                  return_when=FIRST_COMPLETED)
-                progress.tick()
+                progress.tick(self.running())
                 for ref in ready:
                     self._commit(self.in_flight.pop(ref), ray.get(ref), progress)
                 for future in [f for f in self.reductions if f.done()]:
@@ -337,6 +418,7 @@ class Driver:
         for ref in self.in_flight:
             ray.cancel(ref, force=True)
         self.in_flight.clear()
+        self.submitted.clear()
 
 
 def _hashes(record: dict[str, Any]) -> list[tuple[str, str]]:

@@ -10,6 +10,7 @@ segments and reductions are forgotten, and the driver rebuilds them.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
@@ -21,7 +22,7 @@ from pipeline.results.report import write_report
 from pipeline.run.executor import ClusterUnreachable, Driver, ReductionFailed, ray_session
 from pipeline.run.progress import Progress, format_duration
 from pipeline.store import integrity
-from pipeline.store.folder import Store, StoreError
+from pipeline.store.folder import RUN_LOG, Store, StoreError
 from pipeline.store.integrity import Inspection
 from pipeline.study.plan import Plan, batch_size_for, make_plan
 from pipeline.study.spec import Study
@@ -72,17 +73,16 @@ def run_study(
             if not Driver(store, plan, study.trace, 1, found).pending():
                 print(f"{study.name}: already complete in {store.root}.")
                 return _write_report(store)
-        with ray_session(workers, address) as slots:
+        with ray_session(workers, address, store.root / RUN_LOG) as slots:
             stop = StopRequest()
             previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}  # after Ray's own
             try:
                 plan = plan or make_plan(study, batch_size_for(study, slots))
-                finished = _execute(store, study, plan, source, slots, address, stop, found)
+                if not _execute(store, study, plan, source, slots, address, stop, found):
+                    _exit_at_once(store, resume_command)
             finally:
                 for s, handler in previous.items():
                     signal.signal(s, handler)
-        if not finished:
-            return _interrupted(resume_command)
     except KeyboardInterrupt:
         return _interrupted(resume_command)
     except ClusterUnreachable as e:
@@ -137,6 +137,19 @@ def _interrupted(resume_command: str) -> int:
     return 130
 
 
+def _exit_at_once(store: Store, resume_command: str) -> None:
+    """End the process on Ctrl-C once the driver has stopped (tasks cancelled, no commit or
+    reduction under way): say how to resume, free the folder and exit 130 without Ray's
+    graceful teardown or the interpreter's, which take seconds. An embedded Ray's processes
+    share the driver's fate (the kernel ends them with it, as when it is killed); a cluster
+    drops a vanished driver's job."""
+    code = _interrupted(resume_command)
+    store.release()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _check_and_prepare(store: Store, plan: Plan) -> Inspection:
     """Check a resumed folder against its records (sizes and hashes), say what was found, remove
     the strays and forget the reductions whose inputs or outputs are damaged."""
@@ -166,7 +179,7 @@ def _execute(
     """Record this start in the manifest and drive the plan to its end; False when stopped."""
     store.record_start(study, plan.to_json(), source, slots, address)
     driver = Driver(store, plan, study.trace, slots, found)
-    done, done_cost = driver.done_trials_and_cost()
+    done, _ = driver.done_trials_and_cost()
     already = f", {done:,} already done" if done else ""
     rerun = driver.rerun_segments()
     already += f", {rerun} committed segments to rebuild" if rerun else ""
@@ -175,8 +188,7 @@ def _execute(
         f"CPUs{already}; results in {store.root}",
         flush=True,
     )
-    total_cost = sum(b.cost() for b in plan.batches)
-    with Progress(plan.trials(), total_cost, done, done_cost) as progress:
+    with Progress(driver.time_left(), driver.trials_by_experiment()) as progress:
         try:
             return driver.run(progress, stop=lambda: stop.requested)
         except BaseException:

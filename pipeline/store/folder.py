@@ -43,6 +43,9 @@ from pipeline.study.spec import Study
 STUDY_FILE = "study.toml"
 MANIFEST_FILE = "manifest.json"
 LOCK_FILE = ".lock"
+RUN_LOG = "run.log"
+"""Ray's own output during each `pipeline run` (`executor.ray_output_to`), appended per start:
+no record names it, and it is neither a stray nor damage."""
 INTENTS_DIR = "intents"
 INTENT_SUFFIX = ".intent"
 HASH_PREFIX = "# sha256: "

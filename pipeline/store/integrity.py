@@ -34,6 +34,7 @@ from pipeline.store import arrow_schemas
 from pipeline.store.folder import (
     LOCK_FILE,
     MANIFEST_FILE,
+    RUN_LOG,
     STUDY_FILE,
     TEMPORARY_SUFFIX,
     CorruptRecord,
@@ -168,7 +169,7 @@ def inspect(store: Store, batches: Iterable[tuple[str, int]] | None = None,
     if batches is None:
         batches = recorded_batches(store)
     found = Inspection(hashed=hashes is True)
-    expected = {STUDY_FILE, MANIFEST_FILE, LOCK_FILE}
+    expected = {STUDY_FILE, MANIFEST_FILE, LOCK_FILE, RUN_LOG}
 
     def check(entries: list[dict[str, Any]], owner: str) -> bool:
         intact = True

@@ -1,0 +1,168 @@
+"""Time left of a study: the plan's cost model (`BatchPlan.cost`, core-seconds per segment),
+corrected per batch shape by the segments' measured times, scheduled as the driver schedules.
+
+ARCHITECTURE.md, "The pipeline": Executor. Trials differ in cost by orders of magnitude (a
+3000-step learning trial against a two-minute soccer game), so a rate of trials per second says
+little; the cost model orders the work and the measured seconds of each shape's committed
+segments (task, team size, batch width, learning: the shapes `pipeline bench --plan` times) scale
+it. What is left is then laid out on the workers as `plan.next_batches` does (started batches
+first, then the costliest), one segment of a batch at a time, so that a long batch's chain of
+segments bounds the time left however many workers are idle.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+Shape = tuple[str, int | str, int, bool]
+"""(task, team size or "least-most", batch width, learning)."""
+
+
+def shape(task: str, team_sizes: Iterable[int], learning: bool) -> Shape:
+    """A batch's shape from its task, its runs' team sizes (one per run) and its kind."""
+    sizes = list(team_sizes)
+    least, most = min(sizes), max(sizes)
+    return (task, least if least == most else f"{least}-{most}", len(sizes), learning)
+
+
+@dataclass
+class BatchWork:
+    """One batch's part of the estimate: its experiment, shape, predicted core-seconds per
+    segment, the segments left to run (in order) and whether one of its segments ran already
+    (started batches go first, `plan.next_batches`)."""
+
+    experiment: str
+    shape: Shape
+    costs: list[float]
+    left: list[int]
+    started: bool = False
+
+
+@dataclass
+class _Ratio:
+    """Measured seconds over predicted cost, summed over committed segments."""
+
+    seconds: float = 0.0
+    cost: float = 0.0
+
+    def add(self, seconds: float, cost: float) -> None:
+        self.seconds += seconds
+        self.cost += cost
+
+    def value(self) -> float | None:
+        return self.seconds / self.cost if self.cost > 0 and self.seconds > 0 else None
+
+
+@dataclass
+class TimeLeft:
+    """Seconds left of the study and of each experiment on `workers` workers.
+
+    `measured(batch, k, seconds)` records a committed segment; `seconds_left(running)` lays out
+    what is left, `running` giving the seconds each segment in flight has run so far."""
+
+    batches: dict[str, BatchWork]
+    workers: int
+    ratios: dict[object, _Ratio] = field(default_factory=dict)
+
+    def measured(self, batch_id: str, segment: int, seconds: float | None) -> None:
+        """Segment `segment` of `batch_id` is committed; `seconds` it took (None: unknown)."""
+        b = self.batches[batch_id]
+        if segment in b.left:
+            b.left.remove(segment)
+        b.started = True
+        self.learn(batch_id, segment, seconds)
+
+    def learn(self, batch_id: str, segment: int, seconds: float | None) -> None:
+        """Add a committed segment's measured `seconds` to its shape's, task's and the study's
+        ratio of measured to predicted time."""
+        b = self.batches[batch_id]
+        if seconds is not None and seconds > 0:
+            for key in (b.shape, b.shape[0], None):
+                self.ratios.setdefault(key, _Ratio()).add(seconds, b.costs[segment])
+
+    def scale(self, s: Shape, running: Mapping[str, float] | None = None) -> float:
+        """Measured seconds per cost unit of shape `s`: its own segments', else its task's,
+        else all segments', else 1 (the cost model is in core-seconds); at least the seconds
+        so far over the cost of any segment of the shape in flight (`running`: batch id ->
+        seconds)."""
+        least = max((elapsed / max(b.costs[b.left[0]], 1e-9)
+                     for bid, elapsed in (running or {}).items()
+                     for b in [self.batches[bid]] if b.shape == s and b.left), default=0.0)
+        for key in (s, s[0], None):
+            ratio = self.ratios.get(key)
+            if ratio is not None and ratio.value() is not None:
+                return max(ratio.value(), least)
+        return max(1.0, least)
+
+    def remaining(self, batch_id: str, elapsed: float | None = None,
+                  scale: float | None = None) -> list[float]:
+        """Predicted seconds of each segment of `batch_id` left, the first less the `elapsed`
+        seconds it has been running (at least a tenth of it stays); `scale`: seconds per cost
+        unit (default `self.scale` of the batch's shape)."""
+        b = self.batches[batch_id]
+        scale = self.scale(b.shape) if scale is None else scale
+        out = [b.costs[k] * scale for k in b.left]
+        if out and elapsed:
+            out[0] = max(out[0] - elapsed, 0.1 * out[0])
+        return out
+
+    def seconds_left(self, running: Mapping[str, float] | None = None
+                     ) -> tuple[float, dict[str, float]]:
+        """(seconds until the last segment is done, {experiment: seconds until its last
+        segment is done}); `running`: batch id -> seconds its segment in flight has run."""
+        return _schedule(self, dict(running or {}))
+
+
+def _schedule(est: TimeLeft, running: dict[str, float]) -> tuple[float, dict[str, float]]:
+    """List-schedule the segments left on `est.workers` workers (`plan.next_batches` order:
+    batches in flight keep their worker, then started batches, then the rest, costliest
+    remaining work first), a batch's segments one after another; the finish times."""
+    scales = {b.shape: est.scale(b.shape, running) for b in est.batches.values()}
+    chains = {bid: est.remaining(bid, running.get(bid), scales[b.shape])
+              for bid, b in est.batches.items() if b.left}
+    finish: dict[str, float] = {est.batches[bid].experiment: 0.0 for bid in chains}
+    events: list[tuple[float, str]] = []  # (time its current segment ends, batch)
+    ready: list[tuple[bool, float, str]] = []  # (not started, -remaining work, batch)
+    position = dict.fromkeys(chains, 0)
+    for bid, chain in chains.items():
+        if bid in running:
+            events.append((chain[0], bid))
+        else:
+            ready.append((not est.batches[bid].started, -sum(chain), bid))
+    heapq.heapify(events)
+    heapq.heapify(ready)
+    free, now = max(1, est.workers) - len(events), 0.0
+    while events or ready:
+        while free > 0 and ready:
+            _, _, bid = heapq.heappop(ready)
+            heapq.heappush(events, (now + chains[bid][position[bid]], bid))
+            free -= 1
+        now, bid = heapq.heappop(events)
+        free += 1
+        position[bid] += 1
+        experiment = est.batches[bid].experiment
+        finish[experiment] = max(finish[experiment], now)
+        if position[bid] < len(chains[bid]):
+            heapq.heappush(ready, (False, -sum(chains[bid][position[bid]:]), bid))
+    return now, finish
+
+
+def from_plan(batches: Iterable[Mapping], left: Mapping[str, Iterable[int]],
+              seconds: Mapping[str, Mapping[int, float]], workers: int) -> TimeLeft:
+    """The estimate of a plan given as manifest.json holds it (`Plan.to_json()["batches"]`),
+    the segments `left` to run per batch id, and the measured `seconds` of committed segments
+    per batch id and segment (earlier sessions' records included)."""
+    works = {}
+    for b in batches:
+        sizes = b.get("team_sizes") or [b["team_size"]] * len(b["worlds"])
+        todo = sorted(left.get(b["id"], ()))
+        works[b["id"]] = BatchWork(b["experiment"], shape(b["task"], sizes, b["learning"]),
+                                   list(b["segment_costs"]), todo,
+                                   started=len(todo) < len(b["segment_costs"]))
+    est = TimeLeft(works, workers)
+    for bid, measured in seconds.items():
+        for k, s in measured.items():
+            est.learn(bid, k, s)
+    return est
