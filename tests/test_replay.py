@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import math
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -199,18 +200,91 @@ def test_a_damaged_replay_is_refused_as_query_refuses_damage(study, tmp_path):
     assert not (tmp_path / "t.gif").exists()
 
 
-def test_a_soccer_replay_tells_the_teams_apart(tmp_path):
-    """Both teams' robots, labelled west and east by their heading colours (white, black)."""
+ATTRACTORS = ((0.85, 0.1, 0.1), (0.1, 0.3, 0.9))
+"""The red and blue attractors' colours (`mcap_writer.NAMED_COLOURS`)."""
+
+
+def _frame_pixels(shown: replay.Replay, frame: replay.Frame, dpi: int = 200) -> np.ndarray:
+    """One frame drawn as `pipeline replay` draws it, as an (H, W, 3) array in [0, 1]."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig, (ax,) = replay.figure(shown)
+    fig.set_dpi(dpi)
+    replay.draw_frame(ax, shown, frame)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3] / 255.0
+
+
+def _near(pixels: np.ndarray, rgb: tuple[float, ...], tolerance: float = 0.12) -> int:
+    """Pixels within `tolerance` (each channel) of colour `rgb`."""
+    return int(np.all(np.abs(pixels - np.asarray(rgb[:3])) <= tolerance, axis=-1).sum())
+
+
+def _without(frame: replay.Frame, *prefixes: str) -> replay.Frame:
+    """The frame less the entities whose ids start with one of `prefixes`."""
+    keep = {k: v for k, v in frame.patches.items() if not k.startswith(prefixes)}
+    return replace(frame, patches=keep)
+
+
+def test_the_robot_palette_keeps_clear_of_the_objects_and_bins() -> None:
+    from pipeline.store.mcap_writer import NAMED_COLOURS
+
+    taken = [*NAMED_COLOURS.values(), replay.BALL_COLOUR[:3], (0.9, 0.1, 0.1), (0.1, 0.2, 0.9)]
+    for colour in [*replay.ROBOT_PALETTE, *replay.TEAM_FILLS]:
+        assert min(max(abs(a - b) for a, b in zip(colour[:3], t[:3], strict=True))
+                   for t in taken) > 0.25, colour
+
+
+def test_a_foraging_frame_has_no_robot_pixel_in_an_attractors_colour(study, records):
+    """Drawn without its attractors and zones, a frame has robot pixels in the palette and none
+    within 0.12 of an attractor's colour; drawn whole, the attractors' colours are there. The
+    legend names the home zone and both bins."""
+    again = replay.read_replay(_mcap(study, 0), ".png", frames=2)
+    frame = again.frames[-1]
+    whole = _frame_pixels(again, frame)
+    assert all(_near(whole, rgb) > 20 for rgb in ATTRACTORS)
+    shown = replace(again, objects={}, zones={},  # nor in the legend
+                    static=[p for p in again.static if p.rgba[3] > replay.ZONE_ALPHA])
+    robots_only = _frame_pixels(shown, _without(frame, "objects/"))
+    for rgb in ATTRACTORS:
+        assert _near(robots_only, rgb) == 0
+    assert sum(_near(robots_only, c) for c in shown.behaviours.values()) > 50
+    assert list(again.zones) == ["blue bin", "home zone", "red bin"]
+    labels = [h.get_label() for h in replay._legend_handles(again)]
+    assert {"home zone", "red bin", "blue bin", "red attractor", "blue attractor"} <= set(labels)
+    assert set(again.behaviours) <= set(labels)
+
+
+def test_a_soccer_frame_fills_teams_shows_a_large_ball_and_the_score(tmp_path):
+    """Both teams' robots filled in their team's colour; the ball drawn BALL_SCALE times its
+    size in BALL_COLOUR, which no robot pixel has; the score in each frame's title."""
     run = RunSpec("soccer", "t", "control", False, 2, 0, 1, (("trial_seconds", 1.0),))
     (record,) = traced_records(run, (0,))
     path = tmp_path / "trial-0.mcap"
     path.write_bytes(mcap_bytes(record))
     shown = replay.read_replay(path, ".png", frames=2)
     assert [f.step for f in shown.frames] == [0, 9]
-    assert {team: rgba[:3] for team, rgba in shown.teams.items()} == {
-        "west": (1.0, 1.0, 1.0), "east (control)": (0.0, 0.0, 0.0)}
+    assert list(shown.teams) == ["west", "east (control)"]
     assert sum(k.startswith("robot/") for k in shown.frames[0].patches) == 4
-    assert len(shown.frames[0].patches["objects/ball"]) == 1
+    frame = shown.frames[0]
+    (ball,) = frame.patches["objects/ball"]
+    assert ball.width == pytest.approx(replay.BALL_SCALE * 2 * record.trace.scene.object_radius)
+    robots_only = _frame_pixels(replace(shown, objects={}), _without(frame, "objects/"))
+    assert _near(robots_only, replay.BALL_COLOUR, 0.1) == 0
+    for fill in shown.teams.values():
+        assert _near(robots_only, fill, 0.05) > 10
+    assert _near(_frame_pixels(shown, frame), replay.BALL_COLOUR, 0.1) > 10
+    ax = replay.figure(shown)[1][0]
+    title = replay.draw_frame(ax, shown, shown.frames[-1])[-1].get_text()
+    assert title.endswith(", west 0 : 0 east (control)")
+
+
+@pytest.mark.parametrize(("text", "goal"), [("goal a=1 b=0", 1), ("goal a=-1 b=0", -1),
+                                            ("own_goal a=-1 b=0", -1), ("kick a=0 b=0", 0),
+                                            ("goal a=x b=0", 0)])
+def test_goal_events_count_for_the_team_they_name(text: str, goal: int) -> None:
+    assert replay._goal(text) == goal
 
 
 def test_a_replay_written_before_tf_is_drawn_from_its_scene_messages(tmp_path):
@@ -268,4 +342,4 @@ def test_a_replay_written_before_tf_is_drawn_from_its_scene_messages(tmp_path):
         assert sorted(frame.patches) == sorted(["objects/ball", "robot/0"] + ["marker"] * (k > 0))
         assert [(p.x, p.y) for p in frame.patches["robot/0"]] == [(1.0 + k, 2.0)]
         assert [(p.x, p.y) for p in frame.patches["objects/ball"]] == [(5.0, 5.0 - k)]
-    assert shown.behaviours == {"wander": (0.5, 0.5, 0.5, 1.0)}
+    assert shown.behaviours == {"wander": (*replay.ROBOT_PALETTE[0], 1.0)}  # no names: in order

@@ -104,7 +104,7 @@ ROBOT_PALETTE = (
 near an object's colour (red and blue attractors, the ball) or a bin's, so that a robot never
 looks like what it goes for (the MCAP's own colours, which Foxglove shows, are left as written)."""
 
-TEAM_FILLS = ((0.30, 0.55, 1.00), (1.00, 0.45, 0.35))
+TEAM_FILLS = ((0.35, 0.65, 1.00), (1.00, 0.45, 0.35))
 """A robot's fill by its team where a world holds two (soccer: west, east); its behaviour's
 colour is then its rim."""
 
