@@ -25,7 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline import tasks
-from pipeline.results import figures, findings, reduce
+from pipeline.results import figures, findings, glossary, reduce
 from pipeline.results.verdicts import VERDICTS
 from pipeline.store import arrow_schemas
 from pipeline.store.folder import Store, write_atomic
@@ -86,6 +86,7 @@ def write_report(store_root: str) -> Written:
     page = Page(manifest, found, drawn, pngs, missing, tables)
     write_atomic(folder / "index.html", page.html().encode())
     write_atomic(folder / "report.md", page.markdown().encode())
+    glossary.add_to(folder / "index.html", folder / "report.md")
     return Written(folder / "index.html", folder / "report.md", tuple(paths))
 
 
