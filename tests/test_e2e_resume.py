@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 from conftest import kill_group, run_pipeline, start_pipeline, study_content
 
-from pipeline.store.folder import Store
+from pipeline.store.folder import RUN_LOG, Store
 from pipeline.store.integrity import INTERRUPTED
 
 pytestmark = pytest.mark.slow
@@ -93,7 +93,8 @@ def test_worker_killed_mid_segment_is_retried(
         kill_group(proc)
     assert proc.returncode == 0, out
     assert not Path(f"/proc/{victims[0]}").exists()
-    assert "will be retried" in out
+    assert "will be retried" not in out  # Ray's message, in the run log
+    assert "will be retried" in (tmp_path / "resume" / RUN_LOG).read_text()
     assert study_content(tmp_path / "resume") == reference
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from pipeline.study import estimate
 from pipeline.study import spec as studies
 from pipeline.study.estimate import BatchWork, TimeLeft, from_plan, shape
 from pipeline.study.plan import make_plan
@@ -52,13 +53,23 @@ def test_a_segment_in_flight_counts_its_seconds_and_bounds_the_ratio() -> None:
     est = _two_batches(2)
     # a0 has run 1.5 s of its 2: 0.5 s left, then a1 2 s; b has run 1 s of 3
     assert est.seconds_left({"a": 1.5, "b": 1.0}) == (2.5, {"e1": 2.5, "e2": 2.0})
-    # b has run 6 s, twice its cost: its shape takes at least 2 s a unit, so b has a tenth of
-    # its 6 s left; a, another shape, keeps the model's 4 s on the other worker
-    assert est.scale(FORAGING_4, {"b": 6.0}) == 2.0
-    assert est.scale(FORAGING_2, {"b": 6.0}) == 1.0
+    # until both workers have run a foraging learning segment, one in flight may be a
+    # worker's first, which compiles: no sign
+    assert est.scale(FORAGING_4, {"b": 6.0}) == 1.0
+    est.measured("a", 0, 50.0, warm=False)  # each worker's first foraging learning segment
+    est.batches["a"].left = [0, 1]  # (as if another batch's: a is still to run)
+    est.measured("b", 0, 50.0, warm=False)
+    est.batches["b"].left = [0]
+    assert est.ratios == {}  # cold: not learned
+    # b has run 6 s, twice its cost: counted as if it ended now, its shape and its task take
+    # 2 s a unit (b has a tenth of its 6 s left), and so does a, unmeasured, of the same task:
+    # 8 s; a soccer shape, of no task measured, takes the study's ratio, 2 s a unit too
+    assert est.scale(FORAGING_4, {"b": 6.0}) == est.scale(FORAGING_2, {"b": 6.0}) == 2.0
+    assert est.scale(SOCCER, {"b": 6.0}) == 2.0
+    assert est.scale(FORAGING_2, {"b": 2.0}) == 1.0  # within its predicted time: no sign
     total, each = est.seconds_left({"b": 6.0})
-    assert total == pytest.approx(4.0) and each["e2"] == pytest.approx(0.6)
-    est.measured("a", 0, 1.0)  # measured half the model: a1 1 s, still at least b's 2 s a unit
+    assert total == pytest.approx(8.0) and each["e2"] == pytest.approx(0.6)
+    est.measured("a", 0, 1.0)  # its own shape measured at half the model: a1 takes 1 s
     assert est.seconds_left({"b": 8.0})[1] == pytest.approx({"e1": 1.0, "e2": 0.8})
 
 
@@ -87,3 +98,13 @@ def test_from_plan_reads_the_manifest_batches_and_earlier_records() -> None:
                    if k in left[b["id"]])
     assert total == pytest.approx(expected)
     assert set(each) == {b["experiment"] for b in batches}
+
+
+def test_a_workers_first_segment_of_a_kind_is_not_learned_from() -> None:
+    from pipeline.store.integrity import SegmentHealth
+
+    health = [SegmentHealth(done=True, state_ok=True, record={"seconds": 30.0, "warm": False}),
+              SegmentHealth(done=True, state_ok=True, record={"seconds": 2.0, "warm": True}),
+              SegmentHealth(done=True, state_ok=True, record={"seconds": 3.0}),  # older record
+              SegmentHealth()]
+    assert estimate.warm_seconds(health) == {1: 2.0, 2: 3.0}

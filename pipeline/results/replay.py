@@ -117,6 +117,9 @@ RIM_WIDTH = 2.5
 BALL_SCALE = 2.0
 """How much larger than its size the ball is drawn, so that it shows beside the robots."""
 
+BALL_LIFT = 1.0
+"""Metres the ball is lifted in the drawing order: drawn over the robots crowding it."""
+
 ZONE_ALPHA = 0.5
 """Zones are the translucent static shapes (`mcap_writer` draws them at alpha 0.3; walls and
 obstacles are opaque)."""
@@ -420,8 +423,8 @@ def _palette_index(names: dict[str, str]) -> dict[str, int]:
 def _recolour(replay: Replay, names: dict[str, str]) -> None:
     """Colour the robots as this module draws them: by behaviour (`ROBOT_PALETTE`, by the
     behaviour's index in the metadata `names`, else its order of appearance), or in a world of
-    two teams by team (`TEAM_FILLS`) with the behaviour's colour as the rim; the ball larger
-    and in `BALL_COLOUR`; movement's target markers in their robot's colour."""
+    two teams by team (`TEAM_FILLS`) with the behaviour's colour as the rim; the ball larger,
+    in `BALL_COLOUR` and over the robots; movement's target markers in their robot's colour."""
     index = _palette_index(names)
     order = list(replay.behaviours)
     colour = {b: (*ROBOT_PALETTE[index.get(b, order.index(b)) % len(ROBOT_PALETTE)], 1.0)
@@ -441,7 +444,8 @@ def _recolour(replay: Replay, names: dict[str, str]) -> None:
         for key, patches in frame.patches.items():
             if key == "objects/ball":
                 frame.patches[key] = [replace(p, rgba=BALL_COLOUR, width=p.width * BALL_SCALE,
-                                              height=p.height * BALL_SCALE) for p in patches]
+                                              height=p.height * BALL_SCALE, z=p.z + BALL_LIFT)
+                                      for p in patches]
             elif not key.startswith(("robot/", "objects/")):
                 frame.patches[key] = [replace(p, rgba=(*written[p.rgba[:3]][:3], p.rgba[3]))
                                       if p.rgba[:3] in written else p for p in patches]

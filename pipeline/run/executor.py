@@ -89,7 +89,8 @@ def ray_output_to(log: Path | None) -> Iterator[None]:
     None): its Python loggers' records, which `ray.init(configure_logging=False)` leaves
     without a handler, so `logging.lastResort` (the handler of last resort) takes them, and
     whatever its C++ core writes to file descriptor 2, which is pointed at the log while
-    `sys.stderr` keeps the terminal. The workers' own output stays in Ray's session logs
+    `sys.stderr` keeps the terminal, and the messages the cluster sends the driver
+    (`_ray_messages_to`). The workers' own output stays in Ray's session logs
     (`log_to_driver=False`)."""
     if log is None:
         yield
@@ -101,6 +102,7 @@ def ray_output_to(log: Path | None) -> Iterator[None]:
         handler = logging.StreamHandler(stream)
         handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
         last_resort, logging.lastResort = logging.lastResort, handler
+        printer = _ray_messages_to(stream)
         sys.stderr.flush()
         terminal = os.dup(2)
         os.dup2(stream.fileno(), 2)
@@ -117,6 +119,29 @@ def ray_output_to(log: Path | None) -> Iterator[None]:
                 sys.stderr.close()
                 sys.stderr = saved
             logging.lastResort = last_resort
+            printer()
+
+
+def _ray_messages_to(stream: Any) -> Callable[[], None]:
+    """Print the messages the cluster sends the driver (a worker died and its task will be
+    retried, ...) to `stream`: Ray prints them to `sys.stdout` through its module function
+    `print_to_stdstream`, looked up at each message, with no public setting. Returns what
+    undoes it (nothing where this Ray has no such function)."""
+    from ray._private import worker as ray_worker
+
+    original = getattr(ray_worker, "print_to_stdstream", None)
+    if original is None or not hasattr(ray_worker, "print_worker_logs"):
+        return lambda: None
+
+    def to_log(data: dict[str, Any], ignore_prefix: bool = False) -> None:
+        ray_worker.print_worker_logs(data, stream, ignore_prefix)
+
+    ray_worker.print_to_stdstream = to_log
+
+    def undo() -> None:
+        ray_worker.print_to_stdstream = original
+
+    return undo
 
 
 def _writes_to_fd_2(stream: Any) -> bool:
@@ -166,6 +191,11 @@ def _freeze_imports() -> None:
         _imports_frozen = True
 
 
+_kinds_run: set[tuple[str, bool]] = set()
+"""(task, learning) of the segments this worker process has run: its first of a kind also
+compiles that kind's kernels, so its seconds say little of the next (summary "warm")."""
+
+
 @ray.remote(num_cpus=1, max_retries=TASK_RETRIES)
 def run_segment(
     batch: engine.Batch,
@@ -182,6 +212,8 @@ def run_segment(
     _freeze_imports()
     started = time.perf_counter()
     runs = batch.runs
+    kind = (runs[0].task, runs[0].learning)
+    warm = kind in _kinds_run
     with tempfile.TemporaryDirectory(prefix="balch-segment-") as scratch:
         sink = ShardSink(scratch, batch_id, segment, runs[0].task)
         try:
@@ -198,11 +230,13 @@ def run_segment(
             sink.abort()
             raise
         files = sink.committed_files()
+    _kinds_run.add(kind)
     summary = {
         "batch": batch_id,
         "segment": segment,
         "trials": (bounds[1] - bounds[0]) * len(runs),
         "seconds": time.perf_counter() - started,
+        "warm": warm,
         "host": os.uname().nodename,
         "node": ray.get_runtime_context().get_node_id(),
         "rows": counts["rows"],
@@ -293,9 +327,7 @@ class Driver:
     def time_left(self) -> TimeLeft:
         """The time-left estimate of what is queued (`pipeline.study.estimate`), its ratios
         of measured to predicted time seeded from the segments committed before."""
-        seconds = {b: {k: h.record["seconds"] for k, h in enumerate(health)
-                       if h.done and h.record and "seconds" in h.record}
-                   for b, health in self.health.items()}
+        seconds = {b: estimate.warm_seconds(health) for b, health in self.health.items()}
         batches = [b.to_json() for b in self.plan.batches]
         return estimate.from_plan(batches, self.queue, seconds, self.window)
 
@@ -373,7 +405,8 @@ class Driver:
             progress.log(f"warning: segment {k} of {b.batch_id} came back with other bits "
                          "than its earlier commit (determinism broken?)")
         self.submitted.pop(b.batch_id, None)
-        progress.advance(b.batch_id, k, summary["trials"], summary.get("seconds"))
+        progress.advance(b.batch_id, k, summary["trials"], summary.get("seconds"),
+                         summary.get("warm", True))
 
     def run(self, progress: Progress, stop: Callable[[], bool]) -> bool:
         """Run everything that is not done yet; raises the first task failure. Returns False

@@ -76,9 +76,11 @@ class Progress:
         """Seconds left overall and per experiment (`TimeLeft.seconds_left`)."""
         return self.estimate.seconds_left(self.running)
 
-    def advance(self, batch_id: str, segment: int, trials: int, seconds: float | None) -> None:
-        """Segment `segment` of `batch_id` committed: `trials` trials in `seconds`."""
-        self.estimate.measured(batch_id, segment, seconds)
+    def advance(self, batch_id: str, segment: int, trials: int, seconds: float | None,
+                warm: bool = True) -> None:
+        """Segment `segment` of `batch_id` committed: `trials` trials in `seconds` (`warm`:
+        not its worker's first of its kind, `TimeLeft.measured`)."""
+        self.estimate.measured(batch_id, segment, seconds, warm)
         self.done[self.estimate.batches[batch_id].experiment] += trials
         self.running.pop(batch_id, None)
         self.tick(now=True)

@@ -139,15 +139,40 @@ def _interrupted(resume_command: str) -> int:
 
 def _exit_at_once(store: Store, resume_command: str) -> None:
     """End the process on Ctrl-C once the driver has stopped (tasks cancelled, no commit or
-    reduction under way): say how to resume, free the folder and exit 130 without Ray's
-    graceful teardown or the interpreter's, which take seconds. An embedded Ray's processes
-    share the driver's fate (the kernel ends them with it, as when it is killed); a cluster
-    drops a vanished driver's job."""
+    reduction under way): say how to resume, free the folder, end the embedded Ray's
+    processes (the driver's descendants) with SIGKILL and exit 130, without Ray's graceful
+    teardown or the interpreter's, which take seconds. A cluster drops a vanished driver's
+    job."""
     code = _interrupted(resume_command)
     store.release()
     sys.stdout.flush()
     sys.stderr.flush()
+    for pid in _descendants(os.getpid()):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
     os._exit(code)
+
+
+def _descendants(root: int) -> list[int]:
+    """The processes descended from process `root`, from /proc (none where there is none)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.scandir("/proc") if os.path.isdir("/proc") else []:
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat") as stat:
+                parent = int(stat.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(parent, []).append(int(entry.name))
+    out, todo = [], [root]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
 
 
 def _check_and_prepare(store: Store, plan: Plan) -> Inspection:

@@ -13,8 +13,10 @@ segments bounds the time left however many workers are idle.
 from __future__ import annotations
 
 import heapq
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 Shape = tuple[str, int | str, int, bool]
 """(task, team size or "least-most", batch width, learning)."""
@@ -65,14 +67,22 @@ class TimeLeft:
     batches: dict[str, BatchWork]
     workers: int
     ratios: dict[object, _Ratio] = field(default_factory=dict)
+    warmed: Counter = field(default_factory=Counter)
+    """Per (task, learning), the workers that have run a segment of it in this session (each
+    worker's first, which also compiles, is reported cold)."""
 
-    def measured(self, batch_id: str, segment: int, seconds: float | None) -> None:
-        """Segment `segment` of `batch_id` is committed; `seconds` it took (None: unknown)."""
+    def measured(self, batch_id: str, segment: int, seconds: float | None,
+                 warm: bool = True) -> None:
+        """Segment `segment` of `batch_id` is committed; `seconds` it took (None: unknown);
+        not `warm`: its worker's first of its task and kind, whose seconds are not learned."""
         b = self.batches[batch_id]
         if segment in b.left:
             b.left.remove(segment)
         b.started = True
-        self.learn(batch_id, segment, seconds)
+        if warm:
+            self.learn(batch_id, segment, seconds)
+        else:
+            self.warmed[(b.shape[0], b.shape[3])] += 1
 
     def learn(self, batch_id: str, segment: int, seconds: float | None) -> None:
         """Add a committed segment's measured `seconds` to its shape's, task's and the study's
@@ -84,17 +94,31 @@ class TimeLeft:
 
     def scale(self, s: Shape, running: Mapping[str, float] | None = None) -> float:
         """Measured seconds per cost unit of shape `s`: its own segments', else its task's,
-        else all segments', else 1 (the cost model is in core-seconds); at least the seconds
-        so far over the cost of any segment of the shape in flight (`running`: batch id ->
-        seconds)."""
-        least = max((elapsed / max(b.costs[b.left[0]], 1e-9)
-                     for bid, elapsed in (running or {}).items()
-                     for b in [self.batches[bid]] if b.shape == s and b.left), default=0.0)
+        else all segments', else 1 (the cost model is in core-seconds). A segment in flight
+        that has run longer than that ratio allows counts as if it ended now (`running`: batch
+        id -> seconds so far): its shape's, task's and the study's ratio are at least that."""
+        live = self._with_running(running or {})
         for key in (s, s[0], None):
-            ratio = self.ratios.get(key)
+            ratio = live.get(key)
             if ratio is not None and ratio.value() is not None:
-                return max(ratio.value(), least)
-        return max(1.0, least)
+                return ratio.value()
+        return 1.0
+
+    def _with_running(self, running: Mapping[str, float]) -> dict[object, _Ratio]:
+        """The ratios with each segment in flight that is over its predicted time added, once
+        every worker has run a segment of its task and kind (until then it may be a worker's
+        first, which compiles the kind's kernels)."""
+        out = {key: _Ratio(r.seconds, r.cost) for key, r in self.ratios.items()}
+        for bid, elapsed in running.items():
+            b = self.batches[bid]
+            if not b.left or self.warmed[(b.shape[0], b.shape[3])] < self.workers:
+                continue  # perhaps a worker's first of its kind, compiling
+            cost = b.costs[b.left[0]]
+            for key in (b.shape, b.shape[0], None):
+                ratio = out.setdefault(key, _Ratio())
+                if elapsed > cost * (ratio.value() or 1.0):
+                    ratio.add(elapsed, cost)
+        return out
 
     def remaining(self, batch_id: str, elapsed: float | None = None,
                   scale: float | None = None) -> list[float]:
@@ -147,6 +171,14 @@ def _schedule(est: TimeLeft, running: dict[str, float]) -> tuple[float, dict[str
         if position[bid] < len(chains[bid]):
             heapq.heappush(ready, (False, -sum(chains[bid][position[bid]:]), bid))
     return now, finish
+
+
+def warm_seconds(health: Iterable[Any]) -> dict[int, float]:
+    """Segment -> measured seconds of a batch's committed segments (`SegmentHealth` with its
+    record), less those a worker ran first of their kind (record "warm" false: they also
+    compiled the kind's kernels)."""
+    return {k: h.record["seconds"] for k, h in enumerate(health)
+            if h.done and h.record and "seconds" in h.record and h.record.get("warm", True)}
 
 
 def from_plan(batches: Iterable[Mapping], left: Mapping[str, Iterable[int]],
