@@ -56,11 +56,7 @@ def test_a_segment_in_flight_counts_its_seconds_and_bounds_the_ratio() -> None:
     # until both workers have run a foraging learning segment, one in flight may be a
     # worker's first, which compiles: no sign
     assert est.scale(FORAGING_4, {"b": 6.0}) == 1.0
-    est.measured("a", 0, 50.0, warm=False)  # each worker's first foraging learning segment
-    est.batches["a"].left = [0, 1]  # (as if another batch's: a is still to run)
-    est.measured("b", 0, 50.0, warm=False)
-    est.batches["b"].left = [0]
-    assert est.ratios == {}  # cold: not learned
+    est.warmed[("foraging", True)] = 2  # each worker has run its first foraging learning one
     # b has run 6 s, twice its cost: counted as if it ended now, its shape and its task take
     # 2 s a unit (b has a tenth of its 6 s left), and so does a, unmeasured, of the same task:
     # 8 s; a soccer shape, of no task measured, takes the study's ratio, 2 s a unit too
@@ -100,11 +96,11 @@ def test_from_plan_reads_the_manifest_batches_and_earlier_records() -> None:
     assert set(each) == {b["experiment"] for b in batches}
 
 
-def test_a_workers_first_segment_of_a_kind_is_not_learned_from() -> None:
+def test_record_seconds_are_the_done_segments_recorded_times() -> None:
     from pipeline.store.integrity import SegmentHealth
 
     health = [SegmentHealth(done=True, state_ok=True, record={"seconds": 30.0, "warm": False}),
               SegmentHealth(done=True, state_ok=True, record={"seconds": 2.0, "warm": True}),
-              SegmentHealth(done=True, state_ok=True, record={"seconds": 3.0}),  # older record
+              SegmentHealth(done=True, state_ok=True, record={}),
               SegmentHealth()]
-    assert estimate.warm_seconds(health) == {1: 2.0, 2: 3.0}
+    assert estimate.record_seconds(health) == {0: 30.0, 1: 2.0}

@@ -61,7 +61,7 @@ def report(store: Store, verify: bool = False) -> dict[str, Any]:
         e["trials_done"] += sum(t for t, d in zip(trials, done, strict=True) if d)
         seconds += sum(h.record.get("seconds", 0.0) for h in health if h.done and h.record)
         left_segments[b["id"]] = [k for k, d in enumerate(done) if not d]
-        measured[b["id"]] = estimate.warm_seconds(health)
+        measured[b["id"]] = estimate.record_seconds(health)
     workers = manifest["starts"][-1]["workers"]
     left, each = estimate.from_plan(plan["batches"], left_segments, measured,
                                     workers).seconds_left()

@@ -193,7 +193,7 @@ def _freeze_imports() -> None:
 
 _kinds_run: set[tuple[str, bool]] = set()
 """(task, learning) of the segments this worker process has run: its first of a kind also
-compiles that kind's kernels, so its seconds say little of the next (summary "warm")."""
+compiles that kind's kernels (summary "warm" false)."""
 
 
 @ray.remote(num_cpus=1, max_retries=TASK_RETRIES)
@@ -327,7 +327,7 @@ class Driver:
     def time_left(self) -> TimeLeft:
         """The time-left estimate of what is queued (`pipeline.study.estimate`), its ratios
         of measured to predicted time seeded from the segments committed before."""
-        seconds = {b: estimate.warm_seconds(health) for b, health in self.health.items()}
+        seconds = {b: estimate.record_seconds(health) for b, health in self.health.items()}
         batches = [b.to_json() for b in self.plan.batches]
         return estimate.from_plan(batches, self.queue, seconds, self.window)
 

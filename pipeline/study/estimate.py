@@ -74,15 +74,14 @@ class TimeLeft:
     def measured(self, batch_id: str, segment: int, seconds: float | None,
                  warm: bool = True) -> None:
         """Segment `segment` of `batch_id` is committed; `seconds` it took (None: unknown);
-        not `warm`: its worker's first of its task and kind, whose seconds are not learned."""
+        not `warm`: its worker's first of its task and kind (which also compiled: learned from
+        all the same, a long segment's compiling is a small part of it)."""
         b = self.batches[batch_id]
         if segment in b.left:
             b.left.remove(segment)
         b.started = True
-        if warm:
-            self.learn(batch_id, segment, seconds)
-        else:
-            self.warmed[(b.shape[0], b.shape[3])] += 1
+        self.warmed[(b.shape[0], b.shape[3])] += not warm
+        self.learn(batch_id, segment, seconds)
 
     def learn(self, batch_id: str, segment: int, seconds: float | None) -> None:
         """Add a committed segment's measured `seconds` to its shape's, task's and the study's
@@ -173,12 +172,11 @@ def _schedule(est: TimeLeft, running: dict[str, float]) -> tuple[float, dict[str
     return now, finish
 
 
-def warm_seconds(health: Iterable[Any]) -> dict[int, float]:
+def record_seconds(health: Iterable[Any]) -> dict[int, float]:
     """Segment -> measured seconds of a batch's committed segments (`SegmentHealth` with its
-    record), less those a worker ran first of their kind (record "warm" false: they also
-    compiled the kind's kernels)."""
+    record)."""
     return {k: h.record["seconds"] for k, h in enumerate(health)
-            if h.done and h.record and "seconds" in h.record and h.record.get("warm", True)}
+            if h.done and h.record and "seconds" in h.record}
 
 
 def from_plan(batches: Iterable[Mapping], left: Mapping[str, Iterable[int]],
