@@ -80,10 +80,14 @@ def test_one_robot_alone_crosses_in_about_field_length_over_its_speed():
     lay = [m.make_layout(p, np.random.default_rng(s), None, 1) for s in seeds]
     w = m.MovementWorlds(p, lay, [np.random.default_rng(s) for s in seeds])
     run_to_end(w, m.NO_FORMATION)
-    # One robot alone can get stuck for good in a pocket of obstacles (8.4: "when a robot
-    # gets stuck"): in these six worlds one does, and runs to the cap.
-    crossed = w.crossing_ms[:, 0][np.isfinite(w.crossing_ms[:, 0])]
-    assert len(crossed) >= 5 and (crossed < 1.25 * free).all()
+    t = w.crossing_ms[:, 0]
+    assert (t < 1.3 * free).all(), t
+    # With the safety margin measured from the robot's centre (never reached by a robot of
+    # radius 0.25 m > M) the robot of world 4 hovers in a pocket of discs until the cap.
+    p = m.MovementParams(avoid_margin_from="centre")
+    w = m.MovementWorlds(p, lay, [np.random.default_rng(s) for s in seeds])
+    run_to_end(w, m.NO_FORMATION)
+    assert w.timed_out.tolist() == [False, False, False, False, True, False]
 
 
 def test_crossing_times_are_recorded_once_and_in_order():
@@ -140,7 +144,9 @@ def test_robots_stay_out_of_obstacles_and_each_other_in_a_default_world():
         worst_static = min(worst_static, w.static_gaps().min())
         d = np.abs(w.pos[0][:, None] - w.pos[0][None]) + 99 * np.eye(8)
         worst_robot = min(worst_robot, d.min() - 2 * p.robot_radius)
-    assert worst_static > -0.01 and worst_robot > -0.01
+    # a robot 0.37 m from a disc (just outside the margin) is driven in by its formation
+    # within one 0.2 m cycle: 12 mm deep before the physics pushes it out
+    assert worst_static > -0.015 and worst_robot > -0.015
     assert w.collisions[0] > 0  # the line formation does meet obstacles
 
 
@@ -198,3 +204,62 @@ def test_parameter_problems_name_each_bad_value():
     assert names == ["speed", "physics_substeps", "site_frame", "obstacle_zone_end", "unit_dead"]
     assert m.max_steps(m.MovementParams()) == 3000
     assert m.robots_per_world(5) == 5
+
+
+def test_sites_that_tie_rank_the_one_ahead_first():
+    # Robot 1 abreast of robot 0, 2 m to its left: robot 0's column sites ahead and behind are
+    # equally near in the field's frame; the goal frame's tilt (robot 1 is 2 m off the centre
+    # line, the goal 1 km past the finish) makes the rear one 3.8 mm nearer.
+    starts = [[10.0, 10.0], [10.0, 12.0]]
+    goal = OPEN.finish_x + OPEN.goal_beyond + 10j
+    frame = (goal - (10 + 12j)) / abs(goal - (10 + 12j))
+    front, rear = 10 + 10j + 2 * frame, 10 + 10j - 2 * frame
+    here = 10 + 12j
+    gap = abs(here - front) - abs(here - rear)
+    tilt = np.angle(frame)
+    assert 0.0037 < gap < 4 * 2 * np.sin(abs(tilt) / 2)  # within the tie (`_site_tie`)
+    b = np.full((1, 2), m.COLUMN)
+    site, has = worlds(OPEN, starts).formation_targets(b)
+    assert has.all() and site[0, 1] == pytest.approx(front, abs=1e-12)
+    nearest = m.MovementParams(obstacles=0, site_rank="nearest")
+    site, _ = worlds(nearest, starts).formation_targets(b)
+    assert site[0, 1] == pytest.approx(rear, abs=1e-12)
+    # 5 cm behind robot 0 the rear site is 3.5 cm nearer, no tie: both readings take it.
+    for p in (OPEN, nearest):
+        site, _ = worlds(p, [[10.0, 10.0], [9.95, 12.0]]).formation_targets(b)
+        assert site[0, 1].real < 9.0
+
+
+def test_a_robot_at_the_fields_edge_is_clamped_not_repelled():
+    # 5 cm from the side wall (centre 0.3 m from y = 0), no obstacles: with clamped edges
+    # (SPEC.md 5) avoid_static_obstacles is zero; with walls, the wall is inside the margin.
+    start = [[30.0, 0.3]]
+    b = np.full((1, 1), m.NO_FORMATION)
+    w = worlds(OPEN, start)
+    assert w.schema_vectors(b)[0, 0, 0] == 0
+    walls = worlds(m.MovementParams(obstacles=0, field_edges="walls"), start)
+    avoid = walls.schema_vectors(b)[0, 0, 0]
+    assert avoid.real == 0 and avoid.imag == pytest.approx(1e6)
+    # Driven at full speed out of the field for 2 s, it stops at the edge and stays there.
+    for _ in range(10):
+        w.pos = w.physics.drive_read(np.full((1, 1), -1j), OPEN.dt)
+    assert w.pos[0, 0].imag == pytest.approx(OPEN.robot_radius, abs=0.005)
+    assert w.pos[0, 0].real == pytest.approx(30.0, abs=0.005)
+
+
+@pytest.mark.parametrize("reading, inside, outside", [
+    ("surface", 1e6, (2.0 - 0.36) / (2.0 - 0.35)),   # infinite within radius + M = 0.35 m
+    ("centre", (2.0 - 0.34) / (2.0 - 0.1), (2.0 - 0.36) / (2.0 - 0.1)),  # never within 0.1 m
+])
+def test_the_safety_margin_is_measured_from_the_robots_surface(reading, inside, outside):
+    # A disc's surface, then another robot's, 0.34 m and 0.36 m from the robot's centre.
+    p = m.MovementParams(obstacles=0, avoid_margin_from=reading)
+    b = np.full((1, 2), m.NO_FORMATION)
+    for r, expected in ((0.34, inside), (0.36, outside)):
+        disc = np.array([[30.0 + r + 0.564, 10.0, 0.564]])
+        w = worlds(p, [[30.0, 10.0], [30.0, 15.0]], discs=disc)
+        avoid = w.schema_vectors(b)[0, 0, 0]
+        assert avoid == pytest.approx(-expected, rel=1e-12)
+        w = worlds(p, [[30.0, 10.0], [30.0 + r + p.robot_radius, 10.0]])
+        avoid = w.schema_vectors(b)[0, 0, 1]
+        assert avoid == pytest.approx(-expected, rel=1e-12)

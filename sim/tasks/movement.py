@@ -11,7 +11,7 @@ no_formation without maintain_formation. detect_formation_position: every other 
 sensor range offers attachment sites at the formation spacing (column: ahead and behind along
 the direction of travel; line: left and right; diamond: the four diagonals at 45 deg); the robot
 is drawn (maintain_formation, a linear attraction with C = 1 m, D = 0) to the nearest site that no
-other robot occupies.
+other robot occupies (near ties: `site_rank`).
 
 Choices where the thesis and the spec are silent (each a parameter):
 - Coordinates: x along the field. Robot centres start on the start line at x = start_x (1 m from
@@ -24,7 +24,23 @@ Choices where the thesis and the spec are silent (each a parameter):
   visible to its teammates, so a straggler keeps being drawn by its leaders' sites.
 - Obstacles are discs of 1 m^2 (radius 0.564 m), as the JavaBots obstacles and foraging's are,
   centres uniform in the zone (each disc wholly inside it and the field's width), not
-  overlapping one another. Walls count as static obstacles.
+  overlapping one another.
+- The field's edges (`field_edges`): "clamped" (default; SPEC.md 5: "The field's sides and
+  back are not walls: the thesis names none, and TeamBots' robot is only clamped to the display
+  bounds"): the physics stops a robot at the edges (frictionless, inelastic), no schema repels
+  it; or "walls": the side, back and end walls are static obstacles avoid_static_obstacles
+  repels.
+- Which free attachment site a robot steers to (`site_rank`): "ahead" (default) takes, among
+  the sites that tie with the nearest, the one farthest toward the finish line, so sites
+  the thesis's picture (8.6, Figure 8.12: the "carrot on a stick" pair driven forward) has
+  equally near are not split by the goal frame's tilt; "nearest" takes the nearest (8.3: "an
+  attractive vector is generated towards the closest site"). The tie is the most the frame's
+  tilt can make of it (`_site_tie`).
+- Where the avoid schemas' safety margin M is measured from (`avoid_margin_from`): "surface"
+  (default), infinite repulsion where the object's surface is within robot_radius + M of the
+  robot's centre, as Clay's domains build it (TeamBots Domains/Forage/forage.java:
+  `new v_Avoid_va(1.5, abstract_robot.RADIUS + 0.1, PS_OBS)`); or "centre", within M of the
+  centre (SPEC.md 2 read literally, a margin a robot of radius 0.25 m never reaches).
 - The direction of travel that orients the attachment sites (`site_frame`): "goal" (default),
   the observing robot's direction to its goal, the same for every site it computes; or
   "heading", each offering robot's heading (the direction of its last command). The goal frame
@@ -39,9 +55,10 @@ Choices where the thesis and the spec are silent (each a parameter):
   trial from the trial's random stream; the starts stay. Replays show the world seed's layout.
 - Physics: speed 1 m/s is ten times foraging's, so the drive joint is stiffer (20 N) and
   worlds near a contact step in `physics_substeps` (10) physics steps, keeping robots less
-  than 1 cm inside obstacles and each other (measured: 8 mm; tests/test_movement_sim.py).
+  than 1.5 cm inside obstacles and each other (measured: 12 mm, a robot 0.37 m from a disc
+  driven in by its formation within one 0.2 m cycle; tests/test_movement_sim.py).
 
-Array shapes: B worlds, N robots, K obstacles (plus 4 walls).
+Array shapes: B worlds, N robots, K obstacles (plus 4 walls, the field's edges).
 """
 
 from __future__ import annotations
@@ -123,6 +140,9 @@ class MovementParams:
     formation_spacing: float = 2.0
     site_occupied: float = 0.5
     site_frame: str = "goal"
+    site_rank: str = "ahead"
+    field_edges: str = "clamped"
+    avoid_margin_from: str = "surface"
     goal_beyond: float = 1000.0
     avoid_obstacle_sphere: float = 2.0
     avoid_obstacle_margin: float = 0.1
@@ -148,6 +168,12 @@ class MovementParams:
     def arena(self) -> tuple[float, float]:
         return (self.finish_x + self.overrun, self.field_width)
 
+    def margins(self) -> tuple[float, float]:
+        """The obstacle and robot safety margins as distances from the robot's centre to the
+        object's surface (`avoid_margin_from`)."""
+        extra = self.robot_radius if self.avoid_margin_from == "surface" else 0.0
+        return self.avoid_obstacle_margin + extra, self.avoid_robot_margin + extra
+
 
 Params = MovementParams
 """The task's parameters (the uniform task surface, `pipeline.tasks`)."""
@@ -168,7 +194,10 @@ _NON_NEGATIVE = (
 def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     """(name, what is wrong, the fix) for each impossible movement parameter value."""
     out = bound_problems(values, _POSITIVE, _NON_NEGATIVE, ("physics_substeps",))
-    out += choice_problems(values, {"site_frame": ("goal", "heading")})
+    out += choice_problems(values, {"site_frame": ("goal", "heading"),
+                                    "site_rank": ("ahead", "nearest"),
+                                    "field_edges": ("clamped", "walls"),
+                                    "avoid_margin_from": ("surface", "centre")})
     if not isinstance(values["rerandomize_worlds"], bool):
         out.append(("rerandomize_worlds", "must be true or false", "use true or false"))
     if values["obstacle_zone_end"] > values["field_length"]:
@@ -177,10 +206,12 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     if values["obstacle_zone_end"] - values["obstacle_zone_start"] < 2 * values["obstacle_radius"]:
         out.append(("obstacle_zone_end", "leaves no room for an obstacle after obstacle_zone_start",
                     "make the zone longer than one obstacle"))
+    extra = values["robot_radius"] if values["avoid_margin_from"] == "surface" else 0.0
     for a, b in (("avoid_obstacle_margin", "avoid_obstacle_sphere"),
                  ("avoid_robot_margin", "avoid_robot_sphere")):
-        if values[a] >= values[b]:
-            out.append((a, f"must be smaller than {b}", f"lower {a}"))
+        if values[a] + extra >= values[b]:
+            what = "robot_radius plus it" if extra else "it"
+            out.append((a, f"{what} must be smaller than {b}", f"lower {a}"))
     for zone in ("goal", "formation", "unit"):
         if values[f"{zone}_dead"] > values[f"{zone}_controlled"]:
             out.append((f"{zone}_dead", f"must not exceed {zone}_controlled",
@@ -404,7 +435,8 @@ class MovementWorlds:
         return np.zeros((self.B, self.N), dtype=np.int64)
 
     def formation_targets(self, behaviour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """detect_formation_position (8.3): each robot's nearest free attachment site.
+        """detect_formation_position (8.3): the free attachment site each robot steers to
+        (the nearest, or with `site_rank` "ahead" the one farthest ahead among near ties).
 
         Returns (site (B, N) complex, has (B, N) bool); robots in no_formation, or with no
         free site of another robot in sensor range, have has = False (and site = their own
@@ -416,7 +448,8 @@ class MovementWorlds:
         _formation_kernel(self.robots, self.pos, self.heading,
                           np.ascontiguousarray(behaviour, np.int64),
                           self._goal, p.site_frame == "heading", _SITE_ROTATIONS,
-                          p.formation_spacing, p.sensor_range, p.site_occupied, site, has)
+                          p.formation_spacing, p.sensor_range, p.site_occupied,
+                          p.site_rank == "ahead", site, has)
         return site, has
 
     def site_error(self, behaviour: np.ndarray) -> np.ndarray:
@@ -445,14 +478,16 @@ class MovementWorlds:
         (zero in the others) and the headings of robots that move."""
         p = self.p
         noise_k = np.minimum(self.step_index // self._noise_period, len(self._noise) - 1)
+        obstacle_margin, robot_margin = p.margins()
         _cycle_kernel(
             self.robots, self.pos, self.heading, behaviour, self._noise[noise_k, np.arange(self.B)],
             self._centre, self._radius, *p.arena, p.robot_radius, self._horizon,
-            p.avoid_obstacle_sphere, p.avoid_obstacle_margin, p.avoid_robot_sphere,
-            p.avoid_robot_margin, self._goal, p.goal_controlled, p.goal_dead,
+            p.avoid_obstacle_sphere, obstacle_margin, p.avoid_robot_sphere, robot_margin,
+            self._goal, p.goal_controlled, p.goal_dead,
             p.formation_controlled, p.formation_dead, p.unit_controlled, p.unit_dead,
             p.sensor_range, p.site_frame == "heading", _SITE_ROTATIONS, p.formation_spacing,
-            p.site_occupied, GAINS, p.speed, live is not None,
+            p.site_occupied, p.site_rank == "ahead", p.field_edges == "walls",
+            GAINS, p.speed, live is not None,
             self._everyone if live is None else live,
             self._vectors, self._targets, self._fine, self._velocity, self._site, self._has)
 
@@ -614,14 +649,18 @@ def _rules_kernel(robots, live, before, pos, step_index, dt, centre, radius, wid
 
 @njit(cache=True)
 def _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotations, spacing,
-                      sensor_range, site_occupied, site, has):
+                      sensor_range, site_occupied, ahead, site, has):
     """detect_formation_position (8.3) for every robot: the nearest attachment site, of the
     formation of the robot's behaviour (rotations (3, 4)), offered by another robot within
     sensor range and not occupied (no robot but the observer within site_occupied of it). Sites
     are oriented by the observer's direction to the goal, or by the offerer's heading
-    (by_heading). Ties go to the lower (offerer, slot). Writes site (B, N) (the robot's own
-    position where none) and has (B, N) (False also in no_formation). robots (B,): each
-    world's robots (its first columns)."""
+    (by_heading). With `ahead`, the site of largest x among those that tie with the nearest
+    (`_site_tie`). Ties go to the nearer, then the lower (offerer, slot). Writes site (B, N)
+    (the robot's own position where none) and has (B, N) (False also in no_formation).
+    robots (B,): each world's robots (its first columns)."""
+    slots = 4 * pos.shape[1]
+    near = np.empty(slots)  # the free sites' distances and places, one robot at a time
+    spots = np.empty(slots, dtype=np.complex128)
     for b in range(pos.shape[0]):
         N = robots[b]
         for i in range(N):
@@ -631,6 +670,7 @@ def _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotatio
             frame_i = schemas.unit_one(to_goal, schemas.length_one(to_goal))
             best = np.inf
             found = here
+            free = 0
             for j in range(N):
                 if j == i or schemas.length_one(pos[b, j] - here) > sensor_range:
                     continue
@@ -645,11 +685,37 @@ def _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotatio
                     if occupied:
                         continue
                     d = schemas.length_one(spot - here)
+                    near[free] = d
+                    spots[free] = spot
+                    free += 1
                     if d < best:
                         best = d
                         found = spot
+            if ahead:
+                tie = _site_tie(frame_i, spacing)
+                found = _ahead_of(near, spots, free, best, tie, found)
             has[b, i] = best < np.inf and behaviour[b, i] != NO_FORMATION
             site[b, i] = found if has[b, i] else here
+
+
+@njit(cache=True)
+def _site_tie(frame, spacing):
+    """Distances to two sites this close tie: a frame (unit complex) at angle t from the field's
+    axis moves each site at the formation spacing s by 2 s sin(t / 2) from where the field's
+    axis puts it, so the difference of two sites' distances by at most 4 s sin(t / 2)."""
+    return 4.0 * spacing * np.sqrt(max(1.0 - frame.real, 0.0) / 2.0)
+
+
+@njit(cache=True)
+def _ahead_of(near, spots, free, best, tie, nearest):
+    """Of the first `free` sites (distances `near`, places `spots`), the one of largest x among
+    those within `tie` of the nearest distance `best` (`nearest`, its place, where none is
+    farther ahead)."""
+    found = nearest
+    for c in range(free):
+        if near[c] <= best + tie and spots[c].real > found.real:
+            found = spots[c]
+    return found
 
 
 @njit(cache=True)
@@ -657,13 +723,15 @@ def _cycle_kernel(robots, pos, heading, behaviour, noise, centre, radius, width,
                   robot_radius, horizon, obstacle_sphere, obstacle_margin, robot_sphere,
                   robot_margin, goal, goal_controlled, goal_dead, formation_controlled,
                   formation_dead, unit_controlled, unit_dead, sensor_range, by_heading,
-                  rotations, spacing, site_occupied, gains, speed, steer, live, vectors, targets,
-                  fine, velocity, site, has):
+                  rotations, spacing, site_occupied, ahead, walls, gains, speed, steer,
+                  live, vectors, targets, fine, velocity, site, has):
     """The schemas of Table A.3 (`SCHEMAS` order) for every robot, and with `steer` the
     commands (zero in worlds not `live`) and headings.
 
     pos, heading, noise (B, N) complex; behaviour (B, N) int >= 0; centre (B, K) complex,
-    radius (B, K) (padding: centre at infinity); gains (4, 6). Writes vectors (B, N, 6),
+    radius (B, K) (padding: centre at infinity); gains (4, 6). The margins are distances from
+    the robot's centre to the object's surface; the field's edges repel only with `walls`
+    (`field_edges`). Writes vectors (B, N, 6),
     targets (B, N) (the attachment site steered to, NaN where none), fine (B,) (worlds with a
     robot within `horizon` of a wall, disc or robot) and, with steer, velocity (B, N) and
     headings; site, has (B, N) are scratch. robots (B,): each world's robots (its first
@@ -671,7 +739,7 @@ def _cycle_kernel(robots, pos, heading, behaviour, noise, centre, radius, width,
     """
     B = pos.shape[0]
     _formation_kernel(robots, pos, heading, behaviour, goal, by_heading, rotations, spacing,
-                      sensor_range, site_occupied, site, has)
+                      sensor_range, site_occupied, ahead, site, has)
     # a disc whose edge lies farther than `reach` (with a margin for rounding) neither repels
     # (its term is exactly +0: skipping it changes no bit) nor asks for fine steps
     reach = max(obstacle_sphere, horizon + robot_radius) * (1.0 + 1e-9) + 1e-9
@@ -692,6 +760,8 @@ def _cycle_kernel(robots, pos, heading, behaviour, noise, centre, radius, width,
                 length = schemas.length_one(away)
                 if length - robot_radius < horizon:
                     fine[b] = True
+                if k < 4 and not walls:
+                    continue
                 mag = schemas.avoid_magnitude_one(length, obstacle_sphere, obstacle_margin)
                 total, largest = schemas.avoid_term_one(total, largest, away, length, mag)
             vectors[b, n, 0] = schemas.clip_sum_one(total, largest)
