@@ -7,11 +7,11 @@ module) call `table_rows` for every experiment of the movement task and write th
 One row per (experiment, condition, swept values, team size): the team's time to cross in
 seconds over each run's last 50 trials (8.4: fixed teams are averaged over all their 50 trials
 per world, which is the same window; 8.5.2: learning teams over "the final 50 trials in each of
-the five experimental environments") with its 95 % interval, the share of those trials that hit
-the 10-minute cap (a timeout counts at the cap), obstacle collisions per trial, the hierarchic
-social entropy of the runs' final teams (Figure 8.11) with its interval, and the team
-compositions: how often each mix of formations was held in the runs' last trials (8.6: teams that
-mix formations, "carrot on a stick" pairs, leaders on no_formation).
+the five experimental environments") with its 95 % interval, the number and the share of those
+trials that hit the 10-minute cap (a timeout counts at the cap), obstacle collisions per trial,
+the hierarchic social entropy of the runs' final teams (Figure 8.11) with its interval, and the
+team compositions: how often each mix of formations was held in the runs' last trials (8.6:
+teams that mix formations, "carrot on a stick" pairs, leaders on no_formation).
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ COLUMNS: dict[str, str] = {
     "window": "string",
     "team_time_s": "float64",
     "team_time_ci95": "float64",
+    "timeouts": "int32",
     "timeout_share": "float64",
     "collisions": "float64",
     "entropy": "float64",
@@ -87,13 +88,13 @@ def table_rows(runs: list[dict[str, Any]], trials: list[dict[str, Any]],
         ent = [entropy[run["run_id"]] for run in members if run["run_id"] in entropy]
         ent_mean, ent_half = stats.mean_ci(ent) if ent else (math.nan, math.nan)
         per_run = min(WINDOW, min(len(by_run[r["run_id"]]) for r in members))
+        capped = [r["timeouts"] > 0 for r in window if r["timeouts"] is not None]
         out.append({
             "experiment": experiment, "condition": condition, "sweep": sweep,
             "learning": learning, "team_size": size, "runs": len(members),
             "window": f"last {per_run} trials of each run",
             "team_time_s": _finite(time_mean), "team_time_ci95": _finite(time_half),
-            "timeout_share": _mean([r["timeouts"] > 0 for r in window
-                                    if r["timeouts"] is not None]),
+            "timeouts": int(sum(capped)), "timeout_share": _mean(capped),
             "collisions": _mean([r["collisions"] for r in window if r["collisions"] is not None]),
             "entropy": _finite(ent_mean), "entropy_ci95": _finite(ent_half),
             "compositions": "; ".join(f"{mix} ({n} runs)" for mix, n in

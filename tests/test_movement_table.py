@@ -23,5 +23,6 @@ def test_the_last_fifty_trials_in_seconds_and_the_mixes_held() -> None:
     (row,) = movement.table_rows(runs, trials, {"r0": 0.0, "r1": 1.0})
     assert row["window"] == "last 50 trials of each run"
     assert row["team_time_s"] == 100.0 and row["timeout_share"] == 0.02
+    assert row["timeouts"] == 2  # trial 59 of each of the two runs
     assert row["entropy"] == 0.5 and row["collisions"] == 2.0
     assert row["compositions"] == "1 column + 1 no_formation (1 runs); 2 column (1 runs)"

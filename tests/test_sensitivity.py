@@ -14,6 +14,11 @@ def test_trial_90_is_the_first_smoothed_trial_at_90_percent_of_the_late_level():
     assert sensitivity.trial_90(np.full(50, 10.0), 10.0) == 9  # there from the start
     assert sensitivity.trial_90(np.zeros(50), 10.0) is None
     assert sensitivity.trial_90(curve, 0.0) is None
+    # a cost (movement's -ms): 200 s, then 100 s from trial 20; within 111.1 s of the late
+    # 100 s when nine of ten trailing trials are at 100 s (mean 110 s)
+    cost = np.concatenate([np.full(20, -200_000.0), np.full(80, -100_000.0)])
+    assert sensitivity.trial_90(cost, -100_000.0) == 28
+    assert sensitivity.trial_90(np.full(50, -200_000.0), -100_000.0) is None
 
 
 def _group(condition, learning):

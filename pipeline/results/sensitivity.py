@@ -10,7 +10,8 @@ table (per trial, the mean over the group's runs):
   and 250-299 of a 300-trial run) with a Student-t 95 % interval over the window's per-trial
   means;
 - `trial_90`: the first trial at which the `SMOOTHING`-trial moving average of performance
-  reaches 90 % of the late level (0 where it starts there: nothing was learned);
+  reaches 90 % of the late level (0 where it starts there: nothing was learned); for a negative
+  level (a cost: movement's -(team time), eq. 8.1) the cost comes within 1/0.9 of the late cost;
 - `late_policy_changes`: the team's policy changes per trial, mean over the last window (thesis
   Figure 6.13);
 
@@ -62,13 +63,13 @@ def _window(values: np.ndarray) -> tuple[float, float | None]:
 
 
 def trial_90(performance: np.ndarray, late: float) -> int | None:
-    """First trial whose trailing SMOOTHING-trial mean reaches 0.9 x the late level; None if
-    none does (or the late level is not positive)."""
-    if late <= 0 or len(performance) == 0:
+    """First trial whose trailing SMOOTHING-trial mean reaches 0.9 x the late level (a negative
+    level, a cost: late / 0.9); None if none does (or the late level is 0)."""
+    if late == 0 or len(performance) == 0:
         return None
     k = min(SMOOTHING, len(performance))
     smooth = np.convolve(performance, np.ones(k) / k, mode="valid")  # (T - k + 1,)
-    hit = np.flatnonzero(smooth >= 0.9 * late)
+    hit = np.flatnonzero(smooth >= (0.9 * late if late > 0 else late / 0.9))
     return int(hit[0]) + k - 1 if len(hit) else None
 
 
