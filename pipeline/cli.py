@@ -103,10 +103,18 @@ def run(
     fresh: Annotated[
         bool, typer.Option("--fresh", help="Wipe the study folder and start over.")
     ] = False,
+    replications: Annotated[
+        int | None,
+        typer.Option(
+            help="Run K independent copies of the study (derived seeds) into one folder "
+                 "(default: the study's `replications`, else 1).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Run a study (or resume it: run the same command again)."""
     try:
-        resolved = studies.load(study, scale=scale, trace=trace)
+        resolved = studies.load(study, scale=scale, trace=trace, replications=replications)
     except studies.StudyError as e:
         raise _fail("\n".join(e.errors), 2) from None
     store = Store(out / resolved.name)
@@ -125,6 +133,7 @@ def run(
     resume += ["--workers", str(workers)] if workers else []
     resume += ["--address", address] if address else []
     resume += ["--trace", trace] if trace else []
+    resume += ["--replications", str(replications)] if replications else []
     try:
         code = run_study(
             store,
@@ -180,13 +189,22 @@ def query(
 
 
 @app.command()
-def tables(folder: Annotated[Path, typer.Argument(help="A study folder.")]) -> None:
-    """Print the study's final tables."""
+def tables(
+    folder: Annotated[Path, typer.Argument(help="A study folder.")],
+    names: Annotated[
+        list[str] | None,
+        typer.Argument(help="Tables to print (e.g. findings performance); default: all.",
+                       show_default=False),
+    ] = None,
+) -> None:
+    """Print the study's final tables (only those named, if any)."""
     store, _ = _readable_folder(folder, ("tables",))
     from pipeline.results.reduce import render_tables
 
     try:
-        text = render_tables(str(store.root))
+        text = render_tables(str(store.root), names or ())
+    except KeyError as e:
+        raise _fail(f"{store.root}: {e.args[0]}", 2) from None
     except Exception as e:  # a file that changed behind its record: name it, no traceback
         raise _read_failure(store, e) from None
     print(text)

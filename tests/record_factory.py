@@ -73,9 +73,23 @@ def trial(run: RunSpec, k: int, performance: float, traced: bool = False,
     if policy_changes is not None:
         metrics["policy_changes"] = float(policy_changes)
         metrics["policy_changes_mean"] = policy_changes / run.team_size
-    return TrialRecord(run, k, float(performance), metrics,
-                       events(rng, 50, steps, run.team_size),
+    log = events(rng, 50, steps, run.team_size)
+    if policy_changes is not None:
+        log = _with_policy_changes(log, policy_changes, run.team_size)
+    return TrialRecord(run, k, float(performance), metrics, log,
                        trace(rng, steps, run.team_size) if traced else None)
+
+
+def _with_policy_changes(log: dict, count: int, robots: int) -> dict:
+    """The random events with exactly `count` (<= 50) of them policy changes: the first
+    `count` events become policy_change events of robots in turn (0, 1, ..., 0, 1, ...), the
+    others keep their kinds, a random policy_change among them becoming a kick."""
+    change, kick = EVENT_KINDS.index("policy_change"), EVENT_KINDS.index("kick")
+    kind = np.where(log["kind"] == change, kick, log["kind"]).astype(np.int8)
+    robot = log["robot"].copy()
+    kind[:count] = change
+    robot[:count] = np.arange(count) % robots
+    return {**log, "kind": kind, "robot": robot}
 
 
 def run_end(run: RunSpec, roles: list[int] | None = None, policy: np.ndarray | None = None,

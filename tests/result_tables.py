@@ -28,7 +28,7 @@ def perf_row(condition, n, mean, half, trials, *, task="foraging", experiment=No
     experiment = experiment or ("learning" if learning else "hand-coded")
     return {"task": task, "experiment": experiment, "condition": condition, "sweep": sweep,
             "learning": learning, "team_size": n, "runs": runs, "trials": trials,
-            "window": window or f"all {trials // runs} trials", "mean": mean, "ci95": half,
+            "trial_window": window or f"all {trials // runs} trials", "mean": mean, "ci95": half,
             "low": None if half is None else mean - half,
             "high": None if half is None else mean + half}
 
@@ -71,8 +71,9 @@ def convergence_rows(condition, n, values, trials, *, task="foraging", experimen
              "policy_changes_total": 1} for w, v in enumerate(values)]
 
 
-def bundle(performance=(), diversity=(), convergence=(), soccer=(), movement=(), curve=()):
-    """Result tables by name from rows (`soccer`, `movement` only when given)."""
+def bundle(performance=(), diversity=(), convergence=(), soccer=(), movement=(), curve=(),
+           runs=()):
+    """Result tables by name from rows (`soccer`, `movement`, `run_summary` only when given)."""
     out = {"performance": table(arrow_schemas.PERFORMANCE, list(performance)),
            "diversity": table(arrow_schemas.DIVERSITY, list(diversity)),
            "convergence": table(arrow_schemas.CONVERGENCE, list(convergence)),
@@ -81,13 +82,15 @@ def bundle(performance=(), diversity=(), convergence=(), soccer=(), movement=(),
         out["soccer"] = table(reduce.task_schema(analysis.soccer), list(soccer))
     if movement:
         out["movement"] = table(reduce.task_schema(analysis.movement), list(movement))
+    if runs:
+        out["run_summary"] = table(arrow_schemas.RUN_SUMMARY, list(runs))
     return out
 
 
 HAND_MEANS = {"homogeneous": 30.0, "territorial": 20.0, "colour": 10.0}
 
 
-def hand_coded(half=1.0, trials=500, sweep="{}", swap_at=None):
+def hand_coded(half=1.0, trials=500, sweep="{}", swap_at=None, runs=5):
     """Hand-coded foraging, 2..8 robots: homogeneous > territorial > colour, each rising with
     team size; `swap_at`: the size where territorial and colour trade places."""
     perf, div = [], []
@@ -95,7 +98,7 @@ def hand_coded(half=1.0, trials=500, sweep="{}", swap_at=None):
         for condition, base in HAND_MEANS.items():
             if n == swap_at and condition != "homogeneous":
                 base = 30.0 - base
-            perf.append(perf_row(condition, n, base + n, half, trials, sweep=sweep))
+            perf.append(perf_row(condition, n, base + n, half, trials, sweep=sweep, runs=runs))
             h = findings._thesis_hand_coded_entropy(condition, n)
             div += diversity_rows(condition, n, [h] * 5, sweep=sweep)
     return perf, div
@@ -135,15 +138,21 @@ def soccer_row(condition, opponent, domain, gamma, perf, half, entropy, ent_half
     return {"experiment": experiment, "condition": condition,
             "sweep": json.dumps({"touch_gamma": gamma}) if "gamma" in experiment else "{}",
             "learning": learning, "opponent": opponent, "domain": domain, "touch_gamma": gamma,
-            "runs": runs, "window": "", "performance": perf, "performance_ci95": half,
+            "runs": runs, "trial_window": "", "performance": perf, "performance_ci95": half,
             "entropy": entropy, "entropy_ci95": ent_half}
 
 
 def soccer(trials=100, gammas=(0.1, 0.4, 0.7, 1.0)):
-    rows, perf, conv = [], [], []
+    """Soccer's table, performance, convergence and diversity rows (simple entropy as the
+    row's entropy, hierarchic 0.1 above it)."""
+    rows, perf, conv, div = [], [], [], []
 
     def add(row, run_trials):
         rows.append(row)
+        div.extend(diversity_rows(row["condition"], 4, [row["entropy"] + 0.1] * row["runs"],
+                                  simple=row["entropy"], task="soccer",
+                                  experiment=row["experiment"], learning=row["learning"],
+                                  sweep=row["sweep"]))
         perf.append(perf_row(row["condition"], 4, row["performance"], row["performance_ci95"],
                           run_trials * row["runs"], task="soccer", experiment=row["experiment"],
                           learning=row["learning"], runs=row["runs"], sweep=row["sweep"]))
@@ -163,11 +172,11 @@ def soccer(trials=100, gammas=(0.1, 0.4, 0.7, 1.0)):
         row = soccer_row("touch", opponent, "robocup", 1.0, 0.5, 0.2, 1.7, 0.3,
                           experiment="robocup-human")
         add(dict(row, sweep=json.dumps({"opponent": opponent})), 2 * trials)
-    return rows, perf, conv
+    return rows, perf, conv, div
 
 
 def movement_rows(times: dict[str, float], entropy: dict[str, float], sizes=(1, 2, 4, 8)):
-    rows, perf, div, conv = [], [], [], []
+    rows, perf, div, conv, runs = [], [], [], [], []
     for n in sizes:
         for condition, seconds in times.items():
             learning = condition in ("local", "global")
@@ -176,6 +185,13 @@ def movement_rows(times: dict[str, float], entropy: dict[str, float], sizes=(1, 
             rows.append({"experiment": experiment, "condition": condition, "sweep": "{}",
                          "learning": learning, "team_size": n, "runs": 5, "window": "",
                          "team_time_s": t, "team_time_ci95": 1.0})
+            runs += [{"run_id": f"movement.{experiment}.{condition}.n{n}.w{w}",
+                      "task": "movement", "experiment": experiment, "condition": condition,
+                      "sweep": "{}", "learning": learning, "team_size": n, "world": w,
+                      "trials": 300 if learning else 50, "trial_window": "last 50 trials",
+                      "performance": -1000 * (t + 0.2 * (w - 2)),
+                      "performance_last_10": -1000 * t, "team_time_s": t + 0.2 * (w - 2)}
+                     for w in range(5)]
             perf.append(perf_row(condition, n, -1000 * t, 1000.0, 250, task="movement",
                               experiment=experiment, learning=learning))
             e = entropy.get(condition, 0.0) if n > 1 else 0.0
@@ -184,7 +200,7 @@ def movement_rows(times: dict[str, float], entropy: dict[str, float], sizes=(1, 
             if learning:
                 conv += convergence_rows(condition, n, [None] * 5 if n == 1 else [40] * 5, 300,
                                   task="movement", experiment=experiment)
-    return rows, perf, div, conv
+    return rows, perf, div, conv, runs
 
 
 def everything() -> dict[str, pa.Table]:
@@ -192,10 +208,10 @@ def everything() -> dict[str, pa.Table]:
     hand_perf, hand_div = hand_coded()
     learn_perf, learn_div, learn_conv = learning()
     lab_perf, lab_conv = lab(10.0, 8.5)
-    soccer_tab, soccer_perf, soccer_conv = soccer()
+    soccer_tab, soccer_perf, soccer_conv, soccer_div = soccer()
     times = {"column": 80.0, "diamond": 90.0, "line": 100.0, "no_formation": 95.0,
              "local": 70.0, "global": 70.5}
-    move_tab, move_perf, move_div, move_conv = movement_rows(times, {"local": 1.0,
+    move_tab, move_perf, move_div, move_conv, move_runs = movement_rows(times, {"local": 1.0,
                                                                      "global": 1.02})
     curve = [r for c in findings.LEARNING_FORAGING for r in curve_rows(c, 8, 300)]
     for row in soccer_tab:
@@ -205,8 +221,8 @@ def everything() -> dict[str, pa.Table]:
         curve += curve_rows("local", n, 300, task="movement", experiment="movement-learning",
                             changes=(1.0, 0.5 if n == 1 else 0.0))
     return bundle(hand_perf + learn_perf + lab_perf + soccer_perf + move_perf,
-                  hand_div + learn_div + move_div, learn_conv + lab_conv + soccer_conv
-                  + move_conv, soccer_tab, move_tab, curve)
+                  hand_div + learn_div + move_div + soccer_div, learn_conv + lab_conv
+                  + soccer_conv + move_conv, soccer_tab, move_tab, curve, move_runs)
 
 
 def small_study(root) -> None:

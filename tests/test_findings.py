@@ -106,10 +106,10 @@ def test_hand_coded_foraging_claims():
     assert swapped["F1"]["verdict"] == NOT_REPRODUCED
     assert swapped["F1"]["reason"].startswith("5 robots: colour above territorial")
 
-    perf, div = rt.hand_coded(half=15.0, trials=20)
+    perf, div = rt.hand_coded(half=15.0, trials=20, runs=2)
     wide = _verdicts(rt.bundle(perf, div))
     assert wide["F1"]["verdict"] == UNDETERMINED
-    assert "the thesis on n 500" in wide["F1"]["reason"]
+    assert "the thesis on n 5" in wide["F1"]["reason"]
 
     perf, div = rt.hand_coded()
     div = [dict(r, simple_entropy=0.6) if (r["condition"], r["team_size"]) == ("territorial", 8)
@@ -159,34 +159,34 @@ def test_lab_claims_against_tables_6_3_and_6_4():
 
 
 def test_soccer_claims():
-    rows, perf, conv = rt.soccer()
-    got = _verdicts(rt.bundle(perf, convergence=conv, soccer=rows))
+    rows, perf, conv, div = rt.soccer()
+    got = _verdicts(rt.bundle(perf, div, conv, soccer=rows))
     for claim in ("S1", "S2", "S3", "S4", "S5", "S6", "S7"):
         assert got[claim]["verdict"] == REPRODUCED, got[claim]
     assert "r = 1.00" in got["S4"]["measured"]
     assert got["T2"]["verdict"] == UNDETERMINED and "fewer than 4" in got["T2"]["reason"]
 
-    rows, perf, conv = rt.soccer()
+    rows, perf, conv, div = rt.soccer()
     rows = [dict(r, performance=-0.5) if r["opponent"] == "kechze" else r for r in rows]
-    lost = _verdicts(rt.bundle(perf, convergence=conv, soccer=rows))["S7"]
+    lost = _verdicts(rt.bundle(perf, div, conv, soccer=rows))["S7"]
     assert lost["verdict"] == NOT_REPRODUCED and lost["reason"].startswith("kechze")
 
-    rows, perf, conv = rt.soccer(gammas=(0.1, 1.0))
-    two = _verdicts(rt.bundle(perf, convergence=conv, soccer=rows))["S4"]
+    rows, perf, conv, div = rt.soccer(gammas=(0.1, 1.0))
+    two = _verdicts(rt.bundle(perf, div, conv, soccer=rows))["S4"]
     assert two["verdict"] == REPRODUCED and "trend" not in two["measured"]
 
 
 def test_movement_claims():
     times = {"column": 80.0, "diamond": 90.0, "line": 100.0, "no_formation": 95.0,
              "local": 70.0, "global": 70.5}
-    rows, perf, div, conv = rt.movement_rows(times, {"local": 1.0, "global": 1.02})
-    got = _verdicts(rt.bundle(perf, div, conv, movement=rows))
+    rows, perf, div, conv, runs = rt.movement_rows(times, {"local": 1.0, "global": 1.02})
+    got = _verdicts(rt.bundle(perf, div, conv, movement=rows, runs=runs))
     for claim in ("M1", "M2", "M3", "M4", "M5", "M6", "M7", "T4"):
         assert got[claim]["verdict"] == REPRODUCED, got[claim]
 
     slow = dict(times, local=85.0)
-    rows, perf, div, conv = rt.movement_rows(slow, {"local": 1.0, "global": 1.02})
-    got = _verdicts(rt.bundle(perf, div, conv, movement=rows))
+    rows, perf, div, conv, runs = rt.movement_rows(slow, {"local": 1.0, "global": 1.02})
+    got = _verdicts(rt.bundle(perf, div, conv, movement=rows, runs=runs))
     assert got["M2"]["verdict"] == got["M3"]["verdict"] == NOT_REPRODUCED
 
 

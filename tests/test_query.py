@@ -49,7 +49,8 @@ def store(tmp_path_factory):
 def test_views_exist_for_every_table(store):
     names = {row[0] for row in query.connect(str(store)).execute("SHOW TABLES").fetchall()}
     assert names == {"runs", "trials", "events", "steps", "policies", "performance",
-                     "learning_curve", "convergence", "diversity", "ranking", "correlation",
+                     "learning_curve", "convergence", "diversity", "run_summary", "ranking",
+                     "correlation",
                      "summary", "findings", "sensitivity"}
 
 

@@ -18,8 +18,9 @@ from pipeline.contract import RunSpec
 from pipeline.results import query, reduce
 from pipeline.store.sinks import ShardSink
 
-HAND = {"homogeneous": 30.0, "territorial": 20.0, "colour": 10.0}
-LEARN = {"local": 25.0, "shaped": 24.5, "global": 10.0}
+HAND = {"homogeneous": 40.0, "territorial": 20.0, "colour": 0.0}
+LEARN = {"local": 25.0, "shaped": 24.5, "global": 0.0}
+"""Conditions 20 apart: two runs a cell give run-level 95 % half widths of 6.4 (t = 12.7)."""
 CHANGES = {"local": [5, 2, 0, 0], "global": [3, 1, 1, 0], "shaped": [4, 0, 0, 1]}
 STATES = 8
 
@@ -104,9 +105,12 @@ def test_performance_means_and_cis(store):
     assert len(rows) == 3 * 4 + 3 * 2
     row = _row(rows, condition="territorial", team_size=3)
     values = np.array([20.0 + 3 + k + w for w in (0, 1) for k in range(3)])
-    half = scipy_stats.t.ppf(0.975, 5) * values.std(ddof=1) / math.sqrt(6)
-    assert (row["runs"], row["trials"], row["window"]) == (2, 6, "all 3 trials")
+    trial_half = scipy_stats.t.ppf(0.975, 5) * values.std(ddof=1) / math.sqrt(6)
+    run_means = np.array([24.0, 25.0])  # each world's 3 trials, one number per run
+    half = scipy_stats.t.ppf(0.975, 1) * run_means.std(ddof=1) / math.sqrt(2)
+    assert (row["runs"], row["trials"], row["trial_window"]) == (2, 6, "all 3 trials")
     assert row["mean"] == pytest.approx(24.5) and row["ci95"] == pytest.approx(half)
+    assert row["trial_ci95"] == pytest.approx(trial_half) and half > 3 * trial_half
     assert row["low"] == pytest.approx(24.5 - half) and row["high"] == pytest.approx(24.5 + half)
     assert [r["condition"] for r in rows[:4]] == ["colour"] * 4
     assert [r["team_size"] for r in rows[:4]] == [1, 2, 3, 4]
@@ -210,7 +214,7 @@ def test_files_markdown_and_index(store):
     assert not [p for p in os.listdir(tables) if p.startswith(".")]
     rendered = reduce.render_tables(str(store))
     assert rendered.count("## ") == len(reduce.TITLES)
-    row = "| foraging | hand-coded | homogeneous | no | 4 | 2 | 6 | all 3 trials | 35.5 |"
+    row = "| foraging | hand-coded | homogeneous | no | 4 | 2 | 6 | all 3 trials | 45.5 |"
     assert row in rendered
 
 
@@ -276,9 +280,9 @@ def test_performance_windows(tmp_path):
         f.commit(sink)
     reduce.reduce_study(str(tmp_path))
     rows = {r["experiment"]: r for r in _table(tmp_path, "performance")}
-    assert rows["lab"]["window"] == "evaluation: last 2 trials"
+    assert rows["lab"]["trial_window"] == "evaluation: last 2 trials"
     assert (rows["lab"]["trials"], rows["lab"]["mean"]) == (2, 4.5)
-    assert rows["fixed"]["window"] == "last 50 trials"
+    assert rows["fixed"]["trial_window"] == "last 50 trials"
     assert (rows["fixed"]["trials"], rows["fixed"]["mean"]) == (50, np.mean(np.arange(10, 60)))
     assert _table(tmp_path, "ranking") == []
     summary = [(r["domain"], r["item"]) for r in _table(tmp_path, "summary")]

@@ -43,7 +43,7 @@ def test_every_thesis_figure_is_drawn_with_data(drawn):
             assert ax.get_legend() is not None, spec.number
     assert drawn["6.7"].png()[:8] == b"\x89PNG\r\n\x1a\n"
     castes = [n for n in drawn if n.startswith("castes")]
-    assert len(castes) == 5  # three foraging rewards, two movement rewards
+    assert len(castes) == 9  # three foraging rewards, two movement, four soccer experiments
 
 
 def test_figure_6_7_plots_the_means_with_their_intervals(drawn):

@@ -37,7 +37,9 @@ import pyarrow as pa
 
 from analysis import stats
 from pipeline.results.verdicts import (
+    REPRODUCED,
     Estimate,
+    Magnitude,
     Outcome,
     Scale,
     band,
@@ -45,31 +47,38 @@ from pipeline.results.verdicts import (
     combine,
     correlation,
     exceeds,
+    magnitude_summary,
     monotone,
     order,
     same,
     short_runs,
 )
 from pipeline.store import arrow_schemas
+from pipeline.study.spec import replica_of
 
 HAND_CODED_FORAGING = ("homogeneous", "territorial", "colour")
 LEARNING_FORAGING = ("local", "global", "shaped")
 FORMATIONS = ("diamond", "line", "column", "no_formation")
 HUMAN_TEAMS = ("brispec", "dteam", "kechze")
+TABLE_9_2_FORMATIONS = ("diamond", "line", "column")
+"""Table 9.2's fixed strategies of cooperative movement: "homogeneous diamond, homogeneous
+line, homogeneous column" (no_formation is not among them)."""
 
-# The thesis's amount of data per estimate (SPEC.md section 9): samples in the window, and the
-# learning runs' length.
-FORAGING_HAND = Scale(500)
-FORAGING_LEARN = Scale(1500, 300)
+# The thesis's amount of data per estimate (SPEC.md section 9), counted in independent runs
+# (worlds), one number per run: the trials of one learning run are not independent samples, the
+# runs are (6.3.1 averages "the teams in each of the five randomly generated environments"); and
+# the learning runs' length.
+FORAGING_HAND = Scale(5)
+FORAGING_LEARN = Scale(5, 300)
 FORAGING_RUNS = Scale(5, 300)
-LEARNED_VS_HAND = Scale(500, 300)
+LEARNED_VS_HAND = Scale(5, 300)
 LAB = Scale(5)
 LAB_LEARN = Scale(5, 300)
-SOCCER = Scale(1000, 100)
+SOCCER = Scale(10, 100)
 SOCCER_RUNS = Scale(10, 100)
-HUMAN = Scale(100, 200)
-MOVEMENT_FIXED = Scale(250)
-MOVEMENT_LEARN = Scale(250, 300)
+HUMAN = Scale(10, 200)
+MOVEMENT_FIXED = Scale(5)
+MOVEMENT_LEARN = Scale(5, 300)
 MOVEMENT_RUNS = Scale(5, 300)
 
 ROBOT_TRIALS = {
@@ -128,6 +137,9 @@ class Data:
         self.movement = {("movement", r["experiment"], r["condition"], r["sweep"],
                           r["team_size"]): r for r in _rows(tables, "movement")}
         self.soccer = _rows(tables, "soccer")
+        self.runs: dict[Key, list[dict]] = defaultdict(list)
+        for r in _rows(tables, "run_summary"):
+            self.runs[_key(r)].append(r)
         self.curve: dict[Key, list[dict]] = defaultdict(list)
         for r in _rows(tables, "learning_curve"):
             self.curve[_key(r)].append(r)
@@ -140,7 +152,7 @@ class Data:
             self.entropies[_key(r)].append(r["hierarchic_entropy"])
             self.simple[_key(r)].append(r["simple_entropy"])
         lab = {r["experiment"] for r in self.performance.values()
-               if r["task"] == "foraging" and r["window"].startswith("evaluation")}
+               if r["task"] == "foraging" and _window_of(r).startswith("evaluation")}
         self.roles: dict[tuple[str, str], tuple[str, str] | None] = {}
         for task, family in (("foraging", "hand-coded"), ("foraging", "learning"),
                              ("foraging", "lab"), ("movement", "hand-coded"),
@@ -172,25 +184,37 @@ class Data:
         runs = self.converge.get(key)
         return max(r["trials"] for r in runs) if runs else None
 
+    def per_run(self, key: Key, column: str, label: str) -> Estimate | None:
+        """The mean over a key's runs of one `run_summary` column (one number per run), with
+        its 95 % interval over the runs; None without run rows."""
+        values = [r[column] for r in self.runs.get(key, ()) if r[column] is not None]
+        return _estimate(label, values, self.run_trials(key)) if values else None
+
     def perf(self, role: tuple[str, str], condition: str, size: int,
              label: str | None = None) -> Estimate | None:
-        """Mean performance of a condition and team size over its window (`performance`)."""
+        """Mean performance of a condition and team size over its window, the runs the unit
+        (`run_summary`; else `performance`, whose interval is over runs)."""
         key = self.key(role, condition, size)
         row = self.performance.get(key) if key else None
         if row is None:
             return None
-        return Estimate(label or condition_name(condition), row["mean"], row["ci95"], row["trials"],
-                        self.run_trials(key))
+        label = label or condition_name(condition)
+        return self.per_run(key, "performance", label) or Estimate(
+            label, row["mean"], row["ci95"], row["runs"], self.run_trials(key))
 
     def team_time(self, condition: str, size: int, role_family: str) -> Estimate | None:
-        """Movement: team time to cross in seconds (`movement`), n from `performance`."""
+        """Movement: team time to cross in seconds over the last 50 trials (8.5.2), the runs
+        the unit (`run_summary`; else `movement`), n the runs."""
         key = self.key(("movement", role_family), condition, size)
         row = self.movement.get(key) if key else None
         perf = self.performance.get(key) if key else None
-        if row is None or perf is None or row["team_time_s"] is None:
+        if key is None or perf is None:
             return None
+        found = self.per_run(key, "team_time_s", condition_name(condition))
+        if found is not None or row is None or row["team_time_s"] is None:
+            return found
         return Estimate(condition_name(condition), row["team_time_s"], row["team_time_ci95"],
-                        perf["trials"], self.run_trials(key))
+                        perf["runs"], self.run_trials(key))
 
     def entropy(self, role: tuple[str, str], condition: str, sizes: Iterable[int],
                 simple: bool = False) -> Estimate | None:
@@ -217,10 +241,22 @@ class Data:
                   else r["trials_to_convergence"] for r in runs]
         return _estimate(condition_name(condition), values, max(r["trials"] for r in runs))
 
-    def final_changes(self, key: Key) -> float | None:
-        """Mean policy changes per trial in the last trial of a learning curve."""
+    def final_changes(self, key: Key) -> Estimate | None:
+        """Policy changes per robot in the last trial of the runs ("the number of times an
+        agent's policy changes", 6.5.2), over runs (`run_summary`; else the learning curve)."""
+        found = self.per_run(key, "final_policy_changes_per_robot", "per robot, last trial")
         rows = self.curve.get(key)
-        return max(rows, key=lambda r: r["trial"])["policy_changes"] if rows else None
+        if found is not None or not rows:
+            return found
+        last = max(rows, key=lambda r: r["trial"])
+        return Estimate("per robot, last trial", last["policy_changes_per_robot"],
+                        last.get("policy_changes_per_robot_ci95"), last["runs"],
+                        self.run_trials(key))
+
+
+def _window_of(row: Mapping[str, Any]) -> str:
+    """A performance row's window, by today's column name or an older folder's."""
+    return row.get("trial_window") or row.get("window") or ""
 
 
 def condition_name(condition: str) -> str:
@@ -347,11 +383,12 @@ def f5_convergence_order(d: Data) -> Outcome:
     if None in (local, glob, shaped):
         return combine([])
     finals = {c: d.final_changes(d.key(LEARN, c, n)) for c in LEARNING_FORAGING}
-    changes = ", ".join(f"{condition_name(c)} {v:.3g}" for c, v in finals.items() if v is not None)
+    changes = ", ".join(f"{condition_name(c)} {v.mean:.3g}" for c, v in finals.items()
+                        if v is not None)
     outcome = combine([(f"{n} robots, trials to convergence", order(glob, shaped, FORAGING_RUNS)),
                        (f"{n} robots, trials to convergence", order(local, glob, FORAGING_RUNS))])
-    return Outcome(outcome.verdict, f"{outcome.measured}; policy changes in the last trial: "
-                   f"{changes}", outcome.reason)
+    return Outcome(outcome.verdict, f"{outcome.measured}; policy changes per robot in the last "
+                   f"trial: {changes}", outcome.reason)
 
 
 def f6_learned_diversity_order(d: Data) -> Outcome:
@@ -439,14 +476,22 @@ def soccer_rows(d: Data, domain: str, opponent: Callable[[str], bool], condition
 
 
 def soccer_estimates(d: Data, row: dict, label: str) -> tuple[Estimate, Estimate | None]:
-    """A soccer row's performance (n: games in its window) and hierarchic entropy (n: runs)."""
-    perf_key = next((k for k in d.performance
-                     if (k[0], k[1], k[2], k[3]) == ("soccer", row["experiment"],
-                                                     row["condition"], row["sweep"])), None)
-    trials = d.performance[perf_key]["trials"] if perf_key else 0
-    length = trials // max(row["runs"], 1)
-    window = trials if row["opponent"] == "control" else min(10, length) * row["runs"]
-    perf = Estimate(label, row["performance"], row["performance_ci95"], window, length)
+    """A soccer row's performance and hierarchic entropy, the runs the unit (n: runs): against
+    the control team over all games of each run, against a human-designed team over "the last
+    10 trials of each experimental run" (7.6). Only learning teams have a learning run's length:
+    the control team does not learn, so its few games are no short learning run."""
+    key = next((k for k in d.performance
+                if k[:4] == ("soccer", row["experiment"], row["condition"], row["sweep"])), None)
+    runs = d.runs.get(key, []) if key else []
+    length = runs[0]["trials"] if runs else (
+        d.performance[key]["trials"] // max(row["runs"], 1) if key else 0)
+    length = length if row["learning"] else None
+    column = "performance" if row["opponent"] == "control" else "performance_last_10"
+    perf = d.per_run(key, column, label) if key else None
+    if perf is not None:
+        perf = Estimate(label, perf.mean, perf.half, perf.n, length)
+    else:
+        perf = Estimate(label, row["performance"], row["performance_ci95"], row["runs"], length)
     entropy = (None if row["entropy"] is None else
                Estimate(label, row["entropy"], row["entropy_ci95"], row["runs"], length))
     return perf, entropy
@@ -476,11 +521,33 @@ def s1_simplified_performance(d: Data) -> Outcome:
     return combine(parts)
 
 
-def s2_simplified_entropy(d: Data) -> Outcome:
+def simplified_entropy(d: Data, condition: str, simple: bool = True) -> Estimate | None:
+    """Simplified soccer's social entropy of one reward's teams over runs: simple (7.4.3: "The
+    teams are classified as hetero- or homogeneous depending on whether the robot's policies
+    are the same"), or hierarchic."""
     teams = simplified_teams(d)
-    if not {"local", "global"} <= set(teams) or None in (teams["local"][1], teams["global"][1]):
+    if condition not in teams:
+        return None
+    row = teams[condition][2]
+    sizes = [k[4] for k in d.simple if k[:4] == ("soccer", row["experiment"], condition,
+                                                 row["sweep"])]
+    source = d.simple if simple else d.entropies
+    values = [v for n in sizes for v in source[("soccer", row["experiment"], condition,
+                                                row["sweep"], n)]]
+    return (_estimate(condition_name(condition), values, teams[condition][0].run_trials)
+            if values else None)
+
+
+def s2_simplified_entropy(d: Data) -> Outcome:
+    """7.4.3, Table 7.3: simple social entropy R_global > R_local; hierarchic beside it."""
+    glob, local = simplified_entropy(d, "global"), simplified_entropy(d, "local")
+    if glob is None or local is None:
         return combine([])
-    return combine([("entropy", order(teams["global"][1], teams["local"][1], SOCCER_RUNS))])
+    outcome = combine([("simple entropy", order(glob, local, SOCCER_RUNS))])
+    hg, hl = simplified_entropy(d, "global", False), simplified_entropy(d, "local", False)
+    beside = "" if hg is None or hl is None else (
+        f"; hierarchic entropy (not judged): {hg.text()} vs {hl.text()}")
+    return Outcome(outcome.verdict, outcome.measured + beside, outcome.reason)
 
 
 def s3_simplified_convergence(d: Data) -> Outcome:
@@ -595,13 +662,18 @@ def m3_local_as_global(d: Data) -> Outcome:
     return combine(parts)
 
 
+M4_SIZES = (2, 8)
+"""8.5.3: "For two and eight robots, convergence is good ... In the case of one agent, however,
+convergence is poor": the team sizes one robot is compared with."""
+
+
 def m4_one_robot_does_not_converge(d: Data) -> Outcome:
     one = d.convergence(MLEARN, "local", 1)
     if one is None:
         return combine([])
     parts = []
-    for n in d.sizes(MLEARN, "local"):
-        other = d.convergence(MLEARN, "local", n) if n > 1 else None
+    for n in M4_SIZES:
+        other = d.convergence(MLEARN, "local", n) if n in d.sizes(MLEARN, "local") else None
         if other is not None:
             parts.append((f"trials to convergence, 1 vs {n} robots",
                           order(_relabel(one, "1 robot"), _relabel(other, f"{n} robots"),
@@ -630,12 +702,23 @@ def m6_diversity_local_as_global(d: Data) -> Outcome:
 
 
 def m7_no_formation_improves(d: Data) -> Outcome:
-    points = [(n, d.team_time("no_formation", n, "hand-coded"))
-              for n in d.sizes(MFIX, "no_formation")]
-    points = [(n, e) for n, e in points if e is not None]
-    if len(points) < 2:
+    """8.4: "The performance of teams using no_formation improves consistently as the number
+    of robots increases": a trend, Spearman's test (Appendix B) of team size against each run's
+    time to cross, negative (time falls), the runs the unit."""
+    pairs = []
+    for n in d.sizes(MFIX, "no_formation"):
+        key = d.key(MFIX, "no_formation", n)
+        pairs += [(n, r["team_time_s"]) for r in d.runs.get(key, ())
+                  if r["team_time_s"] is not None]
+    if len({n for n, _ in pairs}) < 2:
         return combine([])
-    return combine([("team time by team size", monotone(points, False, MOVEMENT_FIXED))])
+    sizes = sorted({n for n, _ in pairs})
+    trend = correlation([n for n, _ in pairs], [t for _, t in pairs], positive=False,
+                        thesis_pairs=len(sizes) * MOVEMENT_FIXED.n)
+    means = ", ".join(f"{n}: {d.team_time('no_formation', n, 'hand-coded').mean:.3g} s"
+                      for n in sizes)
+    return combine([("team size vs time to cross", Outcome(
+        trend.verdict, f"{trend.measured}; means {means}", trend.reason))])
 
 
 # --- Table 9.2: diversity and performance, per task ----------------------------------------------
@@ -655,9 +738,9 @@ def _soccer_systems(d: Data, domain: str) -> list[list[tuple[Estimate, Estimate]
 
 
 def _movement_systems(d: Data) -> list[list[tuple[Estimate, Estimate]]]:
-    sizes = sorted({n for c in (*FORMATIONS, "local", "global")
+    sizes = sorted({n for c in (*TABLE_9_2_FORMATIONS, "local", "global")
                     for role in (MFIX, MLEARN) for n in d.sizes(role, c) if n >= 2})
-    return _systems(d, [(MFIX, FORMATIONS), (MLEARN, ("local", "global"))], sizes)
+    return _systems(d, [(MFIX, TABLE_9_2_FORMATIONS), (MLEARN, ("local", "global"))], sizes)
 
 
 def _table_9_2(systems: Callable[[Data], list], positive: bool, pairs: int,
@@ -870,16 +953,206 @@ CLAIMS: tuple[Claim, ...] = (
 """Every claim, in the order of the table."""
 
 
+NO_NUMBER = "no number given"
+"""The thesis-value cell of a claim for which the thesis states no number."""
+
+_RUN = "one number per run (the mean of its trials in the window), intervals over runs"
+WINDOWS = {
+    **{c: f"each run's 100 trials (6.3.1 averages each of the five worlds over 100 trials); {_RUN}"
+       for c in ("F1", "F3", "T1")},
+    "F2": "each run's roles (6.3.3); one entropy per run",
+    "F4": f"each run's 300 trials, learning included (Figure 6.10's averages); {_RUN}",
+    "F5": "each run's trials to convergence (8 robots) and its last trial's policy changes per "
+          "robot (Figure 6.12); one number per run",
+    "F6": "each run's final policies (6.5.3); one entropy per run",
+    "F7": f"each run's 300 trials and final policies; {_RUN}",
+    **{c: f"the 5 evaluation trials after 300 of training (6.6, Tables 6.3, 6.4); {_RUN}"
+       for c in ("L1", "L2", "L3", "L4")},
+    "S1": f"every game of each run of 100 games (7.4.1); {_RUN}",
+    "S2": "each run's final policies (7.4.3); one entropy per run",
+    "S3": "each run's trials to convergence, and its last game's policy changes per robot "
+          "(Figure 7.2, 'after 100 games'); one number per run",
+    "S4": f"every game of each run of 100 games, per gamma (7.5.1); {_RUN}",
+    "S5": f"every game of each run of 100 games, per gamma (7.5.1); {_RUN}",
+    "S6": "each run's final policies, per gamma (7.5.3); one entropy per run",
+    "S7": f"the last 10 trials of each run of 200 (7.6: 'the last 10 trials of each "
+          f"experimental run'); {_RUN}",
+    **{c: f"the last 50 trials of each run (8.5.2); {_RUN}" for c in ("M1", "M2", "M3", "M7")},
+    "M4": "each run's trials to convergence and its last trial's policy changes per robot "
+          "(Figure 8.10); one number per run",
+    **{c: "each run's final policies (8.5.4); one entropy per run" for c in ("M5", "M6")},
+    "T2": f"each run's games and final policies (7.4); {_RUN}",
+    "T3": f"each run's games and final policies (7.5); {_RUN}",
+    "T4": f"the last 50 trials and final policies of each run (8.5); {_RUN}",
+}
+"""Which trials each claim judges, and the unit of its intervals."""
+
+
+def _magnitude(label: str, ours: Estimate | None, thesis: float) -> list[Magnitude]:
+    return [] if ours is None else [Magnitude(label, ours, thesis)]
+
+
+def _lab_numbers(condition: str, thesis: tuple[float, float]) -> Callable[[Data], list]:
+    def numbers(d: Data) -> list[Magnitude]:
+        return [m for n, value in zip((1, 2), thesis, strict=True)
+                for m in _magnitude(f"{condition_name(condition)} {_robots_label(n)}",
+                                    d.perf(LABR, condition, n), value)]
+    return numbers
+
+
+def _lab_both(d: Data) -> list[Magnitude]:
+    return _lab_numbers("homogeneous", (9.8, 15.0))(d) + _lab_numbers("local", (8.4, 14.6))(d)
+
+
+def _f2_numbers(d: Data) -> list[Magnitude]:
+    wanted = (("territorial", 2, 1.0), ("territorial", 8, 0.54), ("colour", 2, 1.0))
+    return [m for c, n, v in wanted if n in d.sizes(HAND, c)
+            for m in _magnitude(f"{c} {n} robots", d.entropy(HAND, c, [n], simple=True), v)]
+
+
+def _f5_numbers(d: Data) -> list[Magnitude]:
+    if 8 not in d.sizes(LEARN, "local"):
+        return []
+    return (_magnitude("R_shaped trials to convergence", d.convergence(LEARN, "shaped", 8), 220)
+            + _magnitude("R_global trials to convergence", d.convergence(LEARN, "global", 8),
+                         290)
+            + _magnitude("R_local changes per robot, last trial",
+                         d.final_changes(d.key(LEARN, "local", 8)), 5.0))
+
+
+def _r_numbers(groups: Callable[[Data], list], thesis: float) -> Callable[[Data], list]:
+    def numbers(d: Data) -> list[Magnitude]:
+        div, perf, _ = _rank_pairs(groups(d))
+        if len(div) < 2:
+            return []
+        r, _ = stats.spearman(div, perf)
+        return [] if math.isnan(r) else [Magnitude("r", Estimate("r", r, None, len(div)), thesis)]
+    return numbers
+
+
+def _soccer_numbers(d: Data) -> list[Magnitude]:
+    teams = simplified_teams(d)
+    return [m for c, v in (("global", 2.0), ("local", -2.0)) if c in teams
+            for m in _magnitude(condition_name(c), teams[c][0], v)]
+
+
+def _s2_numbers(d: Data) -> list[Magnitude]:
+    return [m for c, v in (("local", 0.0), ("global", 1.5))
+            for m in _magnitude(f"{condition_name(c)} simple entropy",
+                                simplified_entropy(d, c), v)]
+
+
+def _s3_numbers(d: Data) -> list[Magnitude]:
+    out = []
+    for c, v in (("local", 0.05), ("global", 0.25)):
+        teams = simplified_teams(d)
+        if c in teams:
+            row = teams[c][2]
+            key = next((k for k in d.converge if k[:4] == ("soccer", row["experiment"], c,
+                                                           row["sweep"])), None)
+            if key:
+                out += _magnitude(f"{condition_name(c)} changes per robot, last game",
+                                  d.final_changes(key), v)
+    return out
+
+
+def _gamma_numbers(which: int, thesis: dict[float, float]) -> Callable[[Data], list]:
+    def numbers(d: Data) -> list[Magnitude]:
+        return [m for g, *est in gamma_points(d) if g in thesis
+                for m in _magnitude(f"gamma {g:g}", est[which], thesis[g])]
+    return numbers
+
+
+def _s7_numbers(d: Data) -> list[Magnitude]:
+    rows = soccer_rows(d, "robocup", lambda o: o in HUMAN_TEAMS, "touch")
+    thesis = {"brispec": 0.3, "dteam": 0.5, "kechze": 0.6}
+    return [m for (g, o), row in sorted(rows.items(), key=lambda kv: kv[0][1]) if g == 1.0
+            for m in _magnitude(f"vs {o}", soccer_estimates(d, row, f"vs {o}")[0], thesis[o])]
+
+
+def _m4_numbers(d: Data) -> list[Magnitude]:
+    return [m for n in M4_SIZES if n in d.sizes(MLEARN, "local")
+            for m in _magnitude(f"{n} robots changes per robot, last trial",
+                                d.final_changes(d.key(MLEARN, "local", n)), 0.0)]
+
+
+NUMBERS: dict[str, Callable[[Data], list[Magnitude]]] = {
+    "F2": _f2_numbers, "F3": _r_numbers(lambda d: _systems(
+        d, [(HAND, HAND_CODED_FORAGING)], [n for n in range(2, 9)]), -0.92),
+    "F5": _f5_numbers, "F7": _r_numbers(lambda d: _systems(
+        d, [(LEARN, LEARNING_FORAGING)], [n for n in range(2, 9)]), -0.96),
+    "L1": _lab_numbers("homogeneous", (9.8, 15.0)), "L2": _lab_numbers("local", (8.4, 14.6)),
+    "L3": _lab_both, "L4": _lab_both, "S1": _soccer_numbers, "S2": _s2_numbers,
+    "S3": _s3_numbers, "S4": _gamma_numbers(0, {0.1: 0.0, 1.0: 0.72}),
+    "S5": _gamma_numbers(0, {0.1: 0.0, 1.0: 0.72}), "S6": _gamma_numbers(1, {0.1: 1.4, 1.0: 1.5}),
+    "S7": _s7_numbers, "M4": _m4_numbers,
+}
+"""Per claim with numbers, our estimates beside the thesis's (magnitude beside direction)."""
+
+
+def _ours(found: list[Magnitude], outcome: Outcome) -> str:
+    """One or a few of our numbers: those beside the thesis's, else the first measured parts."""
+    if found:
+        return "; ".join(f"{m.label} {m.ours.mean:.3g}" for m in found)
+    parts = outcome.measured.split("; ")
+    return "; ".join(parts[:3]) + (" ..." if len(parts) > 3 else "")
+
+
 def evaluate(tables: Mapping[str, pa.Table]) -> pa.Table:
-    """The `findings` table (`arrow_schemas.FINDINGS`) judged from these result tables."""
+    """The `findings` table (`arrow_schemas.FINDINGS`) judged from these result tables: of a
+    replicated study (`pipeline.study.spec.replica_name`), each claim judged in every
+    replication apart; the row is the first replication's (the study's own seed), with every
+    replication's verdict and "k of K" reproduced beside it."""
+    found = replications(tables)
+    if found == [1]:
+        return _evaluate_one(tables)
+    judged = {k: _evaluate_one(select_replication(tables, k)).to_pylist() for k in found}
+    rows = []
+    for i, row in enumerate(judged[found[0]]):
+        verdicts = [judged[k][i]["verdict"] for k in found]
+        rows.append({**row, "replication_verdicts": ", ".join(
+                         f"{k}: {v}" for k, v in zip(found, verdicts, strict=True)),
+                     "reproduced_in": f"{verdicts.count(REPRODUCED)} of {len(found)}"})
+    return pa.Table.from_pylist(rows, schema=arrow_schemas.FINDINGS)
+
+
+def replications(tables: Mapping[str, pa.Table]) -> list[int]:
+    """The replications whose rows these tables hold (1 for an unreplicated study)."""
+    found = {replica_of(e)[1] for table in tables.values()
+             if "experiment" in table.column_names for e in set(table["experiment"].to_pylist())}
+    return sorted(found) or [1]
+
+
+def select_replication(tables: Mapping[str, pa.Table], k: int) -> dict[str, pa.Table]:
+    """The rows of replication k, experiment names given back their unreplicated form; tables
+    without an `experiment` column are kept whole."""
+    out = {}
+    for name, table in tables.items():
+        if "experiment" in table.column_names:
+            pairs = [replica_of(e) for e in table["experiment"].to_pylist()]
+            table = table.filter(pa.array([r == k for _, r in pairs], pa.bool_()))
+            table = table.set_column(table.column_names.index("experiment"), "experiment",
+                                     pa.array([b for b, r in pairs if r == k], pa.string()))
+        out[name] = table
+    return out
+
+
+def _evaluate_one(tables: Mapping[str, pa.Table]) -> pa.Table:
+    """The `findings` of one replication."""
     data = Data(tables)
     rows = []
     for claim in CLAIMS:
         outcome = claim.judge(data)
+        found = NUMBERS[claim.id](data) if claim.id in NUMBERS else []
         rows.append({"id": claim.id, "task": claim.task, "section": claim.section,
-                     "claim": claim.claim, "thesis_value": claim.thesis_value,
-                     "measured": outcome.measured, "test": claim.test,
-                     "verdict": outcome.verdict, "reason": outcome.reason})
+                     "claim": claim.claim, "thesis_value": claim.thesis_value or NO_NUMBER,
+                     "ours": _ours(found, outcome), "measured": outcome.measured,
+                     "magnitude": "; ".join(m.text() for m in found),
+                     "magnitude_verdict": magnitude_summary(found, outcome.verdict),
+                     "trials_judged": WINDOWS.get(claim.id, ""), "test": claim.test,
+                     "verdict": outcome.verdict, "reason": outcome.reason,
+                     "replication_verdicts": outcome.verdict,
+                     "reproduced_in": f"{int(outcome.verdict == REPRODUCED)} of 1"})
     return pa.Table.from_pylist(rows, schema=arrow_schemas.FINDINGS)
 
 

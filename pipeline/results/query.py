@@ -25,6 +25,7 @@ from typing import Any
 import duckdb
 
 from pipeline import tasks
+from pipeline.results.reduce import RENAMED_COLUMNS
 from pipeline.store import arrow_schemas, integrity
 from pipeline.store.folder import Store
 
@@ -63,11 +64,20 @@ def connect(store_root: str,
     for table in [*arrow_schemas.RESULT_TABLES, *tasks.result_tables()]:
         path = f"{base}/tables/{table}.parquet"
         if os.path.isfile(path):
-            con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({_quote(path)})")
+            source = f"read_parquet({_quote(path)})"
+            con.execute(f"CREATE VIEW {table} AS SELECT *{_renames(con, source)} FROM {source}")
     con.execute(f"SET allowed_directories = [{_quote(base)}]")
     con.execute("SET enable_external_access = false")
     con.execute("SET lock_configuration = true")
     return con
+
+
+def _renames(con: duckdb.DuckDBPyConnection, source: str) -> str:
+    """` RENAME (...)` of the reserved-word columns an older folder's table still has
+    (`reduce.RENAMED_COLUMNS`), so that its view has today's names; "" when there are none."""
+    columns = [d[0] for d in con.execute(f"SELECT * FROM {source} LIMIT 0").description]
+    pairs = [f'"{old}" AS {new}' for old, new in RENAMED_COLUMNS.items() if old in columns]
+    return f" RENAME ({', '.join(pairs)})" if pairs else ""
 
 
 _SQL_TYPES = {bool: "BOOLEAN", int: "BIGINT", float: "DOUBLE", str: "VARCHAR"}

@@ -63,7 +63,7 @@ FAMILY = {False: "hand-coded", True: "learning"}
 """Family of a condition by RunSpec.learning."""
 
 
-PART_TABLES = ("performance", "learning_curve", "convergence", "diversity")
+PART_TABLES = ("performance", "learning_curve", "convergence", "diversity", "run_summary")
 """Tables computed per experiment; the rest of `arrow_schemas.RESULT_TABLES` are
 cross-experiment."""
 
@@ -82,6 +82,7 @@ TITLES = {
     "learning_curve": "Learning curves: policy changes and performance per trial",
     "convergence": "Trials to convergence per learning run",
     "diversity": "Diversity per run (social entropy, hierarchic entropy, SND, castes)",
+    "run_summary": "Each run as one number per measure (the unit of the findings' intervals)",
     "ranking": "Ranks by diversity and performance per team size (ties: overlapping CIs)",
     "correlation": "Spearman's diversity-performance correlation",
     "summary": "Summary in the form of thesis Table 9.2",
@@ -97,7 +98,20 @@ _SORT = {
     "learning_curve": [*_GROUP_KEYS, "trial"],
     "convergence": [*_GROUP_KEYS, "world", "run_id"],
     "diversity": [*_GROUP_KEYS, "world", "run_id"],
+    "run_summary": [*_GROUP_KEYS, "world", "run_id"],
 }
+
+TABLES_VERSION = 2
+"""The shape of the per-experiment tables; a part written by another version is reduced again
+(runs became the unit of every interval, the per-robot policy changes joined from `events`)."""
+
+RENAMED_COLUMNS = {"window": "trial_window"}
+"""Columns renamed from DuckDB reserved words (`SELECT window` is a parser error): a table of a
+task's own, or an older folder's, is read with the new name."""
+
+LAST_TRIALS = 10
+"""`run_summary.performance_last_10`: the window of the games against the human-designed teams,
+"the last 10 trials of each run" (7.6)."""
 
 
 Declare = Callable[[list[str]], None]
@@ -146,16 +160,26 @@ def reduce_study(store_root: str, declare: Declare = _declare_nothing) -> list[s
     return [rel for rel, _ in files]
 
 
-def render_tables(store_root: str) -> str:
-    """Markdown of every table reduced so far (`pipeline tables`), from the experiments' parts."""
+def render_tables(store_root: str, names: Iterable[str] = ()) -> str:
+    """Markdown of the tables reduced so far (`pipeline tables`), from the experiments' parts;
+    only the `names` given, if any. A part written by an older version is recomputed in
+    memory (nothing is written)."""
     fs, base = arrow_schemas.resolve_store(store_root)
-    experiments = [e for e in sorted(_sources(fs, base))
-                   if _stored_fingerprint(fs, base, e) is not None]
+    sources = _sources(fs, base)
+    stored = {e: _stored_fingerprint(fs, base, e) for e in sorted(sources)}
+    experiments = [e for e, found in stored.items() if found is not None]
     if not experiments:
         return "No tables yet: no experiment of this study has been reduced.\n"
-    tables = _study_tables(fs, base, experiments)
-    return "\n".join(to_markdown(name, arrow_schemas.swept_columns(table))
-                     for name, table in tables.items())
+    fresh = {e: _part_tables(fs, base, e, sources[e]) for e in experiments
+             if stored[e][:1] != sources[e]["fingerprint"][:1]}
+    tables = _study_tables(fs, base, experiments, fresh)
+    wanted = list(names) or list(tables)
+    unknown = [n for n in wanted if n not in tables]
+    if unknown:
+        raise KeyError(f"no table named {', '.join(unknown)}; the tables are "
+                       f"{', '.join(tables)}")
+    return "\n".join(to_markdown(name, arrow_schemas.swept_columns(tables[name]))
+                     for name in wanted)
 
 
 def domain_of(task: str, experiment: str) -> str:
@@ -189,18 +213,20 @@ def _sources(fs: pafs.FileSystem, base: str) -> dict[str, dict[str, Any]]:
         batch = arrow_schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
         batches[batch].update(column.to_pylist())
     sources: dict[str, dict[str, Any]] = {}
-    for table in ("runs", "trials", "policies"):
+    for table in ("runs", "trials", "policies", "events"):
         for entry in found.recorded_files(table):
             path = f"{base}/{entry['path']}"
             batch = arrow_schemas.SHARD_FILE.match(path.rpartition("/")[2])["batch"]
             for experiment in sorted(batches.get(batch, ())):
                 source = sources.setdefault(
-                    experiment, {"files": {"runs": [], "trials": [], "policies": []},
+                    experiment, {"files": {"runs": [], "trials": [], "policies": [],
+                                           "events": []},
                                  "fingerprint": []})
                 source["files"][table].append(path)
                 source["fingerprint"].append([entry["path"], entry["size"], entry["sha256"]])
     for source in sources.values():
         source["fingerprint"].sort()
+        source["fingerprint"].insert(0, ["tables_version", TABLES_VERSION, ""])
     return sources
 
 
@@ -234,14 +260,7 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
                  source: dict[str, Any], declare: Declare) -> list[str]:
     """Compute an experiment's part tables from its shards and write them, sources.json last;
     returns the files written, relative to the store."""
-    files = source["files"]
-    runs = _read(fs, files["runs"], "runs", ds.field("experiment") == experiment)
-    runs = runs.sort_by("run_id")
-    run_ids = pa.array(runs["run_id"].to_pylist(), pa.string())
-    trials = _read(fs, files["trials"], "trials",
-                   (ds.field("experiment") == experiment) & ds.field("run_id").isin(run_ids))
-    policies = _read(fs, files["policies"], "policies", ds.field("run_id").isin(run_ids))
-    tables = experiment_tables(runs, trials, policies)
+    tables = _part_tables(fs, base, experiment, source)
     directory = _part_dir(base, experiment)
     files = [(f"{directory}/{name}.parquet", _parquet_bytes(table))
              for name, table in tables.items()]
@@ -252,47 +271,148 @@ def _reduce_part(fs: pafs.FileSystem, base: str, experiment: str,
     return [path[len(base) + 1:] for path, _ in files]
 
 
-def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table) -> dict[str, pa.Table]:
-    """`performance`, `learning_curve`, `convergence` and `diversity` of finished runs.
+def _part_tables(fs: pafs.FileSystem, base: str, experiment: str,
+                 source: dict[str, Any]) -> dict[str, pa.Table]:
+    """An experiment's part tables computed from its shards."""
+    files = source["files"]
+    runs = _read(fs, files["runs"], "runs", ds.field("experiment") == experiment)
+    runs = runs.sort_by("run_id")
+    run_ids = pa.array(runs["run_id"].to_pylist(), pa.string())
+    trials = _read(fs, files["trials"], "trials",
+                   (ds.field("experiment") == experiment) & ds.field("run_id").isin(run_ids))
+    policies = _read(fs, files["policies"], "policies", ds.field("run_id").isin(run_ids))
+    events = _read(fs, files.get("events", []), "events",
+                   (ds.field("kind") == "policy_change") & ds.field("run_id").isin(run_ids))
+    return experiment_tables(runs, trials, policies, events)
 
-    runs, trials, policies: rows of the shard tables (`arrow_schemas.RUNS`, `TRIALS`,
-    `POLICIES`) of the runs to reduce; every run in `runs` must have exactly its trials
-    0 .. trials-1.
+
+def experiment_tables(runs: pa.Table, trials: pa.Table, policies: pa.Table,
+                      events: pa.Table | None = None) -> dict[str, pa.Table]:
+    """`performance`, `learning_curve`, `convergence`, `diversity` and `run_summary` of
+    finished runs.
+
+    runs, trials, policies, events: rows of the shard tables (`arrow_schemas.RUNS`, `TRIALS`,
+    `POLICIES`, `EVENTS`: its `policy_change` rows) of the runs to reduce; every run in `runs`
+    must have exactly its trials 0 .. trials-1. Without events, each robot's policy changes are
+    unknown and the per-robot columns come from the team's count over its size.
     """
     meta = {row["run_id"]: row for row in runs.to_pylist()}
     per_run = _per_run_trials(meta, trials)
+    robot_changes = _robot_changes(meta, per_run, events)
     groups: dict[tuple, list[str]] = defaultdict(list)
     for run_id in sorted(meta):
         groups[tuple(meta[run_id][k] for k in _GROUP_KEYS)].append(run_id)
 
-    performance, curve, converge, divers = [], [], [], []
+    performance, curve, converge, divers, summary = [], [], [], [], []
     for key, ids in sorted(groups.items()):
         group = dict(zip(_GROUP_KEYS, key, strict=True))
         start, window = _window(meta[ids[0]])
-        values = np.concatenate([per_run[r]["performance"][start:] for r in ids])
-        mean, half = stats.mean_ci(values)
-        half = None if math.isnan(half) else half
-        performance.append({**group, "runs": len(ids), "trials": int(values.size),
-                            "window": window, "mean": mean, "ci95": half,
-                            "low": None if half is None else mean - half,
-                            "high": None if half is None else mean + half})
+        performance.append(_performance_row(group, window, [per_run[r]["performance"][start:]
+                                                            for r in ids]))
+        for r in ids:
+            summary.append(_run_summary_row(meta[r], group, per_run[r], start, window,
+                                            robot_changes.get(r)))
         if group["learning"]:
-            curve += _curve_rows(group, [per_run[r] for r in ids])
+            curve += _curve_rows(group, [per_run[r] for r in ids],
+                                 [robot_changes[r] for r in ids])
             for r in ids:
                 changes = per_run[r]["policy_changes"]
                 converge.append({"run_id": r, **group, "world": meta[r]["world"],
                                  "trials": meta[r]["trials"],
                                  "trials_to_convergence":
                                      convergence.trials_to_convergence(changes),
-                                 "policy_changes_total": int(changes.sum())})
+                                 "policy_changes_total": int(changes.sum()),
+                                 "policy_changes_per_robot":
+                                     float(robot_changes[r].sum(axis=0).mean())})
     policy_rows = _policies_by_run(policies)
     for run_id in sorted(meta):
         divers.append(_diversity_row(meta[run_id], policy_rows.get(run_id)))
     rows = {"performance": performance, "learning_curve": curve, "convergence": converge,
-            "diversity": divers}
+            "diversity": divers, "run_summary": summary}
     out = {name: pa.Table.from_pylist(rows[name], schema=arrow_schemas.RESULT_TABLES[name])
            .sort_by([(k, "ascending") for k in _SORT[name]]) for name in PART_TABLES}
     return {**out, **_task_tables(meta, trials, divers)}
+
+
+def _performance_row(group: dict[str, Any], window: str, windows: list[np.ndarray]) -> dict:
+    """The `performance` row of one condition and team size: the mean over its runs, each run
+    one number (the mean of its window's trials), with a Student-t interval over the runs; the
+    trial-level interval beside it (`trial_ci95`) for comparison."""
+    run_means = np.array([w.mean() for w in windows])
+    values = np.concatenate(windows)
+    mean, half = stats.mean_ci(run_means)
+    _, trial_half = stats.mean_ci(values)
+    half = _finite(half)
+    return {**group, "runs": len(windows), "trials": int(values.size), "trial_window": window,
+            "mean": float(mean), "ci95": half,
+            "low": None if half is None else mean - half,
+            "high": None if half is None else mean + half,
+            "trial_ci95": _finite(trial_half)}
+
+
+def _run_summary_row(run: dict[str, Any], group: dict[str, Any], columns: dict[str, np.ndarray],
+                     start: int, window: str, robot_changes: np.ndarray | None) -> dict:
+    """One run as one number per measure (the unit of every interval of the findings): its
+    mean performance over its window and over its last `LAST_TRIALS` trials, its mean time to
+    cross (movement, seconds), and its policy changes per robot per trial (whole run and last
+    trial)."""
+    time_ms = columns["team_time_ms"][start:].astype(float)
+    time_ms = time_ms[~np.isnan(time_ms)]
+    per_robot = None if robot_changes is None else robot_changes.mean(axis=1)
+    return {"run_id": run["run_id"], **group, "world": run["world"], "trials": run["trials"],
+            "trial_window": window,
+            "performance": float(columns["performance"][start:].mean()),
+            "performance_last_10": float(columns["performance"][-LAST_TRIALS:].mean()),
+            "team_time_s": float(time_ms.mean() / 1000) if time_ms.size else None,
+            "policy_changes_per_robot": None if per_robot is None else float(per_robot.mean()),
+            "final_policy_changes_per_robot":
+                None if per_robot is None else float(per_robot[-1])}
+
+
+def policy_changes_by_robot(events: pa.Table, trials: int, robots: int) -> np.ndarray:
+    """(trials, robots) counts of one run's `policy_change` events: how many times each
+    agent's policy changed in each trial, a change being "a revision of the agent's Q-table
+    such that it will select a different action in some perceptual state" (6.5.2)."""
+    counts = np.zeros((trials, robots), np.int64)
+    if events.num_rows:
+        trial = events["trial"].to_numpy().astype(np.int64)
+        robot = events["robot"].to_numpy().astype(np.int64)
+        if trial.min() < 0 or trial.max() >= trials or robot.min() < 0 or robot.max() >= robots:
+            raise ValueError(f"policy_change events outside {trials} trials x {robots} robots")
+        np.add.at(counts, (trial, robot), 1)
+    return counts
+
+
+def _robot_changes(meta: dict[str, dict], per_run: dict[str, dict[str, np.ndarray]],
+                   events: pa.Table | None) -> dict[str, np.ndarray]:
+    """Per learning run, its (trials, robots) policy changes (`policy_changes_by_robot`),
+    checked against the trials' team totals; without events, the team total spread evenly."""
+    out = {}
+    by_run = _events_by_run(events) if events is not None else None
+    for rid, row in meta.items():
+        if not row["learning"]:
+            continue
+        n = int(row["team_size"])
+        totals = per_run[rid]["policy_changes"].astype(float)
+        if by_run is None:
+            out[rid] = np.repeat(totals[:, None] / n, n, axis=1)
+            continue
+        counts = policy_changes_by_robot(by_run.get(rid, _NO_EVENTS), int(row["trials"]), n)
+        if not np.array_equal(counts.sum(axis=1), totals):
+            raise ValueError(f"run {rid}: its policy_change events do not add up to the "
+                             "trials' policy_changes")
+        out[rid] = counts.astype(float)
+    return out
+
+
+_NO_EVENTS = arrow_schemas.EVENTS.empty_table()
+
+
+def _events_by_run(events: pa.Table) -> dict[str, pa.Table]:
+    """`policy_change` events split by run."""
+    events = events.take(pc.sort_indices(events, [("run_id", "ascending")]))
+    run_id = events["run_id"].to_numpy(zero_copy_only=False)
+    return {run_id[lo]: events.slice(lo, hi - lo) for lo, hi in _runs_of(run_id)}
 
 
 def _task_tables(meta: dict[str, dict], trials: pa.Table,
@@ -313,16 +433,28 @@ def _task_tables(meta: dict[str, dict], trials: pa.Table,
 
 
 def _task_table(results: Any, rows: list[dict]) -> pa.Table:
-    """A task's table with the Arrow schema its results module declares."""
-    schema = task_schema(results)
-    return pa.Table.from_pylist(rows, schema=schema).sort_by(
+    """A task's table with the Arrow schema its results module declares (reserved-word
+    columns renamed, `RENAMED_COLUMNS`)."""
+    table = pa.Table.from_pylist(rows, schema=_declared_schema(results)).sort_by(
         [(k, "ascending") for k in results.SORT])
+    return renamed(table)
+
+
+def _declared_schema(results: Any) -> pa.Schema:
+    return pa.schema([pa.field(name, pa.type_for_alias(kind))
+                      for name, kind in results.COLUMNS.items()])
 
 
 def task_schema(results: Any) -> pa.Schema:
-    """The Arrow schema of a task's table from its COLUMNS (name -> Arrow type name)."""
-    return pa.schema([pa.field(name, pa.type_for_alias(kind))
-                      for name, kind in results.COLUMNS.items()])
+    """The Arrow schema of a task's table as stored: its COLUMNS (name -> Arrow type name),
+    reserved words renamed (`RENAMED_COLUMNS`)."""
+    return pa.schema([f.with_name(RENAMED_COLUMNS.get(f.name, f.name))
+                      for f in _declared_schema(results)])
+
+
+def renamed(table: pa.Table) -> pa.Table:
+    """The table with its reserved-word columns renamed (`RENAMED_COLUMNS`)."""
+    return table.rename_columns([RENAMED_COLUMNS.get(c, c) for c in table.column_names])
 
 
 def _per_run_trials(meta: dict[str, dict], trials: pa.Table) -> dict[str, dict[str, np.ndarray]]:
@@ -331,7 +463,8 @@ def _per_run_trials(meta: dict[str, dict], trials: pa.Table) -> dict[str, dict[s
     trials = trials.take(order)
     run_id = trials["run_id"].to_numpy(zero_copy_only=False)
     columns = {name: trials[name].to_numpy(zero_copy_only=False)
-               for name in ("trial", "performance", "policy_changes", "policy_changes_mean")}
+               for name in ("trial", "performance", "policy_changes", "policy_changes_mean",
+                            "team_time_ms")}
     out = {}
     for lo, hi in _runs_of(run_id):
         out[run_id[lo]] = {name: values[lo:hi] for name, values in columns.items()}
@@ -363,21 +496,25 @@ def _trials(count: int) -> str:
     return f"{count} trial{'' if count == 1 else 's'}"
 
 
-def _curve_rows(group: dict[str, Any], runs: list[dict[str, np.ndarray]]) -> list[dict]:
-    """Learning-curve rows of one condition and team size (thesis Figures 6.12, 6.13)."""
+def _curve_rows(group: dict[str, Any], runs: list[dict[str, np.ndarray]],
+                robot_changes: list[np.ndarray]) -> list[dict]:
+    """Learning-curve rows of one condition and team size (thesis Figures 6.12, 6.13): per
+    trial the means over runs, with 95 % intervals over runs, of the team's policy changes, of
+    one robot's (6.5.2: "the number of times an agent's policy changes") and of performance."""
     lengths = {len(r["trial"]) for r in runs}
     if len(lengths) != 1:
         raise ValueError(f"runs of {group} have different numbers of trials: {sorted(lengths)}")
     changes = np.stack([r["policy_changes"].astype(float) for r in runs])
-    per_robot = np.stack([r["policy_changes_mean"].astype(float) for r in runs])
+    per_robot = np.stack([c.mean(axis=1) for c in robot_changes])
     performance = np.stack([r["performance"] for r in runs])
     change_mean, change_half = convergence.learning_curve(changes)
+    robot_mean, robot_half = convergence.learning_curve(per_robot)
     perf_mean, perf_half = convergence.learning_curve(performance)
-    robot_mean = per_robot.mean(axis=0)
     return [{**group, "trial": t, "runs": len(runs),
              "policy_changes": float(change_mean[t]),
              "policy_changes_ci95": _finite(change_half[t]),
              "policy_changes_per_robot": float(robot_mean[t]),
+             "policy_changes_per_robot_ci95": _finite(robot_half[t]),
              "performance": float(perf_mean[t]), "performance_ci95": _finite(perf_half[t])}
             for t in range(changes.shape[1])]
 
@@ -459,13 +596,18 @@ def _policy_names(run: dict[str, Any], policy: tuple[np.ndarray, np.ndarray] | N
 
 # --- cross-experiment tables ----------------------------------------------------------------
 
-def _study_tables(fs: pafs.FileSystem, base: str,
-                  experiments: Iterable[str]) -> dict[str, pa.Table]:
-    """Every result table from the parts of these experiments, in `RESULT_TABLES` order."""
+def _study_tables(fs: pafs.FileSystem, base: str, experiments: Iterable[str],
+                  fresh: dict[str, dict[str, pa.Table]] | None = None) -> dict[str, pa.Table]:
+    """Every result table from the parts of these experiments, in `RESULT_TABLES` order;
+    `fresh`: part tables computed in memory, used in place of the stored ones."""
     parts: dict[str, list[pa.Table]] = {name: [] for name in PART_TABLES}
     extra: dict[str, list[pa.Table]] = defaultdict(list)
     own = tasks.result_tables()
     for experiment in experiments:
+        if experiment in (fresh or {}):
+            for name, table in fresh[experiment].items():
+                (parts[name] if name in parts else extra[name]).append(table)
+            continue
         for name in PART_TABLES:
             path = f"{_part_dir(base, experiment)}/{name}.parquet"
             parts[name].append(pq.read_table(path, filesystem=fs,

@@ -34,8 +34,29 @@ REPORT_DIR = "report"
 TASKS = (("foraging", "Multi-foraging (chapter 6)"), ("soccer", "Robot soccer (chapter 7)"),
          ("movement", "Cooperative movement (chapter 8)"))
 
-FINDING_COLUMNS = ("id", "verdict", "section", "claim", "thesis_value", "measured", "test",
-                   "reason")
+FINDING_COLUMNS = ("id", "claim", "thesis", "ours", "verdict", "k of K")
+"""The findings table a person reads: one line a claim; the full comparison folds under it."""
+
+FINDING_DETAILS = (("claim", "claim"), ("section", "section"), ("thesis value", "thesis_value"),
+                   ("measured", "measured"), ("magnitude", "magnitude"),
+                   ("magnitude verdict", "magnitude_verdict"), ("trials judged", "trials_judged"),
+                   ("test", "test"), ("reason", "reason"),
+                   ("per replication", "replication_verdicts"))
+"""The folded part of a finding's row: (heading, `findings` column)."""
+
+CLAIM_LINE = 90
+"""Characters of a claim shown in its one-line cell."""
+
+
+def finding_line(row: Mapping[str, object]) -> list[str]:
+    """A finding as the short table's cells (`FINDING_COLUMNS`); an older folder's row, which
+    lacks the newer columns, gets its thesis value and "-" where nothing is known."""
+    claim = str(row["claim"]).split("; ")[0]
+    claim = claim if len(claim) <= CLAIM_LINE else claim[:CLAIM_LINE - 3].rstrip() + "..."
+    magnitude = row.get("magnitude_verdict") or ""
+    verdict = str(row["verdict"]) + (f" ({magnitude})" if magnitude == "direction only" else "")
+    return [str(row["id"]), claim, str(row.get("thesis_value") or "no number given"),
+            str(row.get("ours") or "-"), verdict, str(row.get("reproduced_in") or "-")]
 
 
 @dataclass(frozen=True)
@@ -135,7 +156,8 @@ def _soccer_rows(tables: Mapping[str, pa.Table]) -> list[list[str]]:
         rows.append([f"{findings.condition_name(r['condition'])}{gamma}", r["opponent"],
                      r["domain"], _num(r["thesis_performance"]),
                      _pm(r["performance"], r["performance_ci95"]), _num(r["thesis_entropy"]),
-                     _pm(r["entropy"], r["entropy_ci95"]), str(r["runs"]), r["window"]])
+                     _pm(r["entropy"], r["entropy_ci95"]), str(r["runs"]),
+                     r.get("trial_window") or r.get("window") or ""])
     return rows
 
 
@@ -152,7 +174,7 @@ def _num(value: float | None) -> str:
 LAB_HEAD = ("table", "configuration", "robots' trials", "robots' average",
             "simulated (95 % CI)", "simulated trials")
 SOCCER_HEAD = ("reward", "opponent", "domain", "thesis performance", "measured performance",
-               "thesis entropy", "measured entropy", "runs", "window")
+               "thesis entropy", "measured entropy", "runs", "trials used")
 SUMMARY_HEAD = ("domain", "item", "measured", "thesis")
 
 
@@ -198,8 +220,7 @@ class Page:
                  "computed from the data (rules: <code>pipeline/results/verdicts.py</code>); "
                  "query them with <code>pipeline query FOLDER \"SELECT * FROM findings\""
                  "</code>.</p>",
-                 _html_table(FINDING_COLUMNS, [[r[c] or "" for c in FINDING_COLUMNS]
-                                               for r in self.findings], verdicts=True)]
+                 _findings_html(self.findings)]
         parts.append("<h2 id='missing'>Missing</h2>")
         parts.append("<ul>" + "".join(f"<li>{e(m)}</li>" for m in self.missing) + "</ul>"
                      if self.missing else "<p>Nothing: every figure is drawn.</p>")
@@ -237,8 +258,8 @@ class Page:
         lines = [f"# Report: {self.title()}", "", self.subtitle(), "", "## Findings", "",
                  f"{self.counts()}. The verdicts are computed from the data (rules: "
                  "`pipeline/results/verdicts.py`).", "",
-                 _md_table(FINDING_COLUMNS, [[r[c] or "" for c in FINDING_COLUMNS]
-                                             for r in self.findings]), "", "## Missing", ""]
+                 _md_table(FINDING_COLUMNS, [finding_line(r) for r in self.findings]), "",
+                 "## Missing", ""]
         lines += [f"- {m}" for m in self.missing] or ["Nothing: every figure is drawn."]
         for task, heading in TASKS:
             lines += ["", f"## {heading}", ""]
@@ -280,6 +301,26 @@ def _html_table(head: tuple[str, ...], rows: list[list], verdicts: bool = False)
     return "".join(out) + "</tbody></table>"
 
 
+def _findings_html(rows: list[dict]) -> str:
+    """The findings table: a short row per claim, its full comparison folded in a details
+    element in the row below."""
+    e = html.escape
+    out = ["<table class='findings'><thead><tr>" +
+           "".join(f"<th>{e(h)}</th>" for h in FINDING_COLUMNS) + "</tr></thead><tbody>"]
+    for row in rows:
+        cells = finding_line(row)
+        css = str(row["verdict"]).replace(" ", "-")
+        out.append("<tr>" + "".join(
+            f"<td class='{css}'>{e(v)}</td>" if h == "verdict" else f"<td>{e(v)}</td>"
+            for h, v in zip(FINDING_COLUMNS, cells, strict=True)) + "</tr>")
+        details = "".join(f"<dt>{e(label)}</dt><dd>{e(str(row[key]))}</dd>"
+                          for label, key in FINDING_DETAILS if row.get(key))
+        out.append(f"<tr class='details'><td colspan='{len(FINDING_COLUMNS)}'><details>"
+                   f"<summary>{e(str(row['id']))}: the full comparison</summary><dl>{details}"
+                   "</dl></details></td></tr>")
+    return "".join(out) + "</tbody></table>"
+
+
 def _md_table(head: tuple[str, ...], rows: list[list]) -> str:
     def cell(value: object) -> str:
         return str(value).replace("|", "\\|").replace("\n", " ")
@@ -295,6 +336,9 @@ th { background: #f0f0f0; }
 td.reproduced { background: #d8f0d8; }
 td.not-reproduced { background: #f5d0d0; }
 td.undetermined { background: #eeeeee; }
+tr.details td { border-top: none; padding: 0 0.5em 0.3em; }
+details summary { cursor: pointer; color: #555; }
+dl { margin: 0.3em 0; } dt { font-weight: bold; } dd { margin: 0 0 0.3em 1em; }
 figure { margin: 2em 0; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; }

@@ -268,3 +268,41 @@ def combine(parts: Iterable[tuple[str, Outcome]]) -> Outcome:
             return Outcome(wanted, measured,
                            f"{label + ': ' if label else ''}{first.reason}{others}")
     return Outcome(REPRODUCED, measured, f"all {len(parts)} parts reproduced")
+
+
+@dataclass(frozen=True)
+class Magnitude:
+    """Our estimate beside a number the thesis gives: their ratio and whether the thesis's
+    number lies inside our 95 % interval (thesis numbers are read as points)."""
+
+    label: str
+    ours: Estimate
+    thesis: float
+
+    @property
+    def inside(self) -> bool | None:
+        """Whether the thesis's number lies in our interval; None without an interval."""
+        if self.ours.half is None:
+            return None
+        return self.ours.low <= self.thesis <= self.ours.high
+
+    def text(self) -> str:
+        """"R_global: ours 0.13 ± 0.05 / thesis 0.5 (0.26 of it), thesis outside our CI"."""
+        ratio = (f" ({self.ours.mean / self.thesis:.2g} of it)" if self.thesis != 0
+                 else "")
+        where = {True: "thesis inside our CI", False: "thesis outside our CI",
+                 None: "no interval"}[self.inside]
+        spread = "" if self.ours.half is None else f" ± {self.ours.half:.2g}"
+        return (f"{self.label}: ours {self.ours.mean:.3g}{spread} / thesis {self.thesis:g}"
+                f"{ratio}, {where}")
+
+
+def magnitude_summary(found: Sequence[Magnitude], verdict: str) -> str:
+    """The row's word on magnitude: "matches" when every thesis number lies inside our
+    interval, "direction only" when the verdict is reproduced but some number lies outside,
+    "misses" when it lies outside and the direction fails too; "" without numbers."""
+    if not found:
+        return ""
+    if all(m.inside for m in found):
+        return "matches"
+    return "direction only" if verdict == REPRODUCED else "misses"

@@ -255,7 +255,7 @@ class Driver:
             k = self.queue[b.batch_id][0]
             state = self.store.state_bytes(b.batch_id, k - 1) if k > 0 else None
             ref = run_segment.remote(
-                engine.Batch(runs=b.runs, study_seed=self.plan.seed),
+                engine.Batch(runs=b.runs, study_seed=b.seed),
                 b.batch_id,
                 k,
                 b.segments[k],

@@ -184,14 +184,17 @@ PERFORMANCE = pa.schema(
         *_GROUP,
         pa.field("runs", pa.int32(), nullable=False),
         pa.field("trials", pa.int32(), nullable=False),
-        pa.field("window", pa.string(), nullable=False),
+        pa.field("trial_window", pa.string(), nullable=False),
         pa.field("mean", pa.float64(), nullable=False),
         pa.field("ci95", pa.float64(), nullable=True),
         pa.field("low", pa.float64(), nullable=True),
         pa.field("high", pa.float64(), nullable=True),
+        pa.field("trial_ci95", pa.float64(), nullable=True),
     ]
 )
-"""Mean performance per condition and team size with its 95 % Student-t half width."""
+"""Mean performance per condition and team size with its 95 % Student-t half width over the
+runs (each run one number, the mean of the trials in `trial_window`); `trial_ci95` is the
+half width that treats every trial as independent, for comparison only."""
 
 LEARNING_CURVE = pa.schema(
     [
@@ -201,6 +204,7 @@ LEARNING_CURVE = pa.schema(
         pa.field("policy_changes", pa.float64(), nullable=False),
         pa.field("policy_changes_ci95", pa.float64(), nullable=True),
         pa.field("policy_changes_per_robot", pa.float64(), nullable=False),
+        pa.field("policy_changes_per_robot_ci95", pa.float64(), nullable=True),
         pa.field("performance", pa.float64(), nullable=False),
         pa.field("performance_ci95", pa.float64(), nullable=True),
     ]
@@ -216,6 +220,7 @@ CONVERGENCE = pa.schema(
         pa.field("trials", pa.int32(), nullable=False),
         pa.field("trials_to_convergence", pa.int32(), nullable=True),
         pa.field("policy_changes_total", pa.int64(), nullable=False),
+        pa.field("policy_changes_per_robot", pa.float64(), nullable=False),
     ]
 )
 """Learning runs: the first trial after which the policy never changes (null: not converged)."""
@@ -237,6 +242,25 @@ DIVERSITY = pa.schema(
 )
 """Per-run diversity (thesis chapter 5): castes and simple entropy at h = 0, hierarchic social
 entropy, SND, Meyer index, and the (N, N) difference matrix as JSON."""
+
+RUN_SUMMARY = pa.schema(
+    [
+        pa.field("run_id", pa.string(), nullable=False),
+        *_GROUP,
+        pa.field("world", pa.int32(), nullable=False),
+        pa.field("trials", pa.int32(), nullable=False),
+        pa.field("trial_window", pa.string(), nullable=False),
+        pa.field("performance", pa.float64(), nullable=False),
+        pa.field("performance_last_10", pa.float64(), nullable=False),
+        pa.field("team_time_s", pa.float64(), nullable=True),
+        pa.field("policy_changes_per_robot", pa.float64(), nullable=True),
+        pa.field("final_policy_changes_per_robot", pa.float64(), nullable=True),
+    ]
+)
+"""One row per run, each measure one number per run (the independent samples of every
+interval and ordering test of the findings): mean performance over `trial_window` and over
+the last 10 trials, mean time to cross (movement), and each robot's policy changes per trial
+averaged over the run and in its last trial (learning teams)."""
 
 RANKING = pa.schema(
     [
@@ -286,17 +310,25 @@ FINDINGS = pa.schema(
         pa.field("task", pa.string(), nullable=False),
         pa.field("section", pa.string(), nullable=False),
         pa.field("claim", pa.string(), nullable=False),
-        pa.field("thesis_value", pa.string(), nullable=True),
+        pa.field("thesis_value", pa.string(), nullable=False),
+        pa.field("ours", pa.string(), nullable=False),
         pa.field("measured", pa.string(), nullable=False),
+        pa.field("magnitude", pa.string(), nullable=False),
+        pa.field("magnitude_verdict", pa.string(), nullable=False),
+        pa.field("trials_judged", pa.string(), nullable=False),
         pa.field("test", pa.string(), nullable=False),
         pa.field("verdict", pa.string(), nullable=False),
         pa.field("reason", pa.string(), nullable=False),
+        pa.field("replication_verdicts", pa.string(), nullable=False),
+        pa.field("reproduced_in", pa.string(), nullable=False),
     ]
 )
 """One row per testable claim of the thesis (`pipeline.results.findings`): its statement and
-section, the number it gives (null where it gives none), what the study measured (means with
-95 % half widths), the test applied, and the verdict computed from the data (reproduced, not
-reproduced, undetermined) with its reason."""
+section, the number it gives ("no number given" where it gives none), ours beside it, what the
+study measured (means with 95 % half widths over runs), each thesis number against our interval
+(`magnitude`, and "matches", "direction only" or "misses"), the trials judged, the test applied,
+the verdict computed from the data (reproduced, not reproduced, undetermined) with its reason,
+and over replications each one's verdict and "k of K" reproduced."""
 
 SENSITIVITY = pa.schema(
     [
@@ -325,6 +357,7 @@ RESULT_TABLES: dict[str, pa.Schema] = {
     "learning_curve": LEARNING_CURVE,
     "convergence": CONVERGENCE,
     "diversity": DIVERSITY,
+    "run_summary": RUN_SUMMARY,
     "ranking": RANKING,
     "correlation": CORRELATION,
     "summary": SUMMARY,

@@ -36,6 +36,8 @@ class BatchPlan:
     runs: tuple[RunSpec, ...]
     segments: tuple[tuple[int, int], ...]
     trace: str
+    seed: int = 0
+    """The seed its runs draw from: the study's, or its replication's (`Study.replicas`)."""
 
     @property
     def experiment(self) -> str:
@@ -79,6 +81,7 @@ class BatchPlan:
             "worlds": [run.world for run in self.runs],
             "trials": r.trials,
             "segments": [list(s) for s in self.segments],
+            "seed": self.seed,
             "segment_costs": [round(self.cost(k), 3) for k in range(len(self.segments))],
         }
 
@@ -120,11 +123,11 @@ class Plan:
 
 def run_groups(study: Study) -> list[list[RunSpec]]:
     """The study's runs in groups that may share a batch (`pipeline.tasks.batch_key`): per
-    experiment, team size and kind, every condition and swept combination with the same world
-    parameters. Groups in order of first appearance; runs in (condition, swept combination,
-    world) order within each."""
+    experiment (of every replication, `Study.replicas`), team size and kind, every condition
+    and swept combination with the same world parameters. Groups in order of first appearance;
+    runs in (condition, swept combination, world) order within each."""
     groups = []
-    for e in study.experiments:
+    for e, _ in study.replicas():
         by_key: dict[tuple, list[RunSpec]] = {}
         for condition, learning in e.conditions():
             for variant in e.variants():
@@ -183,7 +186,8 @@ def make_plan(study: Study, batch_size: int) -> Plan:
     """Cut each run group into batches of at most `batch_size` runs (and of the task's
     `batch_worlds`), sizes as even as possible, and each batch into segments of the
     experiment's `segment_trials`."""
-    every = {e.name: e.segment_trials for e in study.experiments}
+    every = {e.name: e.segment_trials for e, _ in study.replicas()}
+    seeds = {e.name: seed for e, seed in study.replicas()}
     batches = []
     groups = run_groups(study)
     for group, name in zip(groups, group_names(groups), strict=True):
@@ -197,7 +201,8 @@ def make_plan(study: Study, batch_size: int) -> Plan:
             first = runs[0]
             batches.append(
                 BatchPlan(
-                    batch_id, runs, segments(first.trials, every[first.experiment]), study.trace
+                    batch_id, runs, segments(first.trials, every[first.experiment]), study.trace,
+                    seeds[first.experiment],
                 )
             )
     return Plan(study.seed, batch_size, tuple(batches))

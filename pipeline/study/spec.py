@@ -31,7 +31,9 @@ EVALUATION_PARAM = "evaluation_trials"
 """The engine's parameter that freezes learning for a run's last trials; `training_trials` sets
 it, so a study may not also set it."""
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
-STUDY_KEYS = ("name", "seed", "description", "trace", "segment_trials")
+STUDY_KEYS = ("name", "seed", "description", "trace", "segment_trials", "replications")
+REPLICA_MARK = ".rep"
+"""Replication k >= 2 of experiment E runs as experiment `E.rep<k>` (a dot no user name has)."""
 EXPERIMENT_KEYS = (
     "name",
     "task",
@@ -121,10 +123,19 @@ class Study:
     trace: str
     segment_trials: int
     experiments: tuple[Experiment, ...]
+    replications: int = 1
 
     def total_trials(self) -> int:
-        """Trials of the whole study."""
-        return sum(e.total_trials() for e in self.experiments)
+        """Trials of the whole study, every replication."""
+        return self.replications * sum(e.total_trials() for e in self.experiments)
+
+    def replicas(self) -> tuple[tuple[Experiment, int], ...]:
+        """Every experiment of every replication with the seed its runs draw from: replication
+        1 is the study itself (its names, its seed); replication k >= 2 renames each experiment
+        `replica_name(E, k)` and draws from `replica_seed(seed, k)`, so its worlds and learners
+        are independent of every other replication's."""
+        return tuple((replace(e, name=replica_name(e.name, k)), replica_seed(self.seed, k))
+                     for k in range(1, self.replications + 1) for e in self.experiments)
 
     def to_toml(self) -> str:
         """Canonical TOML text of the resolved study; loading it gives back the same study."""
@@ -135,6 +146,7 @@ class Study:
                 "description": self.description,
                 "trace": self.trace,
                 "segment_trials": self.segment_trials,
+                **({"replications": self.replications} if self.replications > 1 else {}),
             },
             "experiment": [
                 {
@@ -177,14 +189,36 @@ class Study:
         return replace(self, experiments=experiments)
 
 
+def replica_name(experiment: str, k: int) -> str:
+    """The name experiment `experiment` runs under in replication k (itself for k = 1)."""
+    return experiment if k == 1 else f"{experiment}{REPLICA_MARK}{k}"
+
+
+def replica_of(experiment: str) -> tuple[str, int]:
+    """(unreplicated name, replication) of an experiment name (`replica_name` undone)."""
+    base, mark, k = experiment.rpartition(REPLICA_MARK)
+    return (base, int(k)) if mark and k.isdigit() and int(k) >= 2 else (experiment, 1)
+
+
+def replica_seed(seed: int, k: int) -> int:
+    """The seed of replication k: the study's for k = 1, else a 32-bit draw of a
+    SeedSequence keyed by (seed, k), the same on every machine."""
+    if k == 1:
+        return seed
+    import numpy as np
+    return int(np.random.SeedSequence(seed, spawn_key=(k,)).generate_state(1)[0])
+
+
 def builtin_names() -> list[str]:
     """Names of the built-in studies shipped in `pipeline/study/studies/`."""
     folder = resources.files("pipeline.study") / "studies"
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def load(ref: str, scale: float = 1.0, trace: str | None = None) -> Study:
-    """Load the study `ref` (a built-in name or a path), with `--scale` and `--trace` applied.
+def load(ref: str, scale: float = 1.0, trace: str | None = None,
+         replications: int | None = None) -> Study:
+    """Load the study `ref` (a built-in name or a path), with `--scale`, `--trace` and
+    `--replications` applied.
 
     Raises StudyError listing every problem found.
     """
@@ -211,12 +245,17 @@ def load(ref: str, scale: float = 1.0, trace: str | None = None) -> Study:
         errors.append(f"--scale: must be a number above 0, got {scale}. Fix: e.g. --scale 0.1.")
     if trace is not None and (problem := trace_problem(trace)):
         errors.append(f"--trace: {problem}")
+    if replications is not None and replications < 1:
+        errors.append(f"--replications: must be a whole number of at least 1, got "
+                      f"{replications}. Fix: e.g. --replications 5.")
     try:
         study = parse(text, source, trace_override=trace)
     except StudyError as e:
         raise StudyError(e.errors + errors) from None
     if errors:
         raise StudyError(errors)
+    if replications is not None:
+        study = replace(study, replications=replications)
     return study.scaled(scale) if scale != 1.0 else study
 
 
@@ -335,6 +374,7 @@ class _Validator:
         if trace and (problem := trace_problem(trace)):
             self.errors.append(f"{self.source}: study.trace: {problem}")
         segment = self.integer(head, "segment_trials", "study", 1, DEFAULT_SEGMENT_TRIALS)
+        replications = self.integer(head, "replications", "study", 1, 1)
         rows = data.get("experiment")
         if not isinstance(rows, list) or not rows or not all(isinstance(r, dict) for r in rows):
             self.error(
@@ -358,7 +398,8 @@ class _Validator:
             seen.add(e.name)
         if self.errors:
             raise StudyError(self.errors)
-        return Study(name, seed, description, trace_override or trace, segment, tuple(experiments))
+        return Study(name, seed, description, trace_override or trace, segment, tuple(experiments),
+                     replications)
 
     def experiment(self, row: dict[str, Any], path: str, segment: int) -> Experiment:
         self.unknown_keys(row, EXPERIMENT_KEYS, path)
