@@ -59,7 +59,8 @@ def curve_rows(condition, n, trials, *, task="foraging", experiment="learning", 
     return [{"task": task, "experiment": experiment, "condition": condition, "sweep": sweep,
              "learning": True, "team_size": n, "trial": t, "runs": 5,
              "policy_changes": at(changes, t), "policy_changes_ci95": 0.5,
-             "policy_changes_per_robot": at(changes, t) / n, "performance": at(performance, t),
+             "policy_changes_per_robot": at(changes, t) / n,
+             "policy_changes_per_robot_ci95": 0.5, "performance": at(performance, t),
              "performance_ci95": 1.0} for t in range(trials)]
 
 

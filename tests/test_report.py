@@ -69,9 +69,23 @@ def test_gamma_and_movement_figures_use_their_axes(drawn):
     assert labels == {"R_local", "R_global", "column (fixed)"}
     assert len(drawn["8.10"].figure.axes) == 3  # 1, 2 and 8 robots, as the thesis
     curve = drawn["6.12"].figure.axes[0].lines
-    assert {ln.get_label() for ln in curve} == {"R_local, 8 robots", "R_global, 8 robots",
-                                                "R_shaped, 8 robots"}
+    assert {ln.get_label() for ln in curve} == {
+        "R_local, 8 robots", "R_global, 8 robots", "R_shaped, 8 robots",
+        "thesis: 0 after 220 (R_shaped), 290 (R_global)", "thesis: R_local about 5"}
     assert len(curve[0].get_xdata()) == 300
+    marks = [ln for ln in curve if ln.get_label().startswith("thesis: 0")]
+    assert list(marks[0].get_xdata()) == [220, 290] and list(marks[0].get_ydata()) == [0, 0]
+    assert drawn["6.12"].figure.axes[0].get_ylabel() == "policy changes per robot per trial"
+    gamma = {ln.get_label(): ln for ln in drawn["7.4"].figure.axes[0].lines}
+    assert list(gamma["thesis: 0.0 at 0.1, 0.72 at 1.0"].get_ydata()) == [0.0, 0.72]
+
+
+def test_a_counts_band_stops_at_zero(drawn):
+    """Policy changes per robot: the fixture's curve falls to 0 with a +-0.5 interval, whose
+    band must not reach below 0 (a count is never negative)."""
+    ax = drawn["6.12"].figure.axes[0]
+    lows = [p.get_paths()[0].vertices[:, 1].min() for p in ax.collections]
+    assert lows and min(lows) >= 0.0
 
 
 def test_a_partial_study_says_what_is_missing():

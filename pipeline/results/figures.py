@@ -156,9 +156,21 @@ def fig_6_14(d: Data):
                     min_size=2)
 
 
+def _reference(ax: Axes, points: Sequence[tuple[float, float]], label: str) -> None:
+    """The thesis's stated values as black crosses (reference marks, not data)."""
+    ax.plot([x for x, _ in points], [y for _, y in points], linestyle="none", marker="x",
+            markersize=9, markeredgewidth=2, color="k", label=label, zorder=5)
+
+
+CHANGES = "policy_changes_per_robot"
+"""The learning curves' policy changes: each agent's (6.5.2: "the number of times an agent's
+policy changes"; 8.5.3: "a robot can only switch policies zero or one times per trial")."""
+
+
 def _curves(d: Data, keys: Sequence[tuple[str, tuple]], column: str, ylabel: str,
             axes: Axes | None = None, every: int = 1) -> tuple[Figure | None, str] | str:
-    """Learning curves (mean over runs per trial, 95 % CI shaded) of these (label, key)s."""
+    """Learning curves (mean over runs per trial, 95 % CI over runs shaded) of these (label,
+    key)s; a count's band stops at 0."""
     fig, ax = (None, axes) if axes is not None else _figure()
     if axes is None:
         ax = ax[0]
@@ -169,13 +181,15 @@ def _curves(d: Data, keys: Sequence[tuple[str, tuple]], column: str, ylabel: str
             continue
         t = np.array([r["trial"] for r in rows]) + 1
         y = np.array([r[column] for r in rows], dtype=float)
-        half = np.array([np.nan if r[f"{column}_ci95"] is None else r[f"{column}_ci95"]
+        half = np.array([np.nan if r.get(f"{column}_ci95") is None else r[f"{column}_ci95"]
                          for r in rows], dtype=float)
         colour = STYLE.get(key[2], "C0")
         ax.plot(t[::every], y[::every], label=label, color=colour, marker="." if len(t) < 30
                 else None)
-        ax.fill_between(t, y - np.nan_to_num(half), y + np.nan_to_num(half), color=colour,
-                        alpha=0.2, linewidth=0)
+        low = y - np.nan_to_num(half)
+        if column.startswith("policy_changes"):
+            low = np.maximum(low, 0.0)
+        ax.fill_between(t, low, y + np.nan_to_num(half), color=colour, alpha=0.2, linewidth=0)
         lines.append(f"{label}: trial 1 {y[0]:.3g}, trial {t[-1]} {y[-1]:.3g}")
     if not lines:
         return "no learning-curve rows"
@@ -195,7 +209,13 @@ def _largest_team(d: Data, column: str, ylabel: str):
 
 
 def fig_6_12(d: Data):
-    return _largest_team(d, "policy_changes", "policy changes per trial")
+    drawn = _largest_team(d, CHANGES, "policy changes per robot per trial")
+    if not isinstance(drawn, str):
+        _reference(drawn[0].axes[0], [(220, 0.0), (290, 0.0)],
+                   "thesis: 0 after 220 (R_shaped), 290 (R_global)")
+        _reference(drawn[0].axes[0], [(300, 5.0)], "thesis: R_local about 5")
+        drawn[0].axes[0].legend(fontsize=8)
+    return drawn
 
 
 def fig_6_13(d: Data):
@@ -213,8 +233,13 @@ def fig_7_2(d: Data):
     teams = findings.simplified_teams(d)
     if not teams:
         return "no simplified-soccer learning rows against the control team"
-    return _curves(d, [(condition_name(c), _soccer_key(d, row)) for c, (_, _, row)
-                       in sorted(teams.items())], "policy_changes", "policy changes per game")
+    drawn = _curves(d, [(condition_name(c), _soccer_key(d, row)) for c, (_, _, row)
+                        in sorted(teams.items())], CHANGES, "policy changes per robot per game")
+    if not isinstance(drawn, str):
+        _reference(drawn[0].axes[0], [(100, 0.05), (100, 0.25)],
+                   "thesis after 100 games: 0.05 (R_local), 0.25 (R_global)")
+        drawn[0].axes[0].legend(fontsize=8)
+    return drawn
 
 
 def _gamma_figure(d: Data, which: int, ylabel: str):
@@ -226,6 +251,9 @@ def _gamma_figure(d: Data, which: int, ylabel: str):
     line = _errorbars(ax, "R_touch", points, STYLE["touch"])
     if which == 1:
         ax.axhline(0.0, color="k", linewidth=0.8)
+        _reference(ax, [(0.1, 0.0), (1.0, 0.72)], "thesis: 0.0 at 0.1, 0.72 at 1.0")
+    else:
+        _reference(ax, [(0.1, 1.4), (1.0, 1.5)], "thesis (Table 7.3): 1.4, 1.5")
     _finish(ax, "gamma", ylabel)
     return fig, line
 
@@ -248,8 +276,8 @@ def fig_7_5(d: Data):
     key = _gamma_one_key(d)
     if key is None:
         return "no RoboCup R_touch (gamma = 1) rows against the control team"
-    return _curves(d, [("R_touch, gamma = 1", key)], "policy_changes",
-                   "policy changes per trial")
+    return _curves(d, [("R_touch, gamma = 1", key)], CHANGES,
+                   "policy changes per robot per trial")
 
 
 def fig_7_6(d: Data):
@@ -311,8 +339,8 @@ def fig_8_10(d: Data):
     texts = []
     for ax, n in zip(axes, shown, strict=True):
         drawn = _curves(d, [(f"R_local, {n} robot{'s' if n > 1 else ''}",
-                             d.key(MLEARN, "local", n))], "policy_changes",
-                        "policy changes per trial", axes=ax)
+                             d.key(MLEARN, "local", n))], CHANGES,
+                        "policy changes per robot per trial", axes=ax)
         if not isinstance(drawn, str):
             texts.append(drawn[1])
     return (fig, "; ".join(texts)) if texts else "no movement learning-curve rows"
