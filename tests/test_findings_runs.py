@@ -201,3 +201,25 @@ def test_replicas_have_their_own_names_and_seeds():
     assert "replications = 3" in study.to_toml()
     assert "replications" not in spec.load("smoke").to_toml()  # unreplicated digests unchanged
     assert json.loads(json.dumps(spec.load("replicated-study").replications)) == 5
+
+
+def test_no_column_is_a_duckdb_reserved_word_and_old_folders_still_read(tmp_path):
+    """`window` (reserved: `SELECT window` is a parser error) is now `trial_window`; an older
+    folder's table with a `window` column is read under the new name."""
+    import duckdb
+    import pyarrow.parquet as pq
+
+    import analysis.movement
+    import analysis.soccer
+    from pipeline.results import query
+
+    reserved = {k for (k,) in duckdb.sql("SELECT keyword_name FROM duckdb_keywords() "
+                                         "WHERE keyword_category = 'reserved'").fetchall()}
+    schemas = [*arrow_schemas.RESULT_TABLES.values(), *arrow_schemas.SHARD_TABLES.values(),
+               reduce.task_schema(analysis.soccer), reduce.task_schema(analysis.movement)]
+    assert not {name for s in schemas for name in s.names} & reserved
+    (tmp_path / "tables").mkdir()
+    pq.write_table(pa.table({"condition": ["homogeneous"], "window": ["all 3 trials"]}),
+                   tmp_path / "tables" / "performance.parquet")
+    got = query.run_query(str(tmp_path), "SELECT trial_window FROM performance", "csv")
+    assert got.splitlines() == ["trial_window", "all 3 trials"]

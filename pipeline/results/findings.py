@@ -1095,7 +1095,7 @@ def _ours(found: list[Magnitude], outcome: Outcome) -> str:
     if found:
         return "; ".join(f"{m.label} {m.ours.mean:.3g}" for m in found)
     parts = outcome.measured.split("; ")
-    return "; ".join(parts[:3]) + (" ..." if len(parts) > 3 else "")
+    return "; ".join(parts[:2]) + (" ..." if len(parts) > 2 else "")
 
 
 def evaluate(tables: Mapping[str, pa.Table]) -> pa.Table:
