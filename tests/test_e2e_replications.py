@@ -32,6 +32,11 @@ def test_a_replicated_study_resumes_after_sigkill_to_identical_bits(tmp_path: Pa
     assert experiments >= {"hand-coded", "hand-coded.rep2", "learning", "learning.rep2"}
     findings = pq.read_table(reference / "smoke" / "tables" / "findings.parquet").to_pylist()
     assert all(r["reproduced_in"].endswith(" of 2") for r in findings)
+    named = run_pipeline("tables", str(reference / "smoke"), "findings", "performance")
+    assert named.returncode == 0 and named.stdout.count("\n## ") + 1 == 2, named.stdout[:300]
+    assert named.stdout.startswith("## The thesis's findings") and "reproduced_in" in named.stdout
+    unknown = run_pipeline("tables", str(reference / "smoke"), "nope")
+    assert unknown.returncode == 2 and "no table named nope" in unknown.stdout
 
     folder = tmp_path / "killed"
     proc = start_pipeline("run", "smoke", "--out", str(folder), "--workers", "2",
