@@ -772,7 +772,8 @@ class Claim:
     judge: Callable[[Data], Outcome]
 
 
-_ORDER = "ordering with non-overlapping 95 % CIs"
+_ORDER = ("ordering with non-overlapping 95 % CIs over runs, each run one number (6.3.1 "
+          "averages each of the five worlds)")
 _SAME = "sameness: overlapping 95 % CIs on the thesis's data"
 _SPEARMAN = ("Spearman's rank-order correlation (Appendix B) of diversity and performance "
              "ranks per team size >= 2, overlapping 95 % CIs tied (6.3.3); sign with p < 0.05")
@@ -860,7 +861,9 @@ CLAIMS: tuple[Claim, ...] = (
           "All locally reinforced teams converge to fully homogeneous behaviour; all globally "
           "reinforced teams diversify.",
           "H = 0.0 (R_local), 1.5 (R_global)",
-          f"hierarchic social entropy over runs: R_global > R_local ({_ORDER})",
+          "simple social entropy over runs (7.4.3: 'The teams are classified as hetero- or "
+          "homogeneous depending on whether the robot's policies are the same'): R_global > "
+          f"R_local ({_ORDER}); hierarchic entropy shown beside it, not judged",
           s2_simplified_entropy),
     Claim("S3", "soccer", "7.4.2, Figure 7.2",
           "Teams using local rewards show better policy convergence properties than teams "
@@ -910,7 +913,10 @@ CLAIMS: tuple[Claim, ...] = (
           "For two and eight robots convergence is good, policy changes dropping to zero; with "
           "one agent convergence is poor.",
           None, "R_local, trials to convergence per run (a run that never converges counted at "
-          f"its length): 1 robot > every larger team ({_ORDER})",
+          f"its length): 1 robot > 2 robots and 1 robot > 8 robots ({_ORDER}; 8.5.3: 'For two "
+          "and eight robots, convergence is good ... In the case of one agent, however, "
+          "convergence is poor'); policy changes per robot (8.5.3: 'a robot can only switch "
+          "policies zero or one times per trial')",
           m4_one_robot_does_not_converge),
     Claim("M5", "movement", "8.7, Figure 8.11",
           "Both types of rewards lead to diversification in the robot teams.",
@@ -924,8 +930,9 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("M7", "movement", "8.4, Figure 8.8",
           "The performance of teams using no_formation improves consistently as the number of "
           "robots increases.",
-          None, "no_formation's time to cross falls at every step of team size, smallest and "
-          "largest sizes apart", m7_no_formation_improves),
+          None, "a trend (8.4: 'improves consistently as the number of robots increases'): "
+          "Spearman's r (Appendix B) of team size against each run's time to cross, negative "
+          "with p < 0.05, the runs the unit", m7_no_formation_improves),
     Claim("T1", "foraging", "9.4, Table 9.2",
           "Multi-foraging: diversity and performance are correlated, negatively (the best "
           "teams are homogeneous).",
@@ -947,7 +954,8 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("T4", "movement", "9.4, Table 9.2",
           "Cooperative movement: diversity and performance are correlated, positively.",
           "yes, positively",
-          f"{_SPEARMAN}, over every fixed formation and learning team: positive",
+          f"{_SPEARMAN}, over Table 9.2's systems (homogeneous diamond, line, column; R_local, "
+          "R_global): positive",
           _table_9_2(_movement_systems, True, 42, MOVEMENT_RUNS)),
 )
 """Every claim, in the order of the table."""
