@@ -32,6 +32,8 @@ when its team kicks off. Roles follow those positions.
   1, 2, 4 forwards, player 3 a forward until the shot clock has run waiter_delay_s
   (shot_clock_late), then the centre waiter. No blocker: the description names only the waiter
   as shared with DTeam.
+- all_forward: every player a control-team forward (gbb / mtb), SoccerBots' SchemaDemo with its
+  goalie made a forward (the oracle's all-forward row, teambots/reference/summary.txt).
 With fewer than 5 robots the roles are those of the first n players.
 """
 
@@ -45,7 +47,7 @@ import numpy as np
 from analysis.taxonomy import REWARDS
 from learners import fsa
 
-HAND_CODED = ("control", "brispec", "dteam", "kechze")
+HAND_CODED = ("control", "brispec", "dteam", "kechze", "all_forward")
 
 TASK_FEATURES = ("behind_ball", "closest_to_ball", "ball_near_centre", "shot_clock_late")
 """The soccer task's features (sim.tasks.soccer.FEATURES, first = most significant bit), which
@@ -76,12 +78,14 @@ _ROLES = {
     "brispec": ("back", "mid", "mid", "front", "mid"),
     "dteam": ("goalie", "blocker", "forward", "waiter", "forward"),
     "kechze": ("goalie", "forward", "forward", "delayed_waiter", "forward"),
+    "all_forward": ("forward",) * 5,
 }
 _CASTES = {
     "control": ("forward", "goalie"),
     "brispec": ("back", "mid", "front"),
     "dteam": ("goalie", "blocker", "forward", "waiter"),
     "kechze": ("goalie", "forward", "delayed_waiter"),
+    "all_forward": ("forward",),
 }
 
 

@@ -70,6 +70,7 @@ from typing import Any
 
 import analysis.movement
 import analysis.soccer
+import analysis.soccer_calibration
 import learners.foraging
 import learners.movement
 import learners.soccer
@@ -87,6 +88,8 @@ class Task:
     team: ModuleType
     results: ModuleType | None = None
     compiled_trial: str | None = None
+    more_results: tuple[ModuleType, ...] = ()
+    """Further results modules of the task, each one table more (soccer's calibration)."""
     learner_defaults: tuple[tuple[str, Any], ...] = ()
     """The task's own defaults of Q-learner parameters (`learners.qlearning.QParams` names),
     where its reading differs from the learner's shared default (SPEC.md section 6)."""
@@ -97,6 +100,11 @@ class Task:
     @property
     def name(self) -> str:
         return self.sim.NAME
+
+    @property
+    def results_modules(self) -> tuple[ModuleType, ...]:
+        """Every results module of the task: `results`, then `more_results`."""
+        return (() if self.results is None else (self.results,)) + self.more_results
 
     def defaults(self) -> dict[str, Any]:
         """The task's parameters with their defaults."""
@@ -154,7 +162,9 @@ class Task:
 TASKS: dict[str, Task] = {
     "foraging": Task(sim.tasks.foraging, learners.foraging,
                      compiled_trial="foraging_trial"),
-    "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer),
+    "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer,
+                   more_results=(analysis.soccer_calibration,),
+                   learner_defaults=(("query", "step"),)),
     "movement": Task(sim.tasks.movement, learners.movement, analysis.movement),
 }
 """Every task, by name."""
@@ -162,7 +172,7 @@ TASKS: dict[str, Task] = {
 
 def result_tables() -> dict[str, ModuleType]:
     """The tables tasks add to the generic ones, by table name."""
-    return {t.results.TABLE: t.results for t in TASKS.values() if t.results is not None}
+    return {m.TABLE: m for t in TASKS.values() for m in t.results_modules}
 
 
 def get(name: str) -> Task:

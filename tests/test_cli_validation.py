@@ -110,7 +110,7 @@ BROKEN = {
         [
             "experiment[0].params.domain: must be one of simplified, robocup, got 'indoor'",
             "experiment[0].sweep.opponent[1]: must be one of control, brispec, dteam, kechze, "
-            "got 'martians'",
+            "all_forward, got 'martians'",
         ],
     ),
     "toml-syntax": (GOOD.replace("worlds = 1", "worlds = "), ["not valid TOML"]),

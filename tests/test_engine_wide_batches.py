@@ -210,7 +210,7 @@ def test_trial_groups_keep_traced_trials_alone_and_cap_the_lanes():
 
 @pytest.mark.parametrize("task, size, conditions, params", [
     ("foraging", 3, ("homogeneous", "colour"), FORAGE),
-    ("soccer", 2, ("control", "kechze"), {"trial_seconds": 10.0}),
+    ("soccer", 2, ("control", "kechze"), {"trial_seconds": 30.0}),
     ("movement", 3, ("line", "diamond"), {"field_length": 30.0, "obstacle_zone_start": 10.0,
                                           "obstacle_zone_end": 25.0, "obstacles": 12}),
 ])

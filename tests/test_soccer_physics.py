@@ -14,8 +14,15 @@ GBB, MTB, WAIT = soccer.GBB, soccer.MTB, soccer.WAIT
 FAR = [1.0 + 0.6j, 1.2 - 0.6j]  # parking spots for robots a scene does not use
 
 
-def worlds(n_team=1, n_opp=1, seed=0, B=1, **kw):
-    p = soccer.SoccerParams(**kw)
+EARLIER = dict(dt=0.1, physics_substeps=3, kick_reach=0.04, kick_rule="assemblage",
+               deflection_deg=10.0, deflection_sides="both", push_rule="faster",
+               ball_contact="surface", move_rule="forces")
+"""The earlier reading of the soccer mechanics, kept as parameter values: the scenes below that
+use it (`worlds(earlier=True)`) check that it still plays as it did."""
+
+
+def worlds(n_team=1, n_opp=1, seed=0, B=1, earlier=True, **kw):
+    p = soccer.SoccerParams(**{**(EARLIER if earlier else {}), **kw})
     lay = soccer.make_layout(p, None, None, n_team, n_opp)
     rngs = [np.random.default_rng([seed, b]) for b in range(B)]
     return soccer.SoccerWorlds(p, [lay] * B, rngs, n_team, n_opp)
@@ -255,7 +262,7 @@ def test_step_cap_ends_a_simplified_game():
     m = w.trial_metrics()[0]
     assert m["steps"] == 50 and m["capped"] == 1.0
     assert soccer.max_steps(p) == 50
-    assert soccer.max_steps(soccer.SoccerParams()) == 1200
+    assert soccer.max_steps(soccer.SoccerParams()) == 2400
 
 
 def test_determinism_batch_of_three_equals_three_alone():
@@ -272,10 +279,121 @@ def test_determinism_batch_of_three_equals_three_alone():
 
 def test_mirror_symmetry_control_against_control():
     # RoboCup halves of a minute: the mean of goals for - against has a 95 % CI holding 0
-    p = soccer.SoccerParams(trial_seconds=60.0)
+    # (noise turning both ways: SoccerBots' counter-clockwise turn is not mirror-symmetric)
+    p = soccer.SoccerParams(trial_seconds=60.0, deflection_sides="both")
     w = play(p, 5, list(range(100, 124)))
     perf = w.performance()
     m = perf.mean()
     half = 1.96 * perf.std(ddof=1) / np.sqrt(len(perf))
     assert (w.goals_for + w.goals_against).sum() > 0
     assert m - half <= 0.0 <= m + half
+
+
+# --- SoccerBots' mechanics (the defaults; SPEC.md section 4, TeamBots 2.0e) ------------------
+
+
+def test_standing_robot_touched_by_a_rolling_ball():
+    # GolfBallSim 145-160: the ball's step into a standing robot's disc bounces it back at its
+    # own speed, unturned (the robots' push comes after and needs the ball inside the disc);
+    # the "robot_speed" reading stops it instead (the push of a standing robot, speed 0)
+    for rule, expect in (("soccerbots", 0.4 - 0.1 * 1.0), ("robot_speed", 0.0)):
+        w = worlds(earlier=False, stall_reset=False, push_rule=rule)
+        w.place(0, robots=[0.0, FAR[0]], ball=0.3 + 0j, ball_velocity=-0.4 + 0j,
+                heading=np.array([np.pi, 0.0]))  # facing away: its kick spot is behind
+        for _ in range(10):  # 0.5 s: it meets the robot (0.06 m from its centre) at 0.65 s
+            hold(w)
+        assert w.touches()[0, 0] == 0
+        for _ in range(10):
+            hold(w)
+        assert w.touches()[0, 0] == 1
+        assert w.ball_vel[0].real == pytest.approx(expect, abs=0.011)
+        assert abs(w.ball_vel[0].imag) < 1e-9
+        assert w.ball[0].real >= 0.06 - 0.003  # it met the robot at its own centre
+        assert abs(w.pos[0, 0]) < 1e-4  # the robot was not shoved (the ball weighs 10 g)
+
+
+def test_moving_robot_pushes_at_its_speed_turned_counter_clockwise():
+    # SocSmallSim 264-277 and GolfBallNoiseSim 42: the ball leaves at the robot's speed along
+    # the robot-ball line, turned by a uniform [0, 0.1) rad, never clockwise
+    turns = []
+    for seed in range(8):
+        w = worlds(earlier=False, seed=seed, stall_reset=False, kick_rule="assemblage")
+        w.place(0, robots=[-0.5, FAR[0]], ball=0.0j, heading=np.array([0.0, 0.0]))
+        for _ in range(80):
+            if hold(w, GBB, np.array([0.2, 0.0])).touched[0, 0]:
+                break
+        hold(w, GBB, np.array([0.0, 0.0]))
+        assert abs(w.ball_vel[0]) == pytest.approx(0.2 - 0.1 * 0.05, abs=0.006)
+        turns.append(np.angle(w.ball_vel[0]))
+    # (a push in two successive physics steps may add a second turn: measured 0.105 rad)
+    assert min(turns) >= 0.0 and max(turns) < 0.12
+    assert max(turns) - min(turns) > 0.02  # drawn, not fixed
+
+
+def test_kick_needs_the_ball_within_two_centimetres_of_the_spot():
+    # canKick: the ball's centre within KICKER_SPOT_RADIUS 0.02 m of the spot one robot radius
+    # (0.06 m) ahead; any assemblage kicks (SchemaDemo kicks whenever it can)
+    w = worlds(earlier=False, stall_reset=False)
+    w.place(0, robots=[0.0, FAR[0]], ball=0.06 + 0.03 + 0j, heading=np.array([0.0, 0.0]))
+    assert not hold(w, GBB).kicked[0].any()
+    assert w.ball_vel[0] == 0
+    w = worlds(earlier=False, stall_reset=False)
+    w.place(0, robots=[0.0, FAR[0]], ball=0.06 + 0.015 + 0j, heading=np.array([0.0, 0.0]))
+    ev = hold(w, GBB)
+    assert ev.kicked[0].tolist() == [True, False]
+    assert abs(w.ball_vel[0]) == pytest.approx(0.5 - 0.1 * 0.05, abs=1e-9)
+    assert 0.0 <= np.angle(w.ball_vel[0]) < 0.1
+    # the earlier reading kicked only in mtb and mtbf
+    w = worlds(earlier=False, stall_reset=False, kick_rule="assemblage")
+    w.place(0, robots=[0.0, FAR[0]], ball=0.06 + 0.015 + 0j, heading=np.array([0.0, 0.0]))
+    assert not hold(w, GBB).kicked[0].any()
+
+
+def test_stall_rule_resets_a_ball_that_has_stopped():
+    # GolfBallSim 219-220, avg = 0.9 avg + |step| per 50 ms step, reset below 0.01 m. A ball
+    # sent at 0.5 m/s stops after 0.5 / 0.1 = 5.0 s; hand-stepping the rule: reset 0.45 s later
+    w = worlds(earlier=False)
+    w.place(0, robots=[-1.2 - 0.6j, 1.2 - 0.6j], ball=-0.6 + 0j, ball_velocity=0.5 + 0j)
+    avg, v, k_hand = 1.0, 0.5, 0
+    while avg >= 0.01:
+        k_hand += 1
+        step = v * 0.05 - 0.5 * 0.1 * 0.05 ** 2 if v > 0 else 0.0
+        v = max(v - 0.1 * 0.05, 0.0)
+        avg = 0.9 * avg + step
+    stopped = reset = None
+    for k in range(1, 200):
+        ev = hold(w)
+        if stopped is None and w.ball_vel[0] == 0:
+            stopped = k
+        if ev.stall_reset[0]:
+            reset = k
+            break
+    assert stopped * 0.05 == pytest.approx(5.0, abs=0.06)
+    assert reset == pytest.approx(k_hand, abs=1)
+    assert (reset - stopped) * 0.05 == pytest.approx(0.45, abs=0.06)
+    assert w.ball[0] == 0 and w.stall_resets[0] == 1 and w.shot_clock_resets[0] == 0
+    # a ball at rest pushed slower than 0.2 m/s moves under 0.01 m a step: reset at once
+    w = worlds(earlier=False)
+    w.place(0, robots=[-1.2 - 0.6j, 1.2 - 0.6j], ball=-0.6 + 0j, ball_velocity=0.15 + 0j)
+    assert hold(w).stall_reset[0]
+
+
+def test_a_blocked_move_does_not_happen():
+    # SocSmallSim 227-261: a step that would bring the robot within 2 radii (0.12 m) of
+    # another does not move it at all; at a wall only that axis is lost
+    w = worlds(earlier=False, stall_reset=False)
+    w.place(0, robots=[-0.13, 0.0], ball=0.5 + 0.5j, heading=np.array([0.0, np.pi]))
+    for _ in range(5):
+        hold(w, GBB, np.array([0.3, 0.0]))  # 0.015 m a step: 0.115 m apart would overlap
+    assert w.pos[0].tolist() == [-0.13 + 0j, 0j]
+    w = worlds(earlier=False, stall_reset=False)
+    w.place(0, robots=[0.0, -0.125], ball=0.5 + 0.5j, heading=np.array([0.0, np.pi]))
+    hold(w, GBB, np.array([0.3, 0.0]))  # 0.015 m apart from 0.125 to 0.14: free to move
+    assert w.pos[0, 0].real == pytest.approx(0.015, abs=0.002)
+    w = worlds(earlier=False, stall_reset=False)
+    start = 1.37 - 0.06 - 0.005 + 0j
+    w.place(0, robots=[start, FAR[1]], ball=-0.5 + 0.5j, heading=np.array([np.pi / 4, 0.0]))
+    for _ in range(4):
+        hold(w, GBB, np.array([0.3 * np.exp(1j * np.pi / 4), 0.0]))
+    assert w.pos[0, 0].real == pytest.approx(start.real, abs=1e-4)  # x lost at the wall
+    assert w.pos[0, 0].imag > 0.02  # y kept

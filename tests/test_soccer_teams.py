@@ -138,8 +138,9 @@ def test_team_sizes():
     assert t.role_names == ("goalie", "blocker", "forward", "waiter")
 
 
-def run(opponent, steps, seed=0):
+def run(opponent, seconds, seed=0):
     p = soccer.SoccerParams(opponent=opponent)
+    steps = int(round(seconds / p.dt))
     lay = soccer.make_layout(p, None, None, 5, 5)
     w = soccer.SoccerWorlds(p, [lay], [np.random.default_rng(seed)], 5, 5)
     a = teams.SoccerTeam("control", 5, B, F)
@@ -153,7 +154,7 @@ def run(opponent, steps, seed=0):
 
 
 def test_dteam_waiter_and_blocker_take_their_places():
-    w, cur = run("dteam", 150)
+    w, cur = run("dteam", 15.0)
     # east team: the waiter (player 3) sits centre_wait_offset east of the centre spot unless
     # the ball is near the centre; the blocker (player 1) stands by the west goalie
     if abs(w.ball[0]) > w.p.centre_radius:
@@ -163,7 +164,7 @@ def test_dteam_waiter_and_blocker_take_their_places():
 
 
 def test_brispec_back_player_guards_its_goal():
-    w, cur = run("brispec", 150)
+    w, cur = run("brispec", 15.0)
     back = w.pos[0, 5]
     assert back.real > 1.37 - w.p.guard_distance - 0.1
     assert cur[0, 5] == B.index("guard_goal")

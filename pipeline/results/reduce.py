@@ -301,14 +301,15 @@ def _task_tables(meta: dict[str, dict], trials: pa.Table,
     names = {row["task"] for row in meta.values()}
     out = {}
     for name in sorted(names):
-        results = tasks.TASKS[name].results if name in tasks.TASKS else None
-        if results is None:
+        modules = tasks.TASKS[name].results_modules if name in tasks.TASKS else ()
+        if not modules:
             continue
         runs = [row for row in meta.values() if row["task"] == name]
         ids = pa.array([row["run_id"] for row in runs], pa.string())
         rows = trials.filter(pc.is_in(trials["run_id"], ids)).to_pylist()
         entropy = {row["run_id"]: row["hierarchic_entropy"] for row in divers}
-        out[results.TABLE] = _task_table(results, results.table_rows(runs, rows, entropy))
+        for results in modules:
+            out[results.TABLE] = _task_table(results, results.table_rows(runs, rows, entropy))
     return out
 
 

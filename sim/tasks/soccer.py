@@ -23,18 +23,23 @@ Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
   function (compiled, `sim.chipmunk`) applies the constant deceleration (7.1: "rolling friction
   is modeled with constant deceleration") and the top speed. Walls are thick static segments
   with elasticity 1, so the ball bounces elastically; robots have elasticity 0.
-- Bump (a compiled robot-ball pre-solve, `_bump_pre_solve`, every physics substep): when the
-  ball approaches the robot (relative normal velocity < 0) it leaves at the larger of the
-  robot's speed and its own (SPEC 4): if the ball is the faster it is reflected about the
-  contact normal as off a wall (a standing robot reflects it, SoccerBots GolfBallSim's obstacle
-  bounce), else it is sent along the robot-to-ball line at the robot's speed (SoccerBots
-  SocSmallSim's push); then turned by a uniform random angle in [-deflection, +deflection]
-  (7.1). pymunk's contact then keeps it out of the robot (a robot driving on keeps dribbling it).
-- Kick (7.1 "kick", SocSmallSim.canKick/kick): a robot whose active assemblage kicks (KICKS: mtb,
-  mtbf) kicks when the ball's centre is within kick_reach of its kick spot, one robot radius
-  ahead along its heading, at kick_speed along the heading, turned as a bump. Checked once per
-  control cycle after steering and before physics; of several robots in reach the one whose kick
-  spot is nearest the ball kicks (ties: lowest index).
+- Bump (a compiled robot-ball pre-solve, `_bump_pre_solve`, every physics substep), by
+  `push_rule`: when the ball approaches the robot (relative normal velocity < 0), a robot
+  advancing on it sets its velocity to the robot's own speed along the robot-to-ball line
+  (SocSmallSim's push), turned by the noise; against any other robot the ball bounces, reflected
+  about the contact normal at its own speed (GolfBallSim's obstacle bounce). Robots meet the
+  ball at its centre (`ball_contact`, GolfBallSim's getClosestPoint), walls at its surface.
+  pymunk's contact then keeps it out of the robot (a robot driving on keeps dribbling it).
+- Noise (GolfBallNoiseSim, `deflection_sides`): every push and kick turns the ball by a uniform
+  angle in [0, 0.1 rad), counter-clockwise.
+- Kick (7.1 "kick", SocSmallSim.canKick/kick): every robot (`kick_rule`; SchemaDemo kicks
+  whenever it can) kicks when the ball's centre is within kick_reach (0.02 m) of its kick spot,
+  one robot radius ahead along its heading, at kick_speed along the heading, turned by the
+  noise. Checked once per control cycle after steering and before physics; of several robots
+  in reach the one whose kick spot is nearest the ball kicks (ties: lowest index).
+- Moves (`move_rule`, SocSmallSim): a robot whose step would overlap another robot does not
+  move on that step, and a step past a wall loses that axis (`_block_kernel`); the robots
+  then make their steps exactly (drive joints without a force bound).
 - Goal: the ball touching the end wall where the goal is (RoboCup: |y| < goal_width / 2;
   simplified: the whole end wall). The side that concedes is the side whose goal it is; an own
   goal is one where the last robot to touch the ball (bump or kick) defends that goal. After a
@@ -44,7 +49,7 @@ Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
 - Shot clock (7.6 "deadlock prevention scheme", GolfBallSim TIMEOUT): shot_clock_s without a goal
   returns the ball to the centre at rest, players stay, in both domains.
 - Stall reset (GolfBallSim "check for no movement"): a running sum of the ball's movement per
-  cycle, decayed by stall_decay per 0.1 s cycle, below stall_threshold returns the ball to the
+  cycle, decayed by stall_decay per 50 ms cycle, below stall_threshold returns the ball to the
   centre and restarts the shot clock, as GolfBallSim does. A stall with the ball already on the
   centre spot (within one ball radius) changes nothing and is not counted (GolfBallSim fires it
   every step while the ball lies untouched at the centre, which also keeps restarting its clock;
@@ -153,16 +158,23 @@ FEATURE_BIT = {name: len(FEATURES) - 1 - i for i, name in enumerate(FEATURES)}
 _BEHIND, _CLOSEST, _NEAR, _LATE = (1 << FEATURE_BIT[name] for name in FEATURES)
 
 DOMAINS = ("simplified", "robocup")
-OPPONENTS = ("control", "brispec", "dteam", "kechze")
+OPPONENTS = ("control", "brispec", "dteam", "kechze", "all_forward")
 TIME_UNITS = ("ms", "s")
+PUSH_RULES = ("soccerbots", "robot_speed", "faster")
+KICK_RULES = ("can_kick", "assemblage")
+DEFLECTION_SIDES = ("counter_clockwise", "both")
+BALL_CONTACTS = ("centre", "surface")
+MOVE_RULES = ("blocked", "forces")
 
 KICK_OFF = np.array([[1.2, 0.0], [0.5, 0.0], [0.15, 0.5], [0.15, 0.0], [0.15, -0.5]])
 """East team's kick-off positions of players 0-4 when kicking off (SPEC 4, SocSmallSim)."""
 RECEIVE = np.array([[1.2, 0.0], [0.5, 0.25], [0.15, 0.5], [0.5, -0.25], [0.15, -0.5]])
 """East team's positions of players 0-4 when receiving; the west team mirrors x."""
 
-# pymunk collision types
-_ROBOT, _BALL, _GOAL_WEST, _GOAL_EAST = 1, 2, 3, 4
+# pymunk collision types: the ball has a shape for the robots (_BALL) and one for the walls
+_ROBOT, _BALL, _GOAL_WEST, _GOAL_EAST, _BALL_WALLS = 1, 2, 3, 4, 5
+_CAT_ROBOT, _CAT_BALL, _CAT_WALL = 1, 2, 4
+"""Shape filter categories: the ball's two shapes each meet one of robots and walls."""
 _WALL_THICKNESS = 0.05
 """Radius (m) of the wall segments, laid outside the field: the ball moves at most 0.5 m/s *
 dt / substeps per physics step (17 mm), so it cannot tunnel through a 10 cm thick wall."""
@@ -186,26 +198,58 @@ class SoccerParams:
     ball_top_speed: float = 0.5
     ball_deceleration: float = 0.1
     kick_speed: float = 0.5
-    kick_reach: float = 0.04
-    deflection_deg: float = 10.0
+    kick_reach: float = 0.02
+    """canKick's reach: the ball's centre within this of the kick spot, one robot radius ahead
+    along the heading (SocSmallSim.canKick 771-776, KICKER_SPOT_RADIUS 0.02 m, SocSmall 74);
+    0.04 was an earlier reading."""
+    kick_rule: str = "can_kick"
+    """Who kicks: "can_kick" every robot whenever canKick holds, whatever its assemblage (each
+    SoccerBots team, SchemaDemo 220-225: `if (kick_result) kick()` with PF_CAN_KICK), or
+    "assemblage" only robots in a kicking behaviour (KICKS; an earlier reading)."""
+    deflection_deg: float = float(np.degrees(0.1))
+    """Largest turn of the ball on a push or kick: 0.1 rad (GolfBallNoiseSim NOISE_MAG 0.1, of
+    the distributed robocupng.dsc); thesis 7.1 says a random +-10 deg (10 with "both")."""
+    deflection_sides: str = "counter_clockwise"
+    """"counter_clockwise": a uniform turn in [0, deflection) (GolfBallNoiseSim 42,
+    `velocity.t + rando.nextDouble() * NOISE_MAG`); "both": uniform in +-deflection (7.1)."""
+    push_rule: str = "soccerbots"
+    """A robot-ball contact (an approach): "soccerbots" a robot advancing on the ball sets its
+    velocity to the robot's own speed away from the robot (SocSmallSim 264-277, turned by the
+    noise), any other contact reflects the ball at its own speed, unturned (GolfBallSim
+    145-160: the ball's step into a robot's disc bounces, before the robots step); "robot_speed"
+    always the robot's speed away (a standing robot stops the ball; SPEC 4's reading);
+    "faster" the larger of the two speeds, reflected when the ball is the faster (earlier)."""
+    ball_contact: str = "centre"
+    """Where robots meet the ball: "centre" at the ball's centre, robot_radius from the robot's
+    (GolfBallSim's getClosestPoint is its centre, AttractorSim 117-128: SocSmallSim pushes when
+    it is within RADIUS, and the ball stops short of entering a robot's disc), so the kick spot
+    is where the ball rests against the robot; "surface" at robot_radius + ball_radius
+    (earlier). Walls always meet the ball's surface (GolfBallSim 108-132)."""
+    move_rule: str = "blocked"
+    """"blocked": a robot whose step would bring it within 2 robot_radius of another robot
+    does not move on that step, and a step past a wall loses that axis (SocSmallSim 227-261;
+    the robots step in index order, each against the others' positions so far); "forces":
+    pymunk's contacts resolve it (drive_force, ground_friction; earlier)."""
     shot_clock_s: float = 60.0
     stall_reset: bool = True
     stall_decay: float = 0.9
-    """Decay of the ball's running movement sum per control cycle (GolfBallSim: 0.9 per step;
-    SoccerBots steps at 0.1 s like dt here)."""
+    """Decay of the ball's running movement sum per control cycle (GolfBallSim 219: 0.9 per
+    simulator step, 50 ms, as dt here)."""
     stall_threshold: float = 0.01
     goals_to_end: int = 10
-    step_cap: int = 18000
-    """Simplified games only: the cycle count (18,000 x 0.1 s = 30 simulated minutes) after which
+    step_cap: int = 36000
+    """Simplified games only: the cycle count (36,000 x 0.05 s = 30 simulated minutes) after which
     a game that has not reached goals_to_end stops and counts as capped. The thesis has no time
     limit (7.1); at the 2-6 goals per simulated minute of control-team play a 10-goal game takes
     2-5 minutes, so 30 minutes stops only deadlocked games, and the share of capped games is
     reported (`trial_metrics()["capped"])`."""
     trial_seconds: float = 120.0
-    dt: float = 0.1
-    physics_substeps: int = 3
-    """Physics steps per control cycle: at 3 a robot moves at most 1 cm and the ball 1.7 cm per
-    physics step, under the 8 cm contact distance of robot and ball."""
+    dt: float = 0.05
+    """The control cycle and simulator step, 50 ms (robocupng.dsc 76, `maxtimestep 50`: the
+    control systems and the physics step once per 50 ms); 0.1 was an earlier reading."""
+    physics_substeps: int = 2
+    """Physics steps per control cycle: at 2 a robot moves at most 0.75 cm and the ball 1.25 cm
+    per physics step, under the 6 cm contact distance of robot and ball."""
     touch_gamma: float = 1.0
     touch_time_unit: str = "ms"
     """Unit of t_touch in R_touch = R_global gamma^t_touch: "ms" is the thesis's literal
@@ -308,16 +352,17 @@ def max_steps(p: SoccerParams) -> int:
     return int(round(p.trial_seconds / p.dt))
 
 
-CYCLES_PER_SIMPLIFIED_GOAL = 145
-"""Measured: control against control scores 4.1 goals per simulated minute in the simplified
-domain (a 10-goal game lasts about 2.4 minutes, 1,450 cycles). For cost estimates only."""
+SECONDS_PER_SIMPLIFIED_GOAL = 14.5
+"""Measured: control against control scores about 4 goals per simulated minute in the
+simplified domain (a 10-goal game lasts about 2.4 minutes). For cost estimates only."""
 
 
 def expected_steps(p: SoccerParams) -> int:
     """Control cycles a trial typically lasts (planning estimates): a RoboCup trial its full
-    length, a simplified game about CYCLES_PER_SIMPLIFIED_GOAL per goal."""
+    length, a simplified game about SECONDS_PER_SIMPLIFIED_GOAL per goal."""
     if p.simplified:
-        return min(int(p.step_cap), p.goals_to_end * CYCLES_PER_SIMPLIFIED_GOAL)
+        per_goal = SECONDS_PER_SIMPLIFIED_GOAL / p.dt
+        return min(int(p.step_cap), int(round(p.goals_to_end * per_goal)))
     return max_steps(p)
 
 
@@ -399,7 +444,10 @@ def parameter_problems(values: dict) -> list[tuple[str, str, str]]:
     values: every field of SoccerParams (defaults filled in).
     """
     out = choice_problems(values, {"domain": DOMAINS, "opponent": OPPONENTS,
-                                   "touch_time_unit": TIME_UNITS})
+                                   "touch_time_unit": TIME_UNITS, "push_rule": PUSH_RULES,
+                                   "kick_rule": KICK_RULES,
+                                   "deflection_sides": DEFLECTION_SIDES,
+                                   "ball_contact": BALL_CONTACTS, "move_rule": MOVE_RULES})
     out += bound_problems(values, _POSITIVE, _NON_NEGATIVE, _AT_LEAST_ONE)
     if values["touch_gamma"] > 1:
         out.append(
@@ -562,9 +610,11 @@ class _Deflections:
 
     BLOCK = 256
 
-    def __init__(self, rngs: list[np.random.Generator], max_rad: float, rows: np.ndarray):
+    def __init__(self, rngs: list[np.random.Generator], max_rad: float, rows: np.ndarray,
+                 one_sided: bool = False):
         self.rngs = rngs
         self.max = max_rad
+        self.low = 0.0 if one_sided else -max_rad
         self.rows = rows
         self.buf = np.zeros((len(rngs), 2 * self.BLOCK))
         self.filled = np.zeros(len(rngs), dtype=np.int64)
@@ -578,7 +628,7 @@ class _Deflections:
             left = self.buf[b, cursor[b] : self.filled[b]].copy()
             self.buf[b, : len(left)] = left
             self.buf[b, len(left) : len(left) + self.BLOCK] = self.rngs[b].uniform(
-                -self.max, self.max, size=self.BLOCK)
+                self.low, self.max, size=self.BLOCK)
             self.filled[b] = len(left) + self.BLOCK
             cursor[b] = 0
 
@@ -591,10 +641,11 @@ class _Deflections:
         self.rows[b, _ROW_DEFLECTIONS] = self.buf[b].ctypes.data
 
 
-_ROW_BALL, _ROW_DEFLECTIONS, _ROW_CURSOR, _ROW_LAST, _ROW_N, _ROW_ROBOTS = range(6)
+_ROW_BALL, _ROW_DEFLECTIONS, _ROW_CURSOR, _ROW_LAST, _ROW_PUSH, _ROW_N, _ROW_ROBOTS = range(7)
 """A world's callback row (int64, read and written by `_bump_pre_solve`): its ball's cpBody
 address, its deflection buffer's address and cursor, the last robot to touch the ball (-1: none),
-N, then N robot cpBody addresses, N touch flags and N bump counts of the current cycle."""
+the push rule (its index in PUSH_RULES), N, then N robot cpBody addresses, N touch flags and N
+bump counts of the current cycle."""
 
 
 @cfunc(chipmunk.PRE_SOLVE_FUNC, cache=True)
@@ -622,7 +673,17 @@ def _bump_pre_solve(arbiter, space, row):
         return  # not approaching: a resting contact or the ball already leaving
     sb = (vbx * vbx + vby * vby) ** 0.5
     sr = (vrx * vrx + vry * vry) ** 0.5
-    if sb >= sr:
+    rule = row[_ROW_PUSH]
+    if rule == 0 and vrx * nx + vry * ny <= 0.0:  # soccerbots: not advancing, a bounce
+        dot = vbx * nx + vby * ny
+        bb[V] = vbx - 2 * dot * nx
+        bb[V + 1] = vby - 2 * dot * ny
+        row[_ROW_ROBOTS + 2 * n + i] += 1  # bumped
+        row[_ROW_LAST] = i
+        return
+    if rule != 2:  # soccerbots (advancing), robot_speed: the robot's speed away from it
+        ux, uy, s = nx, ny, sr
+    elif sb >= sr:
         dot = vbx * nx + vby * ny
         if dot < 0.0:
             ux, uy = vbx - 2 * dot * nx, vby - 2 * dot * ny
@@ -634,6 +695,8 @@ def _bump_pre_solve(arbiter, space, row):
     else:
         ux, uy, s = nx, ny, sr
     norm = (ux * ux + uy * uy) ** 0.5
+    if norm <= 0.0:
+        norm = 1.0
     angles = chipmunk.doubles_at(row[_ROW_DEFLECTIONS])
     a = angles[row[_ROW_CURSOR]]
     row[_ROW_CURSOR] += 1
@@ -709,7 +772,10 @@ class SoccerWorlds:
         self._cb_goal = np.zeros(B, dtype=np.int8)  # +1 ball at the east goal, -1 west
         self.last_toucher = self._cb_rows[:, _ROW_LAST]
         self.last_toucher[:] = -1
-        self._defl = _Deflections(rngs, np.deg2rad(p.deflection_deg), self._cb_rows)
+        self._cb_rows[:, _ROW_PUSH] = PUSH_RULES.index(p.push_rule)
+        self._defl = _Deflections(rngs, np.deg2rad(p.deflection_deg), self._cb_rows,
+                                  p.deflection_sides == "counter_clockwise")
+        self._kicks = KICKS if p.kick_rule == "assemblage" else np.ones_like(KICKS)
         self._most_draws = 1 + N * p.physics_substeps  # a kick, then a bump per robot per step
 
         self.spaces: list[pymunk.Space] = []
@@ -765,6 +831,7 @@ class SoccerWorlds:
             s.elasticity = 1.0
             s.friction = 0.0
             s.collision_type = kind
+            s.filter = pymunk.ShapeFilter(categories=_CAT_WALL)
             shapes.append(s)
         space.add(*shapes)
         robots = []
@@ -775,25 +842,32 @@ class SoccerWorlds:
             shape.friction = 0.0
             shape.elasticity = 0.0
             shape.collision_type = _ROBOT
+            shape.filter = pymunk.ShapeFilter(categories=_CAT_ROBOT)
             shape.robot_index = i
             space.add(body, shape)
             robots.append(body)
         ball = pymunk.Body(p.ball_mass, float("inf"))
         ball.position = (0.0, 0.0)
-        bshape = pymunk.Circle(ball, p.ball_radius)
-        bshape.friction = 0.0
-        bshape.elasticity = 1.0
-        bshape.collision_type = _BALL
-        space.add(ball, bshape)
+        space.add(ball)
+        contact = p.ball_radius if p.ball_contact == "surface" else 0.0
+        for radius, kind, meets in ((p.ball_radius, _BALL_WALLS, _CAT_WALL),
+                                    (contact, _BALL, _CAT_ROBOT)):
+            bshape = pymunk.Circle(ball, radius)
+            bshape.friction = 0.0
+            bshape.elasticity = 1.0
+            bshape.collision_type = kind
+            bshape.filter = pymunk.ShapeFilter(categories=_CAT_BALL, mask=meets)
+            space.add(bshape)
         chipmunk.set_velocity_func(ball, _rolling(p.ball_deceleration, p.ball_top_speed))
+        forces = p.move_rule == "forces"  # blocked: each robot makes its step exactly
         for body in robots:
             control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             control.position = body.position
             joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
             joint.max_bias = 0.0
-            joint.max_force = p.drive_force
+            joint.max_force = p.drive_force if forces else float("inf")
             space.add(control, joint)
-            if p.ground_friction > 0.0:
+            if forces and p.ground_friction > 0.0:
                 floor = pymunk.PivotJoint(sb, body, (0.0, 0.0), (0.0, 0.0))
                 floor.max_bias = 0.0
                 floor.max_force = p.ground_friction
@@ -802,8 +876,8 @@ class SoccerWorlds:
         row[_ROW_BALL] = chipmunk.address(ball)
         row[_ROW_ROBOTS : _ROW_ROBOTS + len(robots)] = [chipmunk.address(r) for r in robots]
         chipmunk.set_pre_solve(space, _ROBOT, _BALL, _bump_pre_solve, row)
-        space.on_collision(_BALL, _GOAL_EAST, begin=self._goal, data=(b, 1))
-        space.on_collision(_BALL, _GOAL_WEST, begin=self._goal, data=(b, -1))
+        space.on_collision(_BALL_WALLS, _GOAL_EAST, begin=self._goal, data=(b, 1))
+        space.on_collision(_BALL_WALLS, _GOAL_WEST, begin=self._goal, data=(b, -1))
         if b < len(self.spaces):  # a world starting its next trial (`restart`)
             self.spaces[b], self._robots[b], self._balls[b] = space, robots, ball
         else:
@@ -820,6 +894,7 @@ class SoccerWorlds:
         self._receive[b] = layout.receive[:, 0] + 1j * layout.receive[:, 1]
         self._cb_rows[b] = 0
         self._cb_rows[b, _ROW_N] = N
+        self._cb_rows[b, _ROW_PUSH] = PUSH_RULES.index(self.p.push_rule)
         self.last_toucher[b] = -1
         self._cb_goal[b] = 0
         self._defl.restart(b, rng)
@@ -947,7 +1022,10 @@ class SoccerWorlds:
         command = np.array(command, dtype=np.complex128) if given else self._command
         drive, gap, can = self._drive, self._gap, self._can
         _steer_kernel(active, beh, command, given, self.pos, self.ball, self.heading, self.team,
-                      self._att, self._gains, KICKS, self._geometry, drive, gap, can)
+                      self._att, self._gains, self._kicks, self._geometry, drive, gap, can)
+        if p.move_rule == "blocked":
+            _block_kernel(active, self.pos, drive, p.dt, p.robot_radius, p.half_length,
+                          p.half_width)
 
         # kicks
         start_ball = self.ball.copy()
@@ -959,7 +1037,7 @@ class SoccerWorlds:
         # physics
         rows = self._rows
         _before_physics_kernel(active, rows, self._out, drive, ball_v, self._cb_touch,
-                               self._cb_bumps, self._cb_goal)
+                               self._cb_bumps, self._cb_goal, p.move_rule == "blocked")
         self.io.step(p.dt, p.physics_substeps, None, active)
         self.io.read(active)
         touched = np.zeros((B, N), dtype=bool)
@@ -1204,11 +1282,13 @@ def _complex_of(x: float, y: float) -> complex:
 
 
 @njit(cache=True)
-def _before_physics_kernel(active, rows, out, drive, ball_v, cb_touch, cb_bumps, cb_goal):
+def _before_physics_kernel(active, rows, out, drive, ball_v, cb_touch, cb_bumps, cb_goal,
+                           exact):
     """The physics input of the worlds `active` (A,): out (B, K, 2) the velocities of rows
-    (B, K, 4) as they are, then the robots' drives (rows N + 1 ... 2N: drive (B, N) complex)
-    and the ball's velocity after the kicks (row N: ball_v (B,) complex); the callbacks' touch,
-    bump and goal counts back to 0."""
+    (B, K, 4) as they are, then the robots' drives (rows N + 1 ... 2N: drive (B, N) complex;
+    where `exact`, the robots' own velocities too, so each makes its step from the first
+    physics step on) and the ball's velocity after the kicks (row N: ball_v (B,) complex); the
+    callbacks' touch, bump and goal counts back to 0."""
     n = drive.shape[1]
     for b in active:
         for j in range(rows.shape[1]):
@@ -1217,6 +1297,9 @@ def _before_physics_kernel(active, rows, out, drive, ball_v, cb_touch, cb_bumps,
         for i in range(n):
             out[b, n + 1 + i, 0] = drive[b, i].real
             out[b, n + 1 + i, 1] = drive[b, i].imag
+            if exact:
+                out[b, i, 0] = drive[b, i].real
+                out[b, i, 1] = drive[b, i].imag
             cb_touch[b, i] = 0
             cb_bumps[b, i] = 0
         out[b, n, 0] = ball_v[b].real
@@ -1321,6 +1404,37 @@ def _steer_kernel(active, beh, command, given, pos, ball, heading, team, att, ga
                                        g.robot_radius * math.sin(head))
             gap[b, i] = math.hypot(ball[b].real - spot.real, ball[b].imag - spot.imag)
             can[b, i] = kicks[beh[b, i]] and gap[b, i] <= g.kick_reach
+
+
+@njit(cache=True)
+def _block_kernel(active, pos, drive, dt, radius, half_length, half_width):
+    """SocSmallSim's moves (227-261) on the drives (B, N) complex of the worlds `active`: an
+    axis whose step would take the robot past a wall is dropped, and a robot whose step would
+    bring it within 2 radius of another robot stands still; robots in index order, each
+    against the others' positions after the moves decided before it (pos (B, N) complex)."""
+    n = pos.shape[1]
+    after = np.empty(n, dtype=np.complex128)
+    for b in active:
+        for i in range(n):
+            after[i] = pos[b, i]
+        for i in range(n):
+            vx, vy = drive[b, i].real, drive[b, i].imag
+            x, y = pos[b, i].real + vx * dt, pos[b, i].imag + vy * dt
+            if x + radius > half_length or x - radius < -half_length:
+                vx = 0.0
+            if y + radius > half_width or y - radius < -half_width:
+                vy = 0.0
+            x, y = pos[b, i].real + vx * dt, pos[b, i].imag + vy * dt
+            ok = True
+            for j in range(n):
+                if j != i and math.hypot(after[j].real - x, after[j].imag - y) < 2 * radius:
+                    ok = False
+                    break
+            if ok:
+                drive[b, i] = complex(vx, vy)
+                after[i] = complex(x, y)
+            else:
+                drive[b, i] = 0j
 
 
 @njit(cache=True)
