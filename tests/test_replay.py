@@ -206,7 +206,7 @@ def test_a_soccer_replay_tells_the_teams_apart(tmp_path):
     path = tmp_path / "trial-0.mcap"
     path.write_bytes(mcap_bytes(record))
     shown = replay.read_replay(path, ".png", frames=2)
-    assert [f.step for f in shown.frames] == [0, 9]
+    assert [f.step for f in shown.frames] == [0, 19]  # 1 s of 50 ms cycles
     assert {team: rgba[:3] for team, rgba in shown.teams.items()} == {
         "west": (1.0, 1.0, 1.0), "east (control)": (0.0, 0.0, 0.0)}
     assert sum(k.startswith("robot/") for k in shown.frames[0].patches) == 4
