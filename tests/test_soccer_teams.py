@@ -168,3 +168,16 @@ def test_brispec_back_player_guards_its_goal():
     back = w.pos[0, 5]
     assert back.real > 1.37 - w.p.guard_distance - 0.1
     assert cur[0, 5] == B.index("guard_goal")
+
+
+def test_soccer_learners_are_queried_on_a_reward_change_by_default():
+    # Clay's i_StepLearner_id (SPEC.md section 6): a goal changes every learner's reward, so
+    # every learner is updated with it; the state-change selector stays a value
+    from dataclasses import fields
+
+    from learners import qlearning
+    from pipeline import tasks
+
+    assert tasks.task_defaults("soccer")["query"] == "step"
+    shared = {f.name: f.default for f in fields(qlearning.QParams)}["query"]
+    assert tasks.task_defaults("foraging")["query"] == shared
