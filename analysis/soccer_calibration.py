@@ -105,3 +105,21 @@ def table_rows(runs: list[dict[str, Any]], trials: list[dict[str, Any]],
                 "inside": inside, "source": soccer_oracle.SOURCE,
             })
     return out
+
+
+REPORT_HEAD = ("team", "measure", "games", "measured (95 % CI)", "SoccerBots (95 % CI)",
+               "inside")
+"""The report's columns of this table (`report_rows`)."""
+
+
+def report_rows(table: Any) -> list[list[str]]:
+    """The table (a pyarrow Table or None) as the report's rows of text."""
+    def pm(mean, half):
+        return "-" if mean is None else f"{mean:.3g}" + ("" if half is None else f" ± {half:.2g}")
+
+    rows = []
+    for r in [] if table is None else table.to_pylist():
+        inside = "-" if r["inside"] is None else ("yes" if r["inside"] else "no")
+        rows.append([r["team"], r["measure"], str(r["games"]), pm(r["value"], r["value_ci95"]),
+                     pm(r["soccerbots"], r["soccerbots_ci95"]), inside])
+    return rows

@@ -64,3 +64,14 @@ def test_a_team_against_control_is_its_difference_a_game() -> None:
 def test_the_table_is_one_of_soccers_and_the_pipelines() -> None:
     assert tasks.result_tables()[cal.TABLE] is cal
     assert tasks.TASKS["soccer"].results_modules[-1] is cal
+
+
+def test_the_reports_rows_say_inside_or_outside() -> None:
+    import pyarrow as pa
+
+    games = [_game("f", 0, 0, 2), _game("f", 1, 0, 1), _game("f", 2, 1, 2), _game("f", 3, 0, 1)]
+    rows = cal.table_rows([_run("f", "all_forward")], games, {})
+    (text,) = cal.report_rows(pa.Table.from_pylist(rows))
+    assert text[:3] == ["all_forward", "difference_per_game", "4"]
+    assert text[4] == "-1.16 ± 0.12" and text[5] == "yes"
+    assert cal.report_rows(None) == []

@@ -24,6 +24,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from analysis import soccer_calibration as calibration
 from pipeline import tasks
 from pipeline.results import figures, findings, reduce
 from pipeline.results.verdicts import VERDICTS
@@ -183,7 +184,9 @@ class Page:
                      "the simulated lab arena", LAB_HEAD, _lab_rows(self.tables))]
         if task == "soccer":
             return [("Table 7.3: performance and diversity of the learning soccer teams",
-                     SOCCER_HEAD, _soccer_rows(self.tables))]
+                     SOCCER_HEAD, _soccer_rows(self.tables)),
+                    (calibration.TITLE, calibration.REPORT_HEAD,
+                     calibration.report_rows(self.tables.get(calibration.TABLE)))]
         return []
 
     # --- HTML ---------------------------------------------------------------------------------
