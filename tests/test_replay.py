@@ -269,7 +269,7 @@ def test_a_soccer_frame_fills_teams_shows_a_large_ball_and_the_score(tmp_path):
     path = tmp_path / "trial-0.mcap"
     path.write_bytes(mcap_bytes(record))
     shown = replay.read_replay(path, ".png", frames=2)
-    assert [f.step for f in shown.frames] == [0, 9]
+    assert [f.step for f in shown.frames] == [0, 19]  # 1 s of 50 ms cycles
     assert list(shown.teams) == ["west", "east (control)"]
     assert sum(k.startswith("robot/") for k in shown.frames[0].patches) == 4
     frame = shown.frames[0]
