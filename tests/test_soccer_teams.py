@@ -180,4 +180,5 @@ def test_soccer_learners_are_queried_on_a_reward_change_by_default():
 
     assert tasks.task_defaults("soccer")["query"] == "step"
     shared = {f.name: f.default for f in fields(qlearning.QParams)}["query"]
-    assert tasks.task_defaults("foraging")["query"] == shared
+    assert shared == "change"
+    assert tasks.task_defaults("movement")["query"] == shared
