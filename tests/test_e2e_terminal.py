@@ -55,19 +55,19 @@ LEARNING_STUDY = """
 name = "eta"
 seed = 5
 trace = "none"
-segment_trials = 2
+segment_trials = 8
 
 [[experiment]]
 name = "learn"
 task = "foraging"
 rewards = ["shaped"]
-team_sizes = [2]
-worlds = 4
-trials = 40
+team_sizes = [8]
+worlds = 8
+trials = 200
 """
-"""Four foraging learning runs of 40 full-length trials on two workers, committed every two
-trials (80 segments): long enough that the workers' first segments (which compile) are behind
-before a fifth of the run is."""
+"""Eight foraging learning runs of 8 robots and 200 full-length trials on two workers, committed
+every eight trials (200 segments): on an idle machine with numba's cache warm its trials take
+about half a minute, so lines with 5 s or more left come well after a fifth of the run."""
 
 
 def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp_path):
