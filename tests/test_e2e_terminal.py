@@ -71,9 +71,10 @@ about half a minute, so lines with 5 s or more left come well after a fifth of t
 
 
 def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp_path):
-    """Every plain line from 20 % of the trials (all of one cost) on, while at least 5 s remain
-    (below that the whole seconds shown dominate), estimates the time until the driver is done
-    (its last progress line, after the reductions) within a factor of 1.5 either way. The
+    """Every plain line from 20 % of the trials (all of one cost) on, while at least 10 s remain,
+    estimates the time until the driver is done (its last progress line, after the reductions)
+    within a factor of 1.5 either way. The estimate covers the segments; the study's final
+    reductions and report (2 to 4 s here) are outside it and dominate the last seconds. The
     banner is not among the lines."""
     study = tmp_path / "eta.toml"
     study.write_text(LEARNING_STUDY)
@@ -81,7 +82,7 @@ def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp
     assert not any(BANNER in line for line in lines)
     points = [(float(m[1]), int(m[2]), _seconds(m[3])) for m in map(PLAIN.match, lines) if m]
     done = points[-1][0]
-    checked = [(pct, left, done - t) for t, pct, left in points if pct >= 20 and done - t >= 5]
+    checked = [(pct, left, done - t) for t, pct, left in points if pct >= 20 and done - t >= 10]
     assert len(checked) >= 3, lines
     for pct, left, actual in checked:
         assert actual / 1.5 <= left <= actual * 1.5, (pct, left, actual, lines)
