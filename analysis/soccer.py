@@ -73,6 +73,14 @@ TITLE = "Robot soccer: Table 7.3 (performance and diversity; game statistics)"
 SORT = ("experiment", "condition", "sweep", "opponent", "domain")
 
 
+def trials_by_run(trials: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """The `trials` rows grouped by their run id, in their order."""
+    by_run: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for row in trials:
+        by_run[row["run_id"]].append(row)
+    return by_run
+
+
 def table_rows(runs: list[dict[str, Any]], trials: list[dict[str, Any]],
                  entropy: dict[str, float]) -> list[dict[str, Any]]:
     """The Table 7.3 rows of finished soccer runs.
@@ -82,9 +90,7 @@ def table_rows(runs: list[dict[str, Any]], trials: list[dict[str, Any]],
     goals_for, goals_against, own_goals_for, own_goals_against, shot_clock_resets,
     stall_resets, capped); entropy: hierarchic social entropy of each run's final team.
     """
-    by_run: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for row in trials:
-        by_run[row["run_id"]].append(row)
+    by_run = trials_by_run(trials)
     groups: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         p = json.loads(run["params_json"])

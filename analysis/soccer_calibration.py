@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis import soccer_oracle, stats
+from analysis import soccer, soccer_oracle, stats
 
 TABLE = "soccer_calibration"
 TITLE = "Robot soccer calibration: fixed RoboCup teams beside SoccerBots (TeamBots 2.0e)"
@@ -74,9 +74,7 @@ def table_rows(runs: list[dict[str, Any]], trials: list[dict[str, Any]],
 
     runs, trials: rows of the `runs` and `trials` tables as `analysis.soccer.table_rows` takes
     them; entropy is not read."""
-    by_run: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for row in trials:
-        by_run[row["run_id"]].append(row)
+    by_run = soccer.trials_by_run(trials)
     groups: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         p = json.loads(run["params_json"])
