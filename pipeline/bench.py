@@ -424,7 +424,9 @@ def measure_plan(study: studies.Study, workers: int, steps: int,
     """The rate each batch shape of the study's plan (made for `workers` CPUs, as `pipeline run`
     makes it) reaches, timed on its first batch (`time_slice`, trials cut to at most `steps`
     cycles), and the plan's core-time estimated from them: every trial of a shape's batches at
-    the shape's rate, at its task's typical length. `task`: only that task's batches."""
+    the shape's rate, at its task's typical length; beside it the planner's own cost model
+    (`BatchPlan.cost`, commits and traces included: what the time left starts from). `task`:
+    only that task's batches."""
     batch_size = planning.batch_size_for(study, workers)
     plan = planning.make_plan(study, batch_size)
     warmed: set[tuple[str, bool]] = set()
@@ -444,6 +446,7 @@ def measure_plan(study: studies.Study, workers: int, steps: int,
             "timed_batch": batches[0].batch_id,
             "robot_steps_per_s_per_core": round(rate, 1),
             "estimated_core_s": round(shape_work / rate, 1),
+            "model_core_s": round(sum(b.cost() for b in batches), 1),
         })
     core_s = sum(r["estimated_core_s"] for r in rows)
     return {
@@ -451,6 +454,7 @@ def measure_plan(study: studies.Study, workers: int, steps: int,
         "trials": sum(r["trials"] for r in rows), "shapes": rows,
         "overall_robot_steps_per_s_per_core": round(work / core_s, 1) if core_s else 0.0,
         "estimated_core_s": round(core_s, 1),
+        "model_core_s": round(sum(r["model_core_s"] for r in rows), 1),
     }
 
 
@@ -497,18 +501,22 @@ def _print_plan(figures: dict) -> None:
     table = Table(title=f"{figures['study']}: its batches' rates, one core "
                         f"(plan for {figures['workers']} CPUs, slices of {figures['steps']} "
                         "cycles)")
-    for col in ("task", "size", "batch", "learns", "batches", "trials", "rate", "core s"):
+    for col in ("task", "size", "batch", "learns", "batches", "trials", "rate", "core s",
+                "model s"):
         table.add_column(col, justify="right")
     for r in figures["shapes"]:
         table.add_row(r["task"], str(r["team_size"]), str(r["batch"]),
                       "yes" if r["learning"] else "no", str(r["batches"]), f"{r['trials']:,}",
-                      f"{r['robot_steps_per_s_per_core']:,.0f}", f"{r['estimated_core_s']:,.0f}")
+                      f"{r['robot_steps_per_s_per_core']:,.0f}", f"{r['estimated_core_s']:,.0f}",
+                      f"{r['model_core_s']:,.0f}")
     Console().print(table)
     typer.echo(f"rate: robot-steps per second per core; core s: the shape's trials at that rate "
-               f"(untraced simulation, no store)\noverall: "
+               f"(untraced simulation, no store); model s: the planner's cost model (commits "
+               f"and traces included), where the time left starts\noverall: "
                f"{figures['overall_robot_steps_per_s_per_core']:,.0f} robot-steps/s per core; "
                f"the plan's {figures['trials']:,} trials: about "
-               f"{figures['estimated_core_s']:,.0f} core-seconds")
+               f"{figures['estimated_core_s']:,.0f} core-seconds (model: "
+               f"{figures['model_core_s']:,.0f})")
 
 
 def _run_plan(study: studies.Study, workers: int | None, steps: int | None, task: str | None,

@@ -13,6 +13,8 @@ A simulation module provides:
     classification(p) -> analysis.taxonomy.TaskClass
     max_steps(p) -> int                         control cycles a trial may last
     expected_steps(p) -> int                    ... and typically lasts (for cost estimates)
+    cycle_cost(p, learning) -> (per batch, per world, per robot)   core-seconds per 1000 of
+                                                those cycles of one trial (for cost estimates)
     PERFORMANCE_LAST_TRIALS                     optional: performance is the mean of each run's
                                                 last K trials (movement), else of all trials
     steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)

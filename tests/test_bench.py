@@ -63,6 +63,11 @@ def test_plan_lists_the_smoke_study_batch_shapes() -> None:
     assert figures["estimated_core_s"] == pytest.approx(
         sum(r["estimated_core_s"] for r in figures["shapes"]), abs=0.1)
     assert figures["overall_robot_steps_per_s_per_core"] > 0
+    # beside the timed rates, the planner's cost model of the same batches
+    for row, batches in zip(figures["shapes"], plan_shapes(plan).values(), strict=True):
+        assert row["model_core_s"] == pytest.approx(sum(b.cost() for b in batches), abs=0.1)
+    assert figures["model_core_s"] == pytest.approx(
+        sum(r["model_core_s"] for r in figures["shapes"]), abs=0.1)
 
 
 @pytest.mark.parametrize(

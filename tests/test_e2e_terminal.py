@@ -50,7 +50,7 @@ def _stamped_run(study: str, out: Path) -> list[str]:
     return lines
 
 
-LEARNING_STUDY = """
+MIXED_STUDY = """
 [study]
 name = "eta"
 seed = 5
@@ -58,26 +58,91 @@ trace = "none"
 segment_trials = 8
 
 [[experiment]]
-name = "learn"
+name = "foraging-hand"
 task = "foraging"
-rewards = ["shaped"]
-team_sizes = [8]
-worlds = 8
-trials = 200
+teams = ["homogeneous", "colour"]
+team_sizes = [2, 8]
+worlds = 2
+trials = 64
+
+[[experiment]]
+name = "foraging-learn"
+task = "foraging"
+rewards = ["local", "shaped"]
+team_sizes = [2, 8]
+worlds = 2
+trials = 160
+
+[[experiment]]
+name = "robocup-learn"
+task = "soccer"
+rewards = ["touch"]
+team_sizes = [5]
+worlds = 2
+trials = 96
+
+[[experiment]]
+name = "robocup-control"
+task = "soccer"
+teams = ["control"]
+team_sizes = [5]
+worlds = 2
+trials = 96
+
+[[experiment]]
+name = "simplified-learn"
+task = "soccer"
+rewards = ["local"]
+team_sizes = [4]
+worlds = 2
+trials = 8
+segment_trials = 4
+
+[experiment.params]
+domain = "simplified"
+q_init = "zero"
+
+[[experiment]]
+name = "simplified-control"
+task = "soccer"
+teams = ["control"]
+team_sizes = [4]
+worlds = 2
+trials = 8
+segment_trials = 4
+
+[experiment.params]
+domain = "simplified"
+
+[[experiment]]
+name = "movement-fixed"
+task = "movement"
+teams = ["column", "line"]
+team_sizes = [2, 6]
+worlds = 2
+trials = 48
+
+[[experiment]]
+name = "movement-learn"
+task = "movement"
+rewards = ["local"]
+team_sizes = [2, 6]
+worlds = 2
+trials = 96
 """
-"""Eight foraging learning runs of 8 robots and 200 full-length trials on two workers, committed
-every eight trials (200 segments): on an idle machine with numba's cache warm its trials take
-about half a minute, so lines with 5 s or more left come well after a fifth of the run."""
+"""Every task and kind, whose trials differ in cost by two orders of magnitude (a foraging
+trial of 2 robots against a simplified game of learners), on two workers: 10 batches of 2 to
+20 segments, about a minute on an idle machine with numba's cache warm."""
 
 
 def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp_path):
-    """Every plain line from 20 % of the trials (all of one cost) on, while at least 10 s remain,
-    estimates the time until the driver is done (its last progress line, after the reductions)
-    within a factor of 1.5 either way. The estimate covers the segments; the study's final
-    reductions and report (2 to 4 s here) are outside it and dominate the last seconds. The
-    banner is not among the lines."""
+    """Every plain line from 20 % of the trials on, while at least 10 s remain, estimates the
+    time until the driver is done (its last progress line, after the reductions) within a
+    factor of 1.5 either way, on a study of every task and kind. The estimate covers the
+    segments; the study's final reductions and report (2 to 4 s here) are outside it and
+    dominate the last seconds. The banner is not among the lines."""
     study = tmp_path / "eta.toml"
-    study.write_text(LEARNING_STUDY)
+    study.write_text(MIXED_STUDY)
     lines = _stamped_run(str(study), tmp_path)
     assert not any(BANNER in line for line in lines)
     points = [(float(m[1]), int(m[2]), _seconds(m[3])) for m in map(PLAIN.match, lines) if m]

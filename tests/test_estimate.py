@@ -43,10 +43,40 @@ def test_measured_segments_scale_their_shape_then_their_task() -> None:
     assert est.scale(SOCCER) == 2.0  # no soccer measured: all segments' ratio
     assert est.seconds_left() == (10.0, {"e1": 4.0, "e2": 10.0})
     est.batches["c"] = BatchWork("e2", FORAGING_4, [1.0, 1.0], [1])
-    est.measured("c", 0, 0.5)  # its own shape now: 0.5 s a unit; the task's pooled ratio 4.5/3
-    assert est.scale(FORAGING_4) == 0.5
-    assert est.scale(FORAGING_2) == 2.0
-    assert est.scale(SOCCER) == pytest.approx(4.5 / 3)
+    # its own shape now at 0.5 s a unit; the task's pooled ratio 4.5 / 3 = 1.5; each shape is
+    # drawn toward the task's by one of its segments: (0.5 + 1 x 1.5) / (1 + 1) and
+    # (4 + 2 x 1.5) / (2 + 2)
+    est.measured("c", 0, 0.5)
+    assert est.scale(FORAGING_4) == pytest.approx(1.0)
+    assert est.scale(FORAGING_2) == pytest.approx(1.75)
+    assert est.scale(SOCCER) == pytest.approx(1.5)
+
+
+def test_an_unmeasured_shape_borrows_from_its_task_and_kind_then_its_kind() -> None:
+    hand = shape("foraging", [8], False)
+    est = TimeLeft({"a": BatchWork("e1", FORAGING_2, [1.0, 1.0], [0, 1]),
+                    "h": BatchWork("e1", hand, [1.0, 1.0], [0, 1]),
+                    "x": BatchWork("e2", FORAGING_4, [1.0], [0])}, 1)
+    est.measured("a", 0, 3.0)  # learning: 3 s a unit
+    est.measured("h", 0, 0.5)  # hand-coded: 0.5 s a unit
+    # the study's 3.5 / 2 = 1.75; the learners' (3 + 1.75) / 2 = 2.375 (their one segment
+    # against the study's); foraging's learners (3 + 2.375) / 2; another learning shape of
+    # foraging takes that, not the study's
+    assert est.scale(FORAGING_4) == pytest.approx(2.6875)
+    assert est.scale(shape("foraging", [4], False)) == pytest.approx((0.5 + 1.125) / 2)
+    # a hand-coded soccer shape, its task unmeasured: the hand-coded teams' (0.5 + 1.75) / 2
+    assert est.scale(SOCCER) == pytest.approx(1.125)
+    assert est.scale(shape("soccer", [4], True)) == pytest.approx(2.375)
+
+
+def test_a_cold_segment_counts_only_while_no_warm_one_is_measured() -> None:
+    est = _two_batches(1)
+    est.measured("a", 0, 20.0, warm=False)  # a worker's first: compiling, 10 s a unit
+    assert est.scale(FORAGING_2) == est.scale(SOCCER) == 10.0  # the study's, cold
+    est.measured("b", 0, 3.0)  # warm, another shape of the task: 1 s a unit
+    assert est.scale(FORAGING_2) == est.scale(SOCCER) == 1.0  # its compiling is no rate
+    est.measured("a", 1, 4.0)  # the study 7 / 5; its shape (4 + 2 x 1.4) / (2 + 2)
+    assert est.scale(FORAGING_2) == pytest.approx(1.7)
 
 
 def test_a_segment_in_flight_counts_its_seconds_and_bounds_the_ratio() -> None:
@@ -58,15 +88,18 @@ def test_a_segment_in_flight_counts_its_seconds_and_bounds_the_ratio() -> None:
     assert est.scale(FORAGING_4, {"b": 6.0}) == 1.0
     est.warmed[("foraging", True)] = 2  # each worker has run its first foraging learning one
     # b has run 6 s, twice its cost: counted as if it ended now, its shape and its task take
-    # 2 s a unit (b has a tenth of its 6 s left), and so does a, unmeasured, of the same task:
-    # 8 s; a soccer shape, of no task measured, takes the study's ratio, 2 s a unit too
+    # 2 s a unit (b keeps a quarter of its 6 s so far: 1.5 s), and so does a, unmeasured, of
+    # the same task: 8 s; a soccer shape, of no task measured, takes the study's ratio, 2 s a
+    # unit too
     assert est.scale(FORAGING_4, {"b": 6.0}) == est.scale(FORAGING_2, {"b": 6.0}) == 2.0
     assert est.scale(SOCCER, {"b": 6.0}) == 2.0
     assert est.scale(FORAGING_2, {"b": 2.0}) == 1.0  # within its predicted time: no sign
     total, each = est.seconds_left({"b": 6.0})
-    assert total == pytest.approx(8.0) and each["e2"] == pytest.approx(0.6)
-    est.measured("a", 0, 1.0)  # its own shape measured at half the model: a1 takes 1 s
-    assert est.seconds_left({"b": 8.0})[1] == pytest.approx({"e1": 1.0, "e2": 0.8})
+    assert total == pytest.approx(8.0) and each["e2"] == pytest.approx(1.5)
+    # a's shape measured at half the model; with b's 8 s in flight its task's ratio is 9 / 5,
+    # so a1 takes 2 x (1 + 2 x 1.8) / (2 + 2) = 2.3 s; b keeps a quarter of its 8 s
+    est.measured("a", 0, 1.0)
+    assert est.seconds_left({"b": 8.0})[1] == pytest.approx({"e1": 2.3, "e2": 2.0})
 
 
 def test_nothing_left_is_zero() -> None:
@@ -83,7 +116,7 @@ def test_from_plan_reads_the_manifest_batches_and_earlier_records() -> None:
     left = {b["id"]: range(len(b["segments"])) for b in batches}
     left[first["id"]] = range(1, len(first["segments"]))
     cost = first["segment_costs"][0]
-    est = from_plan(batches, left, {first["id"]: {0: 3 * cost}}, workers=1)
+    est = from_plan(batches, left, {first["id"]: {0: (3 * cost, True)}}, workers=1)
     assert est.batches[first["id"]].started and est.batches[first["id"]].left == list(
         left[first["id"]])
     assert est.scale(est.batches[first["id"]].shape) == pytest.approx(3.0)
@@ -103,4 +136,4 @@ def test_record_seconds_are_the_done_segments_recorded_times() -> None:
               SegmentHealth(done=True, state_ok=True, record={"seconds": 2.0, "warm": True}),
               SegmentHealth(done=True, state_ok=True, record={}),
               SegmentHealth()]
-    assert estimate.record_seconds(health) == {0: 30.0, 1: 2.0}
+    assert estimate.record_seconds(health) == {0: (30.0, False), 1: (2.0, True)}

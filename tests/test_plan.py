@@ -179,11 +179,13 @@ def test_next_batches_keep_started_ones_going_then_costliest_first() -> None:
     plan = make_plan(studies.load("full-study"), 5)
     done = {b.batch_id: 0 for b in plan.batches}
     first = next_batches(plan, done, set(), 2)
-    assert [b.batch_id for b in first] == [  # 8 robots, the local and global learners
-        "foraging.learning.n1-8.r35-39",
-        "foraging.learning.n1-8.r75-79",
+    # the simplified-soccer learners: the longest chains (their games last longest)
+    assert [b.batch_id for b in first] == [
+        "soccer.soccer-simplified.n4.r0-4",
+        "soccer.soccer-simplified.n4.r5-9",
     ]
-    assert {r.team_size for b in first for r in b.runs} == {8}
+    assert min(b.cost() for b in first) >= max(
+        b.cost() for b in plan.batches if b.experiment != "soccer-simplified")
     done[first[0].batch_id] = 1
     again = next_batches(plan, done, {first[1].batch_id}, 1)
     assert again == [first[0]]

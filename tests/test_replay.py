@@ -241,6 +241,41 @@ def test_the_robot_palette_keeps_clear_of_the_objects_and_bins() -> None:
                    for t in taken) > 0.25, colour
 
 
+def _drawn(rgba: tuple[float, ...], layers: int = 1) -> tuple[float, ...]:
+    """A translucent colour as drawn on the white floor, `layers` times over (a rectangle's
+    edge lies on its face: 2)."""
+    alpha = 1 - (1 - rgba[3]) ** layers
+    return tuple(alpha * c + (1 - alpha) for c in rgba[:3])
+
+
+def test_a_movement_frame_draws_robots_and_sites_in_a_colour_the_field_has_not(tmp_path):
+    """A formation's robots and their attachment sites (`targets`) in their behaviour's colour,
+    more than 0.25 (each channel) from every colour of the field (walls, obstacles, the start
+    and finish lines as written and as drawn); drawn without the field no pixel is within 0.12
+    of a line's colour, drawn whole the lines are there."""
+    run = RunSpec("movement", "t", "column", False, 3, 0, 1, (("cap_s", 4.0),))
+    (record,) = traced_records(run, (0,))
+    path = tmp_path / "trial-0.mcap"
+    path.write_bytes(mcap_bytes(record))
+    shown = replay.read_replay(path, ".png", frames=2)
+    frame = shown.frames[-1]
+    (colour,) = shown.behaviours.values()
+    drawn = [p for k, ps in frame.patches.items() if k.startswith(("robot/", "targets"))
+             for p in ps]
+    assert len(drawn) >= 5 and {p.rgba[:3] for p in drawn} == {colour[:3]}
+    lines = {p.rgba for p in shown.static if p.rgba[3] < 1}
+    assert len(lines) == 2  # start and finish
+    field = {p.rgba[:3] for p in shown.static} | {_drawn(c, k) for c in lines for k in (1, 2)}
+    for c in replay.ROBOT_PALETTE:
+        assert min(max(abs(a - b) for a, b in zip(c, f, strict=True)) for f in field) > 0.25, c
+    robots_only = _frame_pixels(replace(shown, static=[]), frame)
+    assert _near(robots_only, colour) > 50
+    whole = _frame_pixels(shown, frame)
+    for line in lines:
+        assert _near(robots_only, line) == _near(robots_only, _drawn(line)) == 0
+        assert _near(whole, _drawn(line), 0.1) > 20
+
+
 def test_a_foraging_frame_has_no_robot_pixel_in_an_attractors_colour(study, records):
     """Drawn without its attractors and zones, a frame has robot pixels in the palette and none
     within 0.12 of an attractor's colour; drawn whole, the attractors' colours are there. The
@@ -257,7 +292,8 @@ def test_a_foraging_frame_has_no_robot_pixel_in_an_attractors_colour(study, reco
     assert sum(_near(robots_only, c) for c in shown.behaviours.values()) > 50
     assert list(again.zones) == ["blue bin", "home zone", "red bin"]
     labels = [h.get_label() for h in replay._legend_handles(again)]
-    assert {"home zone", "red bin", "blue bin", "red attractor", "blue attractor"} <= set(labels)
+    assert {"home zone", "red bin", "blue bin", "red attractor", "blue attractor",
+            "turret (camera)"} <= set(labels)
     assert set(again.behaviours) <= set(labels)
 
 

@@ -91,18 +91,19 @@ STATIC_IDS = ("walls", "obstacles", "zones")
 ROBOT_PALETTE = (
     (0.00, 0.62, 0.55),
     (0.58, 0.40, 0.80),
-    (0.45, 0.75, 0.25),
+    (0.40, 0.50, 0.80),
     (0.95, 0.55, 0.80),
-    (0.55, 0.35, 0.20),
-    (0.45, 0.45, 0.45),
+    (0.60, 0.40, 0.05),
+    (0.55, 0.55, 0.00),
     (0.35, 0.85, 0.95),
-    (0.10, 0.40, 0.25),
+    (0.00, 0.25, 0.55),
     (0.80, 0.70, 0.95),
-    (0.05, 0.05, 0.05),
+    (0.55, 0.00, 0.45),
 )
 """A robot's colour by its behaviour's index (the trial's `behaviours` metadata; cycled): none
-near an object's colour (red and blue attractors, the ball) or a bin's, so that a robot never
-looks like what it goes for (the MCAP's own colours, which Foxglove shows, are left as written)."""
+near an object's colour (red and blue attractors, the ball), a bin's or the field's (walls,
+obstacles, movement's start and finish lines), so that a robot never looks like what it goes
+for or what it avoids (the MCAP's own colours, which Foxglove shows, are left as written)."""
 
 TEAM_FILLS = ((0.35, 0.65, 1.00), (1.00, 0.45, 0.35))
 """A robot's fill by its team where a world holds two (soccer: west, east); its behaviour's
@@ -734,8 +735,9 @@ def _score_text(replay: Replay, frame: Frame) -> str:
 
 
 def _legend_handles(replay: Replay) -> list[Any]:
-    """Legend entries: each behaviour (a disc, or with teams a rim), team (a fill), object kind
-    and foraging zone (the home zone, the bins)."""
+    """Legend entries: each behaviour (a disc, or with teams a rim), team (a fill), object kind,
+    foraging zone (the home zone, the bins) and, where the robots have one, the turret (the
+    camera's heading, thesis 6.6.1)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch as Swatch
 
@@ -753,7 +755,19 @@ def _legend_handles(replay: Replay) -> list[Any]:
                 for k, c in replay.objects.items()]
     handles += [Swatch(facecolor=c, edgecolor="0.3", label=name)
                 for name, c in replay.zones.items()]
+    turret = _turret_colour(replay)
+    if turret is not None:
+        handles.append(Line2D([], [], color=turret, linewidth=2, label="turret (camera)"))
     return handles
+
+
+def _turret_colour(replay: Replay) -> tuple[float, ...] | None:
+    """The colour of the turrets' arrows (entities `turret/<i>`), None where there are none."""
+    for frame in replay.frames:
+        for key, segments in frame.segments.items():
+            if key.startswith("turret/") and segments:
+                return segments[0].rgba
+    return None
 
 
 def _legend(fig: Any, replay: Replay) -> None:

@@ -44,17 +44,55 @@ class BatchWork:
 
 @dataclass
 class _Ratio:
-    """Measured seconds over predicted cost, summed over committed segments."""
+    """Measured seconds over predicted cost, summed over committed segments: warm ones, and
+    cold ones (a worker's first of its task and kind, which also loads and compiles that
+    kind's kernels: a one-off, not a rate), used only where no warm one is measured."""
 
     seconds: float = 0.0
     cost: float = 0.0
+    cold_seconds: float = 0.0
+    cold_cost: float = 0.0
+    count: int = 0
+    """Warm segments summed."""
 
-    def add(self, seconds: float, cost: float) -> None:
-        self.seconds += seconds
-        self.cost += cost
+    def add(self, seconds: float, cost: float, warm: bool = True) -> None:
+        if warm:
+            self.seconds += seconds
+            self.cost += cost
+            self.count += 1
+        else:
+            self.cold_seconds += seconds
+            self.cold_cost += cost
 
     def value(self) -> float | None:
-        return self.seconds / self.cost if self.cost > 0 and self.seconds > 0 else None
+        if self.cost > 0 and self.seconds > 0:
+            return self.seconds / self.cost
+        if self.cold_cost > 0 and self.cold_seconds > 0:
+            return self.cold_seconds / self.cold_cost
+        return None
+
+    def copy(self) -> _Ratio:
+        return _Ratio(self.seconds, self.cost, self.cold_seconds, self.cold_cost, self.count)
+
+    def shrunk(self, prior: float) -> float:
+        """The warm ratio drawn toward `prior` (its parent's) by one mean segment's worth of
+        cost: one segment counts half, four 80 %; `prior` where none is measured."""
+        if self.count == 0 or self.cost <= 0 or self.seconds <= 0:
+            return prior
+        weight = self.cost / self.count
+        return (self.seconds + weight * prior) / (self.cost + weight)
+
+
+IN_FLIGHT_KEEPS = 0.25
+"""A segment in flight past its predicted time is given this share of its time so far still
+to run (it has shown the prediction low; how low, only its end will tell)."""
+
+
+def _keys(s: Shape) -> tuple[object, ...]:
+    """The ratios a shape reads and feeds, nearest first: its own, its task and kind's, its
+    kind's (learning or not, every task: a learner's own work is the model's largest
+    shared error), the study's (None)."""
+    return (s, (s[0], s[3]), ("kind", s[3]), None)
 
 
 @dataclass
@@ -81,39 +119,45 @@ class TimeLeft:
             b.left.remove(segment)
         b.started = True
         self.warmed[(b.shape[0], b.shape[3])] += not warm
-        self.learn(batch_id, segment, seconds)
+        self.learn(batch_id, segment, seconds, warm)
 
-    def learn(self, batch_id: str, segment: int, seconds: float | None) -> None:
-        """Add a committed segment's measured `seconds` to its shape's, task's and the study's
-        ratio of measured to predicted time."""
+    def learn(self, batch_id: str, segment: int, seconds: float | None,
+              warm: bool = True) -> None:
+        """Add a committed segment's measured `seconds` to the ratios of measured to predicted
+        time of its shape, its task and kind, its kind and the study (`_keys`); a cold one
+        (not `warm`) only to the study's, which uses it while no warm one is measured (its
+        compiling says nothing of its shape's rate)."""
         b = self.batches[batch_id]
         if seconds is not None and seconds > 0:
-            for key in (b.shape, b.shape[0], None):
-                self.ratios.setdefault(key, _Ratio()).add(seconds, b.costs[segment])
+            for key in _keys(b.shape) if warm else (None,):
+                self.ratios.setdefault(key, _Ratio()).add(seconds, b.costs[segment], warm)
 
     def scale(self, s: Shape, running: Mapping[str, float] | None = None) -> float:
-        """Measured seconds per cost unit of shape `s`: its own segments', else its task's,
-        else all segments', else 1 (the cost model is in core-seconds). A segment in flight
-        that has run longer than that ratio allows counts as if it ended now (`running`: batch
-        id -> seconds so far): its shape's, task's and the study's ratio are at least that."""
+        """Measured seconds per cost unit of shape `s`: all segments' (else 1: the cost model
+        is in core-seconds), then its kind's, its task and kind's and its own, each drawn
+        toward the one before by one segment's worth (`_Ratio.shrunk`: a shape's few first
+        segments, of trials that differ widely, do not swing it). A segment in flight that has
+        run longer than its ratio allows counts as if it ended now (`running`: batch id ->
+        seconds so far)."""
         live = self._with_running(running or {})
-        for key in (s, s[0], None):
-            ratio = live.get(key)
-            if ratio is not None and ratio.value() is not None:
-                return ratio.value()
-        return 1.0
+        study = live.get(None)
+        value = study.value() if study is not None and study.value() is not None else 1.0
+        for key in reversed(_keys(s)[:-1]):
+            if key in live:
+                value = live[key].shrunk(value)
+        return value
 
     def _with_running(self, running: Mapping[str, float]) -> dict[object, _Ratio]:
         """The ratios with each segment in flight that is over its predicted time added, once
         every worker has run a segment of its task and kind (until then it may be a worker's
         first, which compiles the kind's kernels)."""
-        out = {key: _Ratio(r.seconds, r.cost) for key, r in self.ratios.items()}
+        out = {key: r.copy() for key, r in self.ratios.items()}
         for bid, elapsed in running.items():
             b = self.batches[bid]
             if not b.left or self.warmed[(b.shape[0], b.shape[3])] < self.workers:
                 continue  # perhaps a worker's first of its kind, compiling
             cost = b.costs[b.left[0]]
-            for key in (b.shape, b.shape[0], None):
+            for key in _keys(b.shape):
                 ratio = out.setdefault(key, _Ratio())
                 if elapsed > cost * (ratio.value() or 1.0):
                     ratio.add(elapsed, cost)
@@ -122,13 +166,13 @@ class TimeLeft:
     def remaining(self, batch_id: str, elapsed: float | None = None,
                   scale: float | None = None) -> list[float]:
         """Predicted seconds of each segment of `batch_id` left, the first less the `elapsed`
-        seconds it has been running (at least a tenth of it stays); `scale`: seconds per cost
-        unit (default `self.scale` of the batch's shape)."""
+        seconds it has been running (at least IN_FLIGHT_KEEPS of `elapsed` stays); `scale`:
+        seconds per cost unit (default `self.scale` of the batch's shape)."""
         b = self.batches[batch_id]
         scale = self.scale(b.shape) if scale is None else scale
         out = [b.costs[k] * scale for k in b.left]
         if out and elapsed:
-            out[0] = max(out[0] - elapsed, 0.1 * out[0])
+            out[0] = max(out[0] - elapsed, IN_FLIGHT_KEEPS * elapsed)
         return out
 
     def seconds_left(self, running: Mapping[str, float] | None = None
@@ -172,18 +216,20 @@ def _schedule(est: TimeLeft, running: dict[str, float]) -> tuple[float, dict[str
     return now, finish
 
 
-def record_seconds(health: Iterable[Any]) -> dict[int, float]:
-    """Segment -> measured seconds of a batch's committed segments (`SegmentHealth` with its
-    record)."""
-    return {k: h.record["seconds"] for k, h in enumerate(health)
-            if h.done and h.record and "seconds" in h.record}
+def record_seconds(health: Iterable[Any]) -> dict[int, tuple[float, bool]]:
+    """Segment -> (measured seconds, warm) of a batch's committed segments (`SegmentHealth`
+    with its record; a record without "warm" counts as warm)."""
+    return {k: (h.record["seconds"], bool(h.record.get("warm", True)))
+            for k, h in enumerate(health) if h.done and h.record and "seconds" in h.record}
 
 
 def from_plan(batches: Iterable[Mapping], left: Mapping[str, Iterable[int]],
-              seconds: Mapping[str, Mapping[int, float]], workers: int) -> TimeLeft:
+              seconds: Mapping[str, Mapping[int, tuple[float, bool]]], workers: int
+              ) -> TimeLeft:
     """The estimate of a plan given as manifest.json holds it (`Plan.to_json()["batches"]`),
-    the segments `left` to run per batch id, and the measured `seconds` of committed segments
-    per batch id and segment (earlier sessions' records included)."""
+    the segments `left` to run per batch id, and the measured (seconds, warm) of committed
+    segments per batch id and segment (earlier sessions' records included,
+    `record_seconds`)."""
     works = {}
     for b in batches:
         sizes = b.get("team_sizes") or [b["team_size"]] * len(b["worlds"])
@@ -193,6 +239,6 @@ def from_plan(batches: Iterable[Mapping], left: Mapping[str, Iterable[int]],
                                    started=len(todo) < len(b["segment_costs"]))
     est = TimeLeft(works, workers)
     for bid, measured in seconds.items():
-        for k, s in measured.items():
-            est.learn(bid, k, s)
+        for k, (s, warm) in measured.items():
+            est.learn(bid, k, s, warm)
     return est

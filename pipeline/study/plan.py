@@ -27,6 +27,14 @@ from pipeline.study.spec import Study, trace_selector
 TASKS_PER_CPU = 4
 """Batches wanted per CPU, so that long and short batches even out across the workers."""
 
+SEGMENT_S = 0.1
+"""Core-seconds a segment costs beyond its trials (its shards, state and checkpoint), for
+planning; measured on this project's 2-core machine."""
+
+TRACED_ROBOT_STEP_S = 2e-6
+"""Core-seconds a traced robot-step costs beyond the step (its steps row and replay frame),
+for planning; measured on this project's 2-core machine."""
+
 
 @dataclass(frozen=True)
 class BatchPlan:
@@ -51,21 +59,23 @@ class BatchPlan:
     def cost(self, segment: int | None = None) -> float:
         """Work estimate of one segment, or of the whole batch, in seconds of one core.
 
-        Fitted to measured times of 3000-step foraging trials (engine, sink and commit) on this
-        project's 2-core test machine: a lockstep trial of B worlds of N robots costs
-        0.55 + 0.1 B + 0.01 B N (the worlds share most of the per-step overhead), and tracing
-        it (steps rows and an MCAP replay per world) adds B (1.2 + 0.12 N); both scale with the
-        task's typical trial length / 3000 cycles, N counting every robot of a world. Used for
-        ordering and time-left estimates only."""
+        Each trial of the batch's B worlds costs the task's `cycle_cost` (per batch, per world,
+        per robot, N counting every robot of every world) per 1000 of its typical cycles
+        (`expected_steps`); a segment adds SEGMENT_S (its commit) and TRACED_ROBOT_STEP_S per
+        robot-step it traces. Used for ordering and time-left estimates only."""
         r = self.runs[0]
         task = tasks.get(r.task)
-        b = len(self.runs)
-        robots = sum(task.sim.robots_per_world(run.team_size) for run in self.runs)  # b N
-        steps = task.sim.expected_steps(task.make_params(dict(r.params))) / 3000
+        p = task.make_params(dict(r.params))
+        per_batch, per_world, per_robot = task.sim.cycle_cost(p, r.learning)
+        worlds = len(self.runs)
+        robots = sum(task.sim.robots_per_world(run.team_size) for run in self.runs)
+        cycles = task.sim.expected_steps(p)
+        trial = cycles / 1000 * (per_batch + per_world * worlds + per_robot * robots)
         start, stop = (0, r.trials) if segment is None else self.segments[segment]
         traced = sum(map(trace_selector(self.trace, r.trials), range(start, stop)))
-        untraced = (0.55 + 0.1 * b + 0.01 * robots) * (stop - start)
-        return steps * (untraced + traced * (1.2 * b + 0.12 * robots))
+        commits = len(self.segments) if segment is None else 1
+        return (SEGMENT_S * commits + trial * (stop - start)
+                + TRACED_ROBOT_STEP_S * traced * cycles * robots)
 
     def to_json(self) -> dict[str, Any]:
         """Plain description for manifest.json."""

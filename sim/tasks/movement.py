@@ -234,6 +234,16 @@ def expected_steps(p: MovementParams) -> int:
     return min(max_steps(p), int(round(1.5 * p.field_length / p.speed / p.dt)))
 
 
+def cycle_cost(p: MovementParams, learning: bool) -> tuple[float, float, float]:
+    """Core-seconds per 1000 planned cycles of a batch's trial, (per batch, per world, per
+    robot), for planning, measured on this project's 2-core machine. Fixed teams: a world's
+    slow trial (a jam, a timeout) holds its lane, so each world costs beyond its robots;
+    learning: worlds restart one by one, a cycle's fixed cost is shared by the batch."""
+    if learning:
+        return (0.15, 0.0, 15e-3)
+    return (0.0, 20e-3, 9e-3)
+
+
 def steps_params(steps: int) -> tuple[tuple[str, float], ...]:
     """Overrides giving trials of `steps` cycles (bench): a field one never crosses in time,
     capped after `steps` cycles."""

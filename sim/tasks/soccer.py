@@ -352,9 +352,14 @@ def max_steps(p: SoccerParams) -> int:
     return int(round(p.trial_seconds / p.dt))
 
 
-SECONDS_PER_SIMPLIFIED_GOAL = 14.5
-"""Measured: control against control scores about 4 goals per simulated minute in the
-simplified domain (a 10-goal game lasts about 2.4 minutes). For cost estimates only."""
+SECONDS_PER_SIMPLIFIED_GOAL = 23.0
+"""Measured: control against control scores about 2.6 goals per simulated minute in the
+simplified domain (a 10-goal game lasts about 4,600 cycles of 50 ms). For cost estimates
+only."""
+
+SIMPLIFIED_LEARNER_GAMES = 6.0
+"""Measured: simplified games of learning teams last about six times the control team's
+(their goals come slowly), and a batch waits for its longest. For cost estimates only."""
 
 
 def expected_steps(p: SoccerParams) -> int:
@@ -364,6 +369,18 @@ def expected_steps(p: SoccerParams) -> int:
         per_goal = SECONDS_PER_SIMPLIFIED_GOAL / p.dt
         return min(int(p.step_cap), int(round(p.goals_to_end * per_goal)))
     return max_steps(p)
+
+
+def cycle_cost(p: SoccerParams, learning: bool) -> tuple[float, float, float]:
+    """Core-seconds per 1000 planned cycles of a batch's trial, (per batch, per world, per
+    robot, both teams counted), for planning, measured on this project's 2-core machine:
+    about 2 ms per 1000 robot-steps, and a cycle's fixed cost that learners raise (their
+    queries and updates); simplified learners' games last SIMPLIFIED_LEARNER_GAMES times the
+    planned length."""
+    if not learning:
+        return (0.02, 0.0, 2.0e-3)
+    games = SIMPLIFIED_LEARNER_GAMES if p.simplified else 1.0
+    return (0.08 * games, 0.0, 1.8e-3 * games)
 
 
 def gains_table(p: SoccerParams) -> np.ndarray:
