@@ -129,10 +129,13 @@ rewards = ["local"]
 team_sizes = [2, 6]
 worlds = 2
 trials = 96
+segment_trials = 16
 """
 """Every task and kind, whose trials differ in cost by two orders of magnitude (a foraging
 trial of 2 robots against a simplified game of learners), on two workers: 10 batches of 2 to
-20 segments, about a minute on an idle machine with numba's cache warm."""
+20 segments, about a minute on an idle machine with numba's cache warm. Movement's learners
+commit every 16 trials: their trials' times swing with timeouts, and a study's own batches
+(40 worlds, 25 trials a segment) average far more of them than 4 worlds of 8 trials."""
 
 
 def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp_path):

@@ -236,12 +236,12 @@ def expected_steps(p: MovementParams) -> int:
 
 def cycle_cost(p: MovementParams, learning: bool) -> tuple[float, float, float]:
     """Core-seconds per 1000 planned cycles of a batch's trial, (per batch, per world, per
-    robot), for planning, measured on this project's 2-core machine. Fixed teams: a world's
-    slow trial (a jam, a timeout) holds its lane, so each world costs beyond its robots;
-    learning: worlds restart one by one, a cycle's fixed cost is shared by the batch."""
+    robot), for planning, measured on this project's 2-core machine: a trial lasts until its
+    slowest world is done (a jam, a timeout), so a robot-step costs several times its
+    engine rate; learning adds each robot's queries and updates."""
     if learning:
         return (0.15, 0.0, 15e-3)
-    return (0.0, 20e-3, 9e-3)
+    return (0.08, 0.0, 5e-3)
 
 
 def steps_params(steps: int) -> tuple[tuple[str, float], ...]:
