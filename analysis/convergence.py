@@ -1,4 +1,4 @@
-"""Policy convergence of learning teams (thesis 6.5.2, 7.4; SPEC.md sections 6 and 7).
+"""Policy convergence of learning teams (thesis 6.5.2, 7.4; docs/model.md sections 6 and 7).
 
 The thesis tracks learning rate as the number of policy changes per trial (a policy change is an
 update of a Q-table that changes the greedy action of a state) and reports when the curve

@@ -1,4 +1,4 @@
-"""Behavioural difference, castes and social entropy (thesis chapter 5; SPEC.md section 7).
+"""Behavioural difference, castes and social entropy (thesis chapter 5; docs/model.md section 7).
 
 The three prongs of the thesis's measurement of diversity:
 
@@ -33,7 +33,7 @@ def social_entropy(sizes: Sequence[float] | np.ndarray) -> float:
     """Simple social entropy in bits of castes of these sizes (thesis eq. 5.1, section 5.1.1).
 
     ``H = -sum p_i log2 p_i`` with ``p_i = size_i / sum(sizes)``. With overlapping castes a robot
-    counts once for every caste it belongs to (SPEC.md section 7): castes of sizes (3, 2) in a
+    counts once for every caste it belongs to (docs/model.md section 7): castes of sizes (3, 2) in a
     society of four robots give H(3/5, 2/5) = 0.971, the thesis's 0.97 of Figure 6.15.
 
     sizes: (M,) non-negative caste sizes (counts or weights); zero sizes contribute nothing.
@@ -55,7 +55,8 @@ def meyer_index(sizes: Sequence[float] | np.ndarray) -> float:
 
 
 def castes(D: np.ndarray, h: float) -> list[frozenset[int]]:
-    """C_u clustering with u = 1 at taxonomic level h (thesis section 5.2.2, SPEC.md section 7).
+    """C_u clustering with u = 1 at taxonomic level h (thesis section 5.2.2, docs/model.md section
+    7).
 
     A caste is a maximal set of robots whose pairwise differences are all <= h (with the relative
     tolerance of the module docstring): the maximal cliques of the graph with an edge wherever
@@ -94,7 +95,7 @@ def hierarchic_social_entropy(D: np.ndarray, upper: float | None = 1.0) -> float
 
     D: (N, N) difference matrix. upper: upper limit of integration, 1.0 for the thesis's behavioural
     difference (whose maximum is 1), None for the largest difference in D (general distances,
-    SPEC.md section 7). A single robot, or robots that are all identical, give 0.
+    docs/model.md section 7). A single robot, or robots that are all identical, give 0.
     """
     D = _check_difference_matrix(D)
     pairwise = D[np.triu_indices(D.shape[0], k=1)]
@@ -156,7 +157,7 @@ def system_neural_diversity(D: np.ndarray) -> float:
     """System Neural Diversity: the mean pairwise difference (Bettini et al. 2023).
 
     SND's aggregation (the mean over all pairs of robots) applied to the thesis's behavioural
-    difference; SPEC.md section 7 reports it beside Balch's entropies.
+    difference; docs/model.md section 7 reports it beside Balch's entropies.
 
     D: (N, N) difference matrix. Returns the mean of the off-diagonal entries; 0 for N < 2.
     """

@@ -1,6 +1,6 @@
 """Cooperative movement's own results table: the data of Figures 8.8, 8.9 and 8.11 in the
-thesis's units, with the trial statistics behind them (thesis 8.4-8.6, SPEC.md sections 5 and 9).
-Plain rows in, plain rows out: the pipeline's reductions (`pipeline.tasks`: a task's results
+thesis's units, with the trial statistics behind them (thesis 8.4-8.6, docs/model.md sections 5 and
+9). Plain rows in, plain rows out: the pipeline's reductions (`pipeline.tasks`: a task's results
 module) call `table_rows` for every experiment of the movement task and write the final table
 `TABLE`.
 

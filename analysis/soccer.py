@@ -1,5 +1,5 @@
 """Robot soccer's own results table: Table 7.3 of the thesis, reduced from a study's runs
-(thesis 7.4-7.6, SPEC.md sections 4 and 9). Plain rows in, plain rows out: the pipeline's
+(thesis 7.4-7.6, docs/model.md sections 4 and 9). Plain rows in, plain rows out: the pipeline's
 reductions (`pipeline.tasks`: a task's results module) call `table_rows` for every experiment of
 the soccer task and write the rows as the final table `TABLE`.
 

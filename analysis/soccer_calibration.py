@@ -1,6 +1,6 @@
 """Soccer's calibration table: the fixed RoboCup teams measured here beside SoccerBots' own
 numbers (`analysis.soccer_oracle`), each marked inside or outside the oracle's 95 % interval
-(SPEC.md section 4). Rows come from the fixed-team soccer runs against the control team of any
+(docs/model.md section 4). Rows come from the fixed-team soccer runs against the control team of any
 study (the built-in `soccer-calibration`); plain rows in, plain rows out, like `analysis.soccer`.
 """
 

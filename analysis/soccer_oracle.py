@@ -1,7 +1,8 @@
-"""SoccerBots' own numbers, the reference of the `soccer_calibration` table (SPEC.md section 4).
+"""SoccerBots' own numbers, the reference of the `soccer_calibration` table (docs/model.md section
+4).
 
 Measured with TeamBots 2.0e run headless (the unmodified release, robocupng.dsc's noisy ball,
-2-minute games, 50 ms steps); source: teambots/reference/summary.txt beside SPEC.md, sections
+2-minute games, 50 ms steps); source: the oracle harness's reference/summary.txt, sections
 (a) "SchemaDemo vs SchemaDemo" (SD_SD_noise_2min, 500 games) and (b, c) "X vs SchemaDemo"
 (400 games each, 200 on either side). SchemaDemo is the control team's lineage (goalie and
 forwards); SchemaDemoAllFwd is it with every player a forward.

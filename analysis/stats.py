@@ -58,7 +58,7 @@ def spearman(
 
     Each sample is replaced by its ranks, ties taking their mid-rank; ``r_s`` is the linear
     (Pearson) correlation of the ranks (eq. B.1) and ``p = erfc(|r_s| sqrt(N) / sqrt(2))``
-    (eq. B.2, with sqrt(N) as SPEC.md section 7 and Appendix B print it), the probability of a
+    (eq. B.2, with sqrt(N) as docs/model.md section 7 and Appendix B print it), the probability of a
     correlation this strong arising by chance.
 
     x, y: (N,) paired samples, N >= 2.

@@ -1,8 +1,8 @@
 """Task and reward taxonomy of thesis chapter 4, and the classifications of chapters 6 to 9.
 
-Plain data, imported by tasks and reward functions to tag themselves (ARCHITECTURE.md) and by the
-reports, which print the thesis's classification and findings beside the measured results
-(SPEC.md section 8):
+Plain data, imported by tasks and reward functions to tag themselves (docs/architecture.md) and by
+the reports, which print the thesis's classification and findings beside the measured results
+(docs/model.md section 8):
 
 - `TaskTag`: the task descriptors of Table 4.1, grouped by `TASK_TAG_CATEGORIES`;
 - `RewardSource`, `RewardRelation`, `RewardTime`, `RewardLocality`, `RewardContinuity`: the five

@@ -1,4 +1,4 @@
-"""Foraging teams and reward functions (thesis 6.2.3, 6.4; SPEC.md section 3).
+"""Foraging teams and reward functions (thesis 6.2.3, 6.4; docs/model.md section 3).
 
 Hand-coded teams are FSAs over the perceptual features of Table 6.2 (perceptual sequencing),
 vectorised over (B, N): each robot has a role, each role a transition function from
@@ -242,7 +242,7 @@ def reward_kernel(kinds, delivered, picked, dropped, progress, out) -> None:
 
     R_local (thesis 6.4): +1 to the robot that delivered, else -1. R_global: +1 to every robot
     when any robot of its team delivered, else -1. R_shaped = R_event + R_progress (R_intruder
-    not used, SPEC.md section 3): R_event +1 delivered, +1 picked up, -3 dropped outside its
+    not used, docs/model.md section 3): R_event +1 delivered, +1 picked up, -3 dropped outside its
     bin, else -1; R_progress +0.5 / -0.5 when holding an attractor and moving towards / away
     from its bin. (One kernel for the engine's compiled trials and the functions below.)"""
     B, N = delivered.shape
@@ -284,7 +284,7 @@ def reward_global(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
 
 
 def reward_shaped(ev, team_size: int = 0, p: Any = None) -> np.ndarray:
-    """R_shaped = R_event + R_progress (thesis 6.4; R_intruder not used, SPEC.md section 3).
+    """R_shaped = R_event + R_progress (thesis 6.4; R_intruder not used, docs/model.md section 3).
 
     R_event: +1 delivered, +1 picked up, -3 dropped outside its bin, else -1;
     R_progress: +0.5 / -0.5 when holding an attractor and moving towards / away from its bin.

@@ -1,4 +1,4 @@
-"""Cooperative movement teams and reward functions (thesis 8.4, 8.5; SPEC.md section 5).
+"""Cooperative movement teams and reward functions (thesis 8.4, 8.5; docs/model.md section 5).
 
 Fixed teams are homogeneous: every robot uses the same formation for the whole trial (8.4).
 A learning robot perceives one state and picks one of the four assemblages; the engine queries

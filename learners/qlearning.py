@@ -2,10 +2,10 @@
 
 Q(s,a) <- (1 - alpha) Q(s,a) + alpha (r + gamma max_u Q(s',u)). Greedy actions break ties to the
 lowest index; with probability epsilon a random action is taken instead, epsilon starting at 0.1
-and multiplied by 0.99 at every query, never reset (SPEC.md section 6). As in Clay's learning
+and multiplied by 0.99 at every query, never reset (docs/model.md section 6). As in Clay's learning
 selector, a robot's learner is queried when its perceptual state changes, with the reward of that
 step. A trial ends with a terminal update Q(s,a) <- (1 - alpha) Q(s,a) + alpha r using the last
-reward. Where the thesis leaves the driving of the learner open (SPEC.md section 7, "Where the
+reward. Where the thesis leaves the driving of the learner open (docs/model.md section 7, "Where the
 thesis is silent"), each reading is a parameter of `QParams`; the `sensitivity` study measures
 what each changes.
 
@@ -39,7 +39,8 @@ class QParams:
     comes from (Clay's `i_Learner_id`), and no variant reproduces the thesis better (the
     `sensitivity` study; README "Modelling choices").
     query_reward: the reward a query sees: "step" (that cycle's, as both Clay nodes do) or
-      "accumulated" (the sum since the robot's last query; SPEC.md 7 names it as a reading).
+      "accumulated" (the sum since the robot's last query; docs/model.md section 7 names it as a
+      reading).
     terminal: the update at the end of a trial, Clay's `endTrial(Vn, r)`: "zero" (default,
       Vn = 0: target r, as the code this follows does), "bootstrap" (Vn = max_u Q(s_T, u) of the
       robot's current state: a trial ends on a clock, not in a goal state, so its end is not
@@ -49,7 +50,8 @@ class QParams:
     q_init: "uniform" (uniform in [-1, 1)) or "zero". Uniform is the default because the thesis
       starts its foraging learners "with random Q-tables, thus random, poorly performing
       policies" so that "the teams are initially maximally diverse" (6.4), and its RoboCup and
-      movement learners uniform in [-1, 1) (7.4, 8.4); simplified soccer starts at zero (SPEC.md 4).
+      movement learners uniform in [-1, 1) (7.4, 8.4); simplified soccer starts at zero
+      (docs/model.md section 4).
     """
 
     alpha: float = 0.2

@@ -1,4 +1,4 @@
-"""Soccer teams and reward functions (thesis 7.2, 7.3, 7.6; SPEC.md section 4).
+"""Soccer teams and reward functions (thesis 7.2, 7.3, 7.6; docs/model.md section 4).
 
 Hand-coded teams are lookup tables from perceptual features to assemblages (7.2: "the strategies
 may be equivalently viewed as lookup tables", Table 7.1), one per role, vectorised over (B, N).

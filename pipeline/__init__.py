@@ -1,6 +1,6 @@
 """The batch pipeline: a study file in, simulated trials fanned out over Ray, tables out.
 
-Stages, in the order data flows through them (ARCHITECTURE.md, "Layout" and "The pipeline"):
+Stages, in the order data flows through them (docs/architecture.md, "Layout" and "The pipeline"):
 
     study/     study file (TOML) -> validated `Study` -> `Plan` of batches of `RunSpec`s
     simulate/  a batch of `RunSpec`s -> `RunRecord`s / `TrialRecord`s handed to a sink

@@ -1,4 +1,4 @@
-"""The `pipeline` command line (typer): ARCHITECTURE.md, "The command line".
+"""The `pipeline` command line (typer): docs/architecture.md, "The command line".
 
 Exit status: 0 done, 1 a failure while running (or the folder is in use), 2 a bad command line,
 study file or output folder (nothing written), 130 interrupted (run the same command to resume).

@@ -61,7 +61,7 @@ class RunSpec:
 
     @property
     def key(self) -> tuple[str, str, str, int, int]:
-        """The run's key for seeding (ARCHITECTURE.md, "Randomness and determinism")."""
+        """The run's key for seeding (docs/architecture.md, "Randomness and determinism")."""
         return (self.task, self.experiment, self.variant, self.team_size, self.world)
 
 
@@ -159,7 +159,7 @@ class TrialRecord:
 
 @dataclass
 class RunRecord:
-    """What a run leaves at its end (thesis 6.4, SPEC.md section 6).
+    """What a run leaves at its end (thesis 6.4, docs/model.md section 6).
 
     final_policy: (N, S) int greedy action per state at the end of the last trial (learning
     teams), None for hand-coded teams.

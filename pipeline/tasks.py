@@ -1,6 +1,6 @@
 """The task registry: every task the engine can run, behind one uniform surface.
 
-ARCHITECTURE.md, "The simulation core": a task is one module under `sim/tasks/` (its world) and
+docs/architecture.md, "The simulation core": a task is one module under `sim/tasks/` (its world) and
 one under `learners/` (its teams and rewards), which do not import each other; this registry
 joins them, and is the only place in `pipeline` that names a task. The engine, planner, study
 validation, sinks, MCAP writer and reductions go through `get(name)`.
@@ -94,7 +94,7 @@ class Task:
     """Further results modules of the task, each one table more (soccer's calibration)."""
     learner_defaults: tuple[tuple[str, Any], ...] = ()
     """The task's own defaults of Q-learner parameters (`learners.qlearning.QParams` names),
-    where its reading differs from the learner's shared default (SPEC.md section 6)."""
+    where its reading differs from the learner's shared default (docs/model.md section 6)."""
     """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays
     whole trials of the task's worlds (learning or hand-coded) in one compiled call, the
     engine's cycle with the same numbers (named, not imported: the engine's stage holds it)."""
@@ -186,7 +186,8 @@ def get(name: str) -> Task:
 
 ENGINE_PARAMS = {"evaluation_trials": 0}
 """Run-level parameters: the last `evaluation_trials` trials of a learning run act greedily
-with learning frozen (the lab calibration of SPEC.md section 9: train 300 trials, evaluate 5)."""
+with learning frozen (the lab calibration of docs/model.md section 9: train 300 trials, evaluate
+5)."""
 
 
 def task_defaults(task: str) -> dict[str, Any]:

@@ -4,7 +4,7 @@ functions called from compiled loops (`each_body`, `step_space`: no Python betwe
 
 pymunk runs a Python velocity function or collision callback through cffi on every physics step
 it applies (a few microseconds a call, and soccer makes about two calls per world per substep:
-the ball's rolling friction and the robot-ball bump rule of SPEC.md section 4). A compiled
+the ball's rolling friction and the robot-ball bump rule of docs/model.md section 4). A compiled
 callback does the same arithmetic on the bodies' fields in Chipmunk's own structs:
 
 - `cpBody` (chipmunk_structs.h, Chipmunk 7 as pymunk builds it): two function pointers, m, m_inv,

@@ -1,8 +1,8 @@
-"""Batched rigid-body physics: B pymunk Spaces stepped in lockstep (ARCHITECTURE.md, core).
+"""Batched rigid-body physics: B pymunk Spaces stepped in lockstep (docs/architecture.md, core).
 
 Each world keeps its own `pymunk.Space`, so a world's results do not depend on which batch it is
 in. Robots are dynamic circles with infinite moment, each dragged by a kinematic control body
-through a `PivotJoint` with max_bias 0 and bounded max_force (SPEC.md section 1): the control
+through a `PivotJoint` with max_bias 0 and bounded max_force (docs/model.md section 1): the control
 body carries the commanded velocity, the joint pulls the robot along, and contacts with walls,
 obstacles and other robots win over the bounded joint, so robots never pass through anything.
 `collision_slop` bounds the resting penetration (2 mm by default, under the 1 cm of the spec).

@@ -20,12 +20,13 @@ import numpy as np
 from numba import guvectorize, njit, vectorize
 
 INFINITE_REPULSION = 1e6
-"""Stand-in for the infinite magnitude of Appendix A inside the safety margin (SPEC.md 2)."""
+"""Stand-in for the infinite magnitude of Appendix A inside the safety margin (docs/model.md
+section 2)."""
 
 VECTOR_SUMS = ("clip", "normalise")
-"""How an assemblage's summed vector becomes a command: "clip" (SPEC.md 2, Clay's weighted sum:
-a sum longer than 1 is cut to length 1) or "normalise" (every non-zero sum scaled to length 1:
-chapter 2's "the vectors are summed and normalized", read literally)."""
+"""How an assemblage's summed vector becomes a command: "clip" (docs/model.md section 2, Clay's
+weighted sum: a sum longer than 1 is cut to length 1) or "normalise" (every non-zero sum scaled to
+length 1: chapter 2's "the vectors are summed and normalized", read literally)."""
 
 CLIP, NORMALISE = 0, 1
 """`VECTOR_SUMS` as the integer codes the kernels take."""
@@ -183,7 +184,7 @@ def avoid(away: np.ndarray, r: np.ndarray, sphere: float, margin: float) -> np.n
     away: (..., K) complex vectors pointing from each object towards the robot (any length);
     r: (..., K) distances used for the magnitude (np.inf for objects not sensed).
     Returns (...) complex. Where the sum is longer than 1 it takes the largest single
-    magnitude instead, as Clay's array avoid does (SPEC.md section 2).
+    magnitude instead, as Clay's array avoid does (docs/model.md section 2).
     """
     with np.errstate(**_QUIET):
         return _avoid(np.asarray(away, dtype=np.complex128), np.asarray(r, dtype=np.float64),

@@ -1,7 +1,7 @@
 """Shared helpers for the pipeline's command-line and end-to-end tests.
 
 The end-to-end tests drive the real `pipeline` command in subprocesses with an embedded Ray
-(ARCHITECTURE.md, "The pipeline") and compare what two runs wrote, table by table.
+(docs/architecture.md, "The pipeline") and compare what two runs wrote, table by table.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The read-side commands on a planned study folder, `studies`, and the `bench` registration
-(ARCHITECTURE.md, "The command line")."""
+(docs/architecture.md, "The command line")."""
 
 from __future__ import annotations
 

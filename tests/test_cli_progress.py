@@ -1,5 +1,5 @@
 """The progress display: plain log lines when stdout is not a terminal, time-left arithmetic
-(ARCHITECTURE.md, "The pipeline": Executor)."""
+(docs/architecture.md, "The pipeline": Executor)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Broken study files and bad flags: exit status 2, a message naming the file, the key path and
-the problem, and nothing written (ARCHITECTURE.md, "The pipeline": Study)."""
+the problem, and nothing written (docs/architecture.md, "The pipeline": Study)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Tests of analysis.diversity against the worked examples of thesis chapter 5 and 6.5.3 (with the
-corrections of SPEC.md section 7, errata) and against the properties the thesis claims."""
+corrections of docs/model.md section 7, errata) and against the properties the thesis claims."""
 
 from __future__ import annotations
 
@@ -198,8 +198,8 @@ def test_scaled_figure_5_10_at_h_0_51(scale, entropy):
 
 
 def test_figure_6_15_at_h_0_2_gives_two_castes_and_one_bit():
-    # SPEC.md errata 3: d(0, 2) = 0.203 and d(1, 2) = 0.378 exceed 0.2, so the castes are
-    # {0, 1}, {2, 3} and H = 1.0, not the text's {0, 1, 2}, {2, 3} and 0.97.
+    # docs/model.md section 7, erratum 3: d(0, 2) = 0.203 and d(1, 2) = 0.378 exceed 0.2, so the
+    # castes are {0, 1}, {2, 3} and H = 1.0, not the text's {0, 1, 2}, {2, 3} and 0.97.
     assert castes(FIGURE_6_15, 0.2) == [fs(0, 1), fs(2, 3)]
     assert entropy_at(FIGURE_6_15, 0.2) == pytest.approx(1.0)
     # The text's castes (H = 0.97) appear only once h reaches d(1, 2) = 0.378.
@@ -237,7 +237,8 @@ def test_bad_difference_matrices_are_rejected():
 
 @pytest.mark.parametrize("x", [1e-6, 1e6])
 def test_triangle_societies_of_5_2_4(x):
-    # SPEC.md errata 1: H(2/3, 1/3) = 0.918, so S(R_2x) = 2.503x and S(R_4x) = 4.340x.
+    # docs/model.md section 7, erratum 1: H(2/3, 1/3) = 0.918, so S(R_2x) = 2.503x and S(R_4x) =
+    # 4.340x.
     s2 = hierarchic_social_entropy(triangle(x, 2), upper=None)
     s4 = hierarchic_social_entropy(triangle(x, 4), upper=None)
     assert s2 == pytest.approx(2.503 * x, rel=5e-4)
@@ -379,7 +380,8 @@ def test_outlier_moving_farther_never_lowers_entropy(D, d, step):
 
 
 def test_table_5_5_behavioral_difference_is_0_60():
-    # SPEC.md errata 2: the difference in state 1110 is 0.05, so D(r_red, r_blue) = 0.60.
+    # docs/model.md section 7, erratum 2: the difference in state 1110 is 0.05, so D(r_red, r_blue)
+    # = 0.60.
     D = behavioral_difference(table_5_4_policies(), table_5_5_visits())
     assert D.shape == (2, 2)
     assert D[0, 1] == pytest.approx(0.60, abs=1e-12)

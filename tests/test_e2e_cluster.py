@@ -1,6 +1,6 @@
 """A two-node Ray cluster on the loopback interface whose nodes cannot see the output folder:
 `pipeline run --address` runs the smoke study on both nodes, and only the driver writes the
-store (ARCHITECTURE.md, "The pipeline": Executor, on a cluster; workers hand a segment's files
+store (docs/architecture.md, "The pipeline": Executor, on a cluster; workers hand a segment's files
 back through Ray's object store).
 
 Each node is a `ray start --block` in a mount namespace of its own (`unshare -m`, as root, as CI

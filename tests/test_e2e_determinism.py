@@ -1,5 +1,5 @@
 """Determinism: one worker or two (hence other batch sizes, another grouping of runs into
-batches and another order of segments) give identical shards and tables (ARCHITECTURE.md,
+batches and another order of segments) give identical shards and tables (docs/architecture.md,
 "Randomness and determinism")."""
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
-"""Store integrity end to end (ARCHITECTURE.md, "Store"; `pipeline.store.integrity`): each kind of
-damage to a finished study folder is named by `pipeline status`, refused by `pipeline query` and
-`pipeline tables` (exit 2, no traceback), and rebuilt by `pipeline run` to exactly the bits of an
-undamaged run; a disk that fills up fails a run cleanly and the same command finishes it once
-there is space."""
+"""Store integrity end to end (docs/architecture.md, "Store"; `pipeline.store.integrity`): each
+kind of damage to a finished study folder is named by `pipeline status`, refused by `pipeline
+query` and `pipeline tables` (exit 2, no traceback), and rebuilt by `pipeline run` to exactly the
+bits of an undamaged run; a disk that fills up fails a run cleanly and the same command finishes it
+once there is space."""
 
 from __future__ import annotations
 

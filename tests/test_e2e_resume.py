@@ -1,7 +1,7 @@
 """Resume: a driver killed with SIGKILL part-way and run again (on another number of workers,
 which keeps the study's first plan), a driver stopped with Ctrl-C, and a Ray worker killed in the
 middle of a segment all end with exactly what an uninterrupted run writes: no trial missing or
-duplicated (ARCHITECTURE.md, "Randomness and determinism" and "Store")."""
+duplicated (docs/architecture.md, "Randomness and determinism" and "Store")."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The smoke study end to end through the real CLI and an embedded Ray: tables, SQL, status,
-and a second run that finds nothing left to do (ARCHITECTURE.md, "The pipeline")."""
+and a second run that finds nothing left to do (docs/architecture.md, "The pipeline")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The engine: behaviour, determinism and batch independence (ARCHITECTURE.md)."""
+"""The engine: behaviour, determinism and batch independence (docs/architecture.md)."""
 
 import numpy as np
 import pytest

@@ -1,6 +1,6 @@
 """Robot soccer through the engine (the task interface, issue 9): both teams in one world, games
 that end at different steps in different worlds, determinism whatever the batch or the segments,
-and what the records carry (thesis chapter 7, SPEC.md section 4)."""
+and what the records carry (thesis chapter 7, docs/model.md section 4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Perceptual features of Table 6.2 on constructed scenes (SPEC.md section 3)."""
+"""Perceptual features of Table 6.2 on constructed scenes (docs/model.md section 3)."""
 
 import numpy as np
 import pytest

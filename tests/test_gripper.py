@@ -1,6 +1,6 @@
-"""Gripper rules of multi-foraging (SPEC.md section 3): capture, carry, drop, delivery, hand-off,
-with the capture disc round the centre (`DISC_BODY`; tests/test_foraging_readings.py tests the
-gripper point)."""
+"""Gripper rules of multi-foraging (docs/model.md section 3): capture, carry, drop, delivery,
+hand-off, with the capture disc round the centre (`DISC_BODY`; tests/test_foraging_readings.py
+tests the gripper point)."""
 
 import numpy as np
 

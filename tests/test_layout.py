@@ -1,6 +1,6 @@
-"""The project's layout rules (`pipeline/__init__.py`, ARCHITECTURE.md "Layout"): imports run one
-way between the top-level packages and between the stages of `pipeline`, and no two modules share
-a name unless they are the same task seen from different layers."""
+"""The project's layout rules (`pipeline/__init__.py`, docs/architecture.md "Layout"): imports run
+one way between the top-level packages and between the stages of `pipeline`, and no two modules
+share a name unless they are the same task seen from different layers."""
 
 from __future__ import annotations
 

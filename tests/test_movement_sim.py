@@ -1,4 +1,4 @@
-"""Cooperative movement worlds (thesis chapter 8, Table A.3; SPEC.md section 5): attachment
+"""Cooperative movement worlds (thesis chapter 8, Table A.3; docs/model.md section 5): attachment
 sites, formations settling, crossing times, the cap, physics bounds and parameter checks, on
 real pymunk worlds."""
 
@@ -232,7 +232,8 @@ def test_sites_that_tie_rank_the_one_ahead_first():
 
 def test_a_robot_at_the_fields_edge_is_clamped_not_repelled():
     # 5 cm from the side wall (centre 0.3 m from y = 0), no obstacles: with clamped edges
-    # (SPEC.md 5) avoid_static_obstacles is zero; with walls, the wall is inside the margin.
+    # (docs/model.md section 5) avoid_static_obstacles is zero; with walls, the wall is inside the
+    # margin.
     start = [[30.0, 0.3]]
     b = np.full((1, 1), m.NO_FORMATION)
     w = worlds(OPEN, start)

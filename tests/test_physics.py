@@ -1,4 +1,4 @@
-"""Robots cannot pass through walls, obstacles or each other (SPEC.md section 1)."""
+"""Robots cannot pass through walls, obstacles or each other (docs/model.md section 1)."""
 
 import numpy as np
 

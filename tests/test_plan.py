@@ -1,4 +1,4 @@
-"""Plan: runs, batches and segments (ARCHITECTURE.md, "The pipeline": Plan)."""
+"""Plan: runs, batches and segments (docs/architecture.md, "The pipeline": Plan)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Vectorised Q-learner (thesis 2.3.2, SPEC.md section 6) on hand-computed updates."""
+"""Vectorised Q-learner (thesis 2.3.2, docs/model.md section 6) on hand-computed updates."""
 
 import numpy as np
 import pytest

@@ -26,7 +26,7 @@ STATES = 8
 
 
 def _roles(condition: str, n: int) -> list[int]:
-    """Caste labels of the hand-coded teams (SPEC.md section 3)."""
+    """Caste labels of the hand-coded teams (docs/model.md section 3)."""
     if condition == "homogeneous":
         return [0] * n
     if condition == "territorial":

@@ -101,7 +101,7 @@ def test_a_partial_study_says_what_is_missing():
 def test_castes_over_h_of_the_thesis_example():
     levels = {round(h, 3): (castes, H) for h, castes, H in figures.caste_levels(FIGURE_6_15)}
     assert levels[0.0] == ([[0], [1], [2], [3]], 2.0)
-    assert levels[0.199] == ([[0, 1], [2, 3]], 1.0)  # h = 0.2 (SPEC.md erratum 3)
+    assert levels[0.199] == ([[0, 1], [2, 3]], 1.0)  # h = 0.2 (docs/model.md section 7, erratum 3)
     assert levels[0.203][0] == [[0, 1], [0, 2], [2, 3]]
     run = {"run_id": "foraging.learning.shaped.n4.w0", "task": "foraging",
            "experiment": "learning", "condition": "shaped", "team_size": 4,

@@ -1,4 +1,4 @@
-"""Motor schema formulas (Appendix A, SPEC.md section 2) on hand-computed cases."""
+"""Motor schema formulas (Appendix A, docs/model.md section 2) on hand-computed cases."""
 
 import numpy as np
 import pytest

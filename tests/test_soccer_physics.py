@@ -1,4 +1,4 @@
-"""Soccer physics and rules against hand calculation (thesis 7.1, SPEC.md section 4).
+"""Soccer physics and rules against hand calculation (thesis 7.1, docs/model.md section 4).
 
 Real pymunk worlds; scripted scenes place the bodies with `SoccerWorlds.place` and drive robots
 with explicit commands (`step(behaviour, command)`), so each rule is seen alone.
@@ -289,7 +289,7 @@ def test_mirror_symmetry_control_against_control():
     assert m - half <= 0.0 <= m + half
 
 
-# --- SoccerBots' mechanics (the defaults; SPEC.md section 4, TeamBots 2.0e) ------------------
+# --- SoccerBots' mechanics (the defaults; docs/model.md section 4, TeamBots 2.0e) ---------------
 
 
 def test_standing_robot_touched_by_a_rolling_ball():

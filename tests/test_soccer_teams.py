@@ -171,7 +171,7 @@ def test_brispec_back_player_guards_its_goal():
 
 
 def test_soccer_learners_are_queried_on_a_reward_change_by_default():
-    # Clay's i_StepLearner_id (SPEC.md section 6): a goal changes every learner's reward, so
+    # Clay's i_StepLearner_id (docs/model.md section 6): a goal changes every learner's reward, so
     # every learner is updated with it; the state-change selector stays a value
     from dataclasses import fields
 

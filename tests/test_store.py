@@ -1,4 +1,4 @@
-"""Store: lock, study identity, --fresh, checkpoints, manifest (ARCHITECTURE.md, "Store")."""
+"""Store: lock, study identity, --fresh, checkpoints, manifest (docs/architecture.md, "Store")."""
 
 from __future__ import annotations
 

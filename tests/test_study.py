@@ -1,5 +1,5 @@
-"""Study files: loading, resolution, hashing, scale and trace policies (ARCHITECTURE.md,
-"The pipeline": Study; SPEC.md section 9)."""
+"""Study files: loading, resolution, hashing, scale and trace policies (docs/architecture.md,
+"The pipeline": Study; docs/model.md section 9)."""
 
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def test_full_study_matches_spec_section_9() -> None:
     assert fixed.total_trials() == 8_000
     assert moving.rewards == ("local", "global") and moving.trials == 300
     assert moving.team_sizes == tuple(range(1, 9)) and moving.total_trials() == 24_000
-    assert s.total_trials() == 101_500  # SPEC.md section 9: about 101,000
+    assert s.total_trials() == 101_500  # docs/model.md section 9: about 101,000
 
 
 def test_params_resolve_every_default_and_accept_int_for_float() -> None:

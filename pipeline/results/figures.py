@@ -419,7 +419,7 @@ def dendrogram(run: dict) -> Drawn:
                  "behavioural difference at every taxonomic level h; hierarchic social entropy "
                  "is the area under H(R, h).",
                  "Figure 6.15/6.16's example (shaped, 4 robots): castes {0,1,2}, {2,3} at "
-                 "h = 0.2, H = 0.97 (SPEC.md section 7, erratum 3: the printed matrix gives "
+                 "h = 0.2, H = 0.97 (docs/model.md section 7, erratum 3: the printed matrix gives "
                  "{0,1}, {2,3}, H = 1.0)", fig, text)
 
 

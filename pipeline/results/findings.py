@@ -11,7 +11,7 @@ Ids: F foraging (F1 to F6 in the order other issues cite, then F7), S soccer, M 
 movement, T Table 9.2's correlation sign per task, L the laboratory calibration (Tables 6.3, 6.4).
 
 Which rows a claim reads. Experiments are recognised by what they hold, not by name: the lab
-calibration is the foraging experiment whose learning rows have an evaluation window (SPEC.md
+calibration is the foraging experiment whose learning rows have an evaluation window (docs/model.md
 section 9, `evaluation_trials`); the other foraging experiments are the simulation's, split into
 hand-coded and learning families; soccer rows are told apart by the `soccer` table's domain,
 opponent and gamma; movement's by family. When several (experiment, sweep) variants hold a role,
@@ -64,7 +64,7 @@ TABLE_9_2_FORMATIONS = ("diamond", "line", "column")
 """Table 9.2's fixed strategies of cooperative movement: "homogeneous diamond, homogeneous
 line, homogeneous column" (no_formation is not among them)."""
 
-# The thesis's amount of data per estimate (SPEC.md section 9), counted in independent runs
+# The thesis's amount of data per estimate (docs/model.md section 9), counted in independent runs
 # (worlds), one number per run: the trials of one learning run are not independent samples, the
 # runs are (6.3.1 averages "the teams in each of the five randomly generated environments"); and
 # the learning runs' length.

@@ -1,4 +1,4 @@
-"""Read-only SQL over a study's store with DuckDB (ARCHITECTURE.md, "The command line":
+"""Read-only SQL over a study's store with DuckDB (docs/architecture.md, "The command line":
 `pipeline query DIR "SQL"`).
 
 `connect` opens an in-memory DuckDB with one view per table that exists in the store: the shard

@@ -1,5 +1,5 @@
-"""Reductions: fold a study's shards into the tables of `<store>/tables/` (ARCHITECTURE.md,
-"Reductions"; SPEC.md section 7; thesis 6.3, 6.5, 7.4-7.6, 8.4-8.5, Table 9.2).
+"""Reductions: fold a study's shards into the tables of `<store>/tables/` (docs/architecture.md,
+"Reductions"; docs/model.md section 7; thesis 6.3, 6.5, 7.4-7.6, 8.4-8.5, Table 9.2).
 
 Two stages, so that reduction overlaps simulation:
 
@@ -21,8 +21,8 @@ Choices where the thesis leaves room (each also visible in the tables):
 - Performance is the mean over all trials of all worlds (or runs) of a condition and team size,
   with a Student-t 95 % interval over those trials (thesis 6.3.1 averages "the teams in each of
   the five randomly generated environments over 100 trials"). Window: all trials, except the last
-  `evaluation_trials` of runs that set it (the lab calibration, SPEC.md section 9) and the last 50
-  trials of cooperative-movement runs (SPEC.md section 5); column `window` says which.
+  `evaluation_trials` of runs that set it (the lab calibration, docs/model.md section 9) and the
+  last 50 trials of cooperative-movement runs (docs/model.md section 5); column `window` says which.
 - Diversity of learning teams: D = `behavioral_difference(final policy, visit profile)` (eq. 5.8);
   of hand-coded teams: D[i, j] = 0 when robots i and j have the same role, else 1, whose
   hierarchic social entropy is the simple social entropy of the roles (thesis 6.3.3). Castes,

@@ -1,4 +1,4 @@
-"""The `sensitivity` table: what each variant of a study does to learning (issue 13; SPEC.md
+"""The `sensitivity` table: what each variant of a study does to learning (issue 13; docs/model.md
 section 7, "Where the thesis is silent or ambiguous").
 
 One row per (task, experiment, swept combination, condition, team size): a *variant* is an

@@ -3,7 +3,7 @@
 Time left: the estimate the running driver shows (`pipeline.study.estimate`), from the plan's
 cost model and the measured seconds the segment records hold, on the last start's workers.
 
-Reads manifest.json and the checkpoint records (ARCHITECTURE.md, "Store") and checks every
+Reads manifest.json and the checkpoint records (docs/architecture.md, "Store") and checks every
 recorded file's presence and size, or with `verify` its sha256 too (`pipeline.store.integrity`);
 takes no lock, so it can watch a running driver (whose files in the making are then not strays).
 """

@@ -1,6 +1,6 @@
 """The tests behind the `findings` table: each thesis claim is cut into parts, each part is one of
 the tests here, and the parts' verdicts combine into the claim's (thesis 6.3.3 and Appendix B for
-the statistics; SPEC.md section 7).
+the statistics; docs/model.md section 7).
 
 Verdicts are `REPRODUCED`, `NOT_REPRODUCED` or `UNDETERMINED`, always computed, never typed.
 Estimates are means with Student-t 95 % half widths (`analysis.stats.mean_ci`); two estimates

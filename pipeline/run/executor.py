@@ -1,7 +1,7 @@
 """Executor: runs a plan on Ray, one task per (batch, segment), and reduces as it goes.
 
-ARCHITECTURE.md, "The pipeline": Executor. The driver hands a worker the batch's state after the
-previous segment; the worker runs the segment's trials through `engine.run_batch` into a
+docs/architecture.md, "The pipeline": Executor. The driver hands a worker the batch's state after
+the previous segment; the worker runs the segment's trials through `engine.run_batch` into a
 `ShardSink` in a scratch folder of its own and returns the files it wrote, with the new state,
 through Ray's object store. Only the driver writes the study folder (`Store.commit_segment`: files,
 state, and last the record that marks the segment done), so a cluster needs no shared file system
@@ -48,7 +48,7 @@ from pipeline.study.plan import BatchPlan, Plan, next_batches
 from pipeline.study.spec import trace_selector
 
 OBJECT_STORE_BYTES = 256 * 1024**2
-"""The embedded Ray's object store: tasks exchange only small summaries (ARCHITECTURE)."""
+"""The embedded Ray's object store: tasks exchange only small summaries (docs/architecture.md)."""
 TASK_RETRIES = 3
 CONNECT_TIMEOUT_S = 10
 STOP_POLL_S = 0.2

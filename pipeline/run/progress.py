@@ -1,6 +1,6 @@
 """Progress of a running study: a rich bar on a terminal, plain log lines otherwise.
 
-ARCHITECTURE.md, "The pipeline": Executor (trials done / total, time left). Time left comes
+docs/architecture.md, "The pipeline": Executor (trials done / total, time left). Time left comes
 from the plan's cost model corrected by the segments' measured times (`pipeline.study.estimate`),
 overall and per experiment: a bar per experiment under the overall one on a terminal, an
 indented line per unfinished experiment under each plain line otherwise.

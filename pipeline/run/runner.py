@@ -1,7 +1,7 @@
 """One `pipeline run` session: plan (or re-plan) the study, check the folder, start Ray,
 execute, report.
 
-ARCHITECTURE.md, "The pipeline". The store is already open and locked (`Store.open_for_run`).
+docs/architecture.md, "The pipeline". The store is already open and locked (`Store.open_for_run`).
 A study keeps the plan of its first start (manifest.json), so resuming with another number of
 workers finds the same batches and checkpoints. Before anything runs, a resumed folder is checked
 against its records, hashes included (`pipeline.store.integrity`): stray files are removed, damaged

@@ -9,7 +9,7 @@ physics (Chipmunk called from compiled code) and the task's rules
 Driven from Python, a cycle also paid the interpreter between them: a few dozen numpy calls
 and the kernels' argument unboxing (about 60 us of a 140 us cycle of 16 worlds of 8 learning
 robots, against 50 us of physics). `foraging_trial` runs the engine's cycle
-(`pipeline.simulate.engine._play_group`, ARCHITECTURE.md's perception -> selection ->
+(`pipeline.simulate.engine._play_group`, docs/architecture.md's perception -> selection ->
 schemas, physics and rules -> rewards -> events) for all T cycles of a trial inside one
 kernel, calling the same kernels in the same order, so every number is the one the Python
 loop gives (tests/test_compiled_trial.py: records, events, traces, Q-tables, visits).
@@ -21,7 +21,7 @@ side by side, with or without a trace. The learners' state is the perceptual sta
 cycle: policy changes (the query's updates), behaviour switches (from the second cycle), then
 the task's pickups, drops and deliveries.
 
-Imports run `pipeline -> learners, sim` (ARCHITECTURE.md): this module, not the task's or the
+Imports run `pipeline -> learners, sim` (docs/architecture.md): this module, not the task's or the
 learners', joins their kernels. Numba caches each kernel beside its own source and checks only
 that file's time stamp: after editing a kernel these call (in sim/ or learners/), delete this
 module's cached `*.nbi`/`*.nbc` files (a fresh install has none).

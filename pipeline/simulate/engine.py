@@ -1,7 +1,7 @@
 """The engine: runs a batch of runs of one task and team size in lockstep and feeds a sink.
 
 Wires a task (`pipeline.tasks`: its world from `sim.tasks`, its teams and rewards from
-`learners`) and a sink (`pipeline.contract.Sink`) together (ARCHITECTURE.md, "The simulation
+`learners`) and a sink (`pipeline.contract.Sink`) together (docs/architecture.md, "The simulation
 core"); it names no task. Contract used by the executor:
 
     batch = Batch(runs=(RunSpec, ...), study_seed=...)   # same task/size/trials/world params
@@ -24,7 +24,7 @@ soccer's touch_gamma and opponent) may differ from world to world: each world is
 its own team, reward, opponent and learner settings, and its numbers are those it would have in
 a batch of its own.
 
-One control cycle (ARCHITECTURE.md): perception -> selection (FSA or Q-learner query, and the
+One control cycle (docs/architecture.md): perception -> selection (FSA or Q-learner query, and the
 opponent's FSA where the task has one) -> motor schemas, physics and task rules (the task's
 `step`) -> rewards for the next cycle -> events. A world whose trial has ended (a simplified
 soccer game at its tenth goal) is no longer stepped by its task, and its learners neither query
@@ -123,7 +123,8 @@ def trial_groups(start: int, stop: int, trace: Callable[[int], bool], lanes: int
 
 
 def visit_window(trials: int) -> int:
-    """Trials counted in the visit profile: the last 10 %, at least one (SPEC.md section 6)."""
+    """Trials counted in the visit profile: the last 10 %, at least one (docs/model.md section
+    6)."""
     return max(1, math.ceil(0.1 * trials))
 
 

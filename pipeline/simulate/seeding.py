@@ -1,6 +1,6 @@
 """Seeds: every random draw comes from a numpy SeedSequence keyed by the study seed and names.
 
-(ARCHITECTURE.md, "Randomness and determinism".) Keys are tuples of ints; strings enter through
+(docs/architecture.md, "Randomness and determinism".) Keys are tuples of ints; strings enter through
 a stable 32-bit digest so the same names give the same seeds on every machine and Python run.
 """
 

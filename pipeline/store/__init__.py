@@ -2,6 +2,6 @@
 
 In: the records of `pipeline.contract`. Out: Parquet shards (`arrow_schemas` names their
 columns), MCAP replays (`mcap_writer`), sealed checkpoint records (`folder.Store`) and the checks
-that find damage (`integrity`). Only the driver writes here. ARCHITECTURE.md, "The pipeline"
+that find damage (`integrity`). Only the driver writes here. docs/architecture.md, "The pipeline"
 (Store, Per-step streams).
 """

@@ -1,6 +1,6 @@
 """Explicit Arrow schemas of every table of a study's store, and the records-to-rows conversion.
 
-ARCHITECTURE.md, "Store": `runs/`, `trials/`, `events/`, `steps/` and `policies/` are Parquet
+docs/architecture.md, "Store": `runs/`, `trials/`, `events/`, `steps/` and `policies/` are Parquet
 datasets hive-partitioned by task, one file per (table, task, batch, segment):
 
     <store>/<table>/task=<task>/<batch_id>-s<segment:05d>.parquet      (zstd)
@@ -158,7 +158,7 @@ POLICIES = pa.schema(
         pa.field("visits", pa.int64(), nullable=False),
     ]
 )
-"""Final greedy policy and visit profile of every run (SPEC.md section 6), N * S rows per run;
+"""Final greedy policy and visit profile of every run (docs/model.md section 6), N * S rows per run;
 `action` is null for hand-coded teams, which have no policy table."""
 
 SHARD_TABLES: dict[str, pa.Schema] = {

@@ -1,6 +1,6 @@
 """Store: the folder that holds one study's results, and what makes it safe to resume.
 
-ARCHITECTURE.md, "The pipeline": Store. Layout of ``DIR/<study name>/``:
+docs/architecture.md, "The pipeline": Store. Layout of ``DIR/<study name>/``:
 
     study.toml        the resolved study, headed by its sha256 (its identity)
     manifest.json     code version, plan, one entry per driver start

@@ -1,15 +1,15 @@
 """Integrity: does the study folder still hold what its records say it committed?
 
-ARCHITECTURE.md, "Store". Every committed segment's record (`checkpoints/<batch>/segment-<k>.json`)
-and every finished reduction's record (`checkpoints/reduced/<stage>`) names each file it wrote
-with its size, rows and sha256, and is sealed with a hash of itself
-(`pipeline.store.folder.sealed`).
+docs/architecture.md, "Store". Every committed segment's record
+(`checkpoints/<batch>/segment-<k>.json`) and every finished reduction's record
+(`checkpoints/reduced/<stage>`) names each file it wrote with its size, rows and sha256, and is
+sealed with a hash of itself (`pipeline.store.folder.sealed`).
 `inspect` compares the folder with them:
 
 - a *problem* is damage to something recorded: a record that cannot be read, a recorded file
   missing, of another size, or (with `hashes`) of other content. Its segment or reduction counts as
   not done, and `pipeline run` rebuilds it (a segment's bits come back identical: every draw is
-  keyed by run and trial, ARCHITECTURE.md "Randomness and determinism").
+  keyed by run and trial, docs/architecture.md "Randomness and determinism").
 - a *stray* is a file no record names: a temporary left by a crash, a file an interrupted commit
   left (a driver killed between writing a commit's files and its record: the commit's intent,
   `Store.declare_writes`, names them), an orphaned shard or replay (a copy from elsewhere, or a

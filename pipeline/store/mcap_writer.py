@@ -1,4 +1,5 @@
-"""One MCAP file per traced trial, replayable in Foxglove (ARCHITECTURE.md, "Per-step streams").
+"""One MCAP file per traced trial, replayable in Foxglove (docs/architecture.md, "Per-step
+streams").
 
 Channels, every one protobuf (message and schema encoding `protobuf`, each schema record the
 FileDescriptorSet of its message: `pipeline.store.protobuf_messages`, which encodes them):

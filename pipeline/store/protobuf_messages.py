@@ -1,4 +1,4 @@
-"""The replays' messages: protobuf schemas and compiled encoders (ARCHITECTURE.md, "Per-step
+"""The replays' messages: protobuf schemas and compiled encoders (docs/architecture.md, "Per-step
 streams"; issue 12, "fast replays").
 
 Every channel of a replay is protobuf: `foxglove.FrameTransforms`, `foxglove.SceneUpdate` and

@@ -1,6 +1,6 @@
 """ShardSink: streams a batch segment's records into Parquet shards and MCAP files.
 
-ARCHITECTURE.md, "Store" and "Per-step streams". One sink serves one segment of one batch (the
+docs/architecture.md, "Store" and "Per-step streams". One sink serves one segment of one batch (the
 trials between two commits). Rows go straight to one `pyarrow.parquet.ParquetWriter` per table,
 through small buffers, so memory stays flat however many trials the segment has; every file is
 written under a dot-prefixed temporary name in its final directory, invisible to readers
@@ -14,7 +14,7 @@ do not match `.<name>.tmp`):
 Names are deterministic, so re-running a segment (after a crash, or a Ray retry) overwrites its
 earlier files instead of adding to them. Each rename is atomic on a local filesystem but the set
 of them is not: the executor's segment checkpoint, written after `commit()` returns, is what marks
-a segment done (ARCHITECTURE.md, "Store").
+a segment done (docs/architecture.md, "Store").
 """
 
 from __future__ import annotations

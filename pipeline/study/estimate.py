@@ -1,7 +1,7 @@
 """Time left of a study: the plan's cost model (`BatchPlan.cost`, core-seconds per segment),
 corrected per batch shape by the segments' measured times, scheduled as the driver schedules.
 
-ARCHITECTURE.md, "The pipeline": Executor. Trials differ in cost by orders of magnitude (a
+docs/architecture.md, "The pipeline": Executor. Trials differ in cost by orders of magnitude (a
 3000-step learning trial against a two-minute soccer game), so a rate of trials per second says
 little; the cost model orders the work and the measured seconds of each shape's committed
 segments (task, team size, batch width, learning: the shapes `pipeline bench --plan` times) scale

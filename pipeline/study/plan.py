@@ -1,7 +1,7 @@
 """Plan: a study expands to runs, runs group into batches, batches cut into segments.
 
-ARCHITECTURE.md, "The pipeline": Plan. A *run* is one team in one world for its whole sequence of
-trials (thesis 3.7, 6.4). Runs of one experiment and team size that share their kind (learning
+docs/architecture.md, "The pipeline": Plan. A *run* is one team in one world for its whole sequence
+of trials (thesis 3.7, 6.4). Runs of one experiment and team size that share their kind (learning
 or hand-coded), trial count and world parameters (`pipeline.tasks.batch_key`) form a *group*:
 every condition (hand-coded team or reward) and every learner variant of a sweep, all worlds
 (and the learning runs of every team size together where the task mixes team sizes: foraging
@@ -9,7 +9,7 @@ and movement; such batches are cut at the task's `batch_worlds`). A group's runs
 in lockstep in *batches* (a wide batch pays the fixed cost of a control cycle once for many
 worlds); the batch size follows the cluster size so that there are
 several tasks per CPU. A batch's trials are cut into *segments* of K
-trials, its commit points. Results do not depend on the grouping (ARCHITECTURE.md, "Randomness
+trials, its commit points. Results do not depend on the grouping (docs/architecture.md, "Randomness
 and determinism"), so the plan only trades vectorisation against parallelism; but checkpoints
 name batches, so a study keeps the batch size it started with (the store records it).
 """

@@ -1,7 +1,7 @@
 """Study files: load a TOML study, validate it completely, resolve and hash it.
 
-A study lists experiments (ARCHITECTURE.md, "The pipeline": Study; SPEC.md section 9). It is
-validated in full before anything runs: every problem is collected, and each message names the
+A study lists experiments (docs/architecture.md, "The pipeline": Study; docs/model.md section 9).
+It is validated in full before anything runs: every problem is collected, and each message names the
 file, the key path (``experiment[2].team_sizes[0]``) and how to fix it. The *resolved* study has
 every default filled in and `--scale` / `--trace` applied; its canonical TOML text is what the
 store writes as ``study.toml`` and what its hash (the study's identity for resume) is taken of.
@@ -59,7 +59,7 @@ class StudyError(Exception):
 
 @dataclass(frozen=True)
 class Experiment:
-    """One row of the experimental space (SPEC.md section 9).
+    """One row of the experimental space (docs/model.md section 9).
 
     Hand-coded `teams` run `trials` trials per world. Learning conditions (`rewards`) run
     `trials` trials too, unless `training_trials` is set: then they first train for that many
@@ -172,7 +172,8 @@ class Study:
         return hashlib.sha256(self.to_toml().encode()).hexdigest()
 
     def scaled(self, factor: float) -> Study:
-        """Trials and worlds times `factor`, rounded up, at least 1 (ARCHITECTURE, `--scale`)."""
+        """Trials and worlds times `factor`, rounded up, at least 1 (docs/architecture.md,
+        `--scale`)."""
 
         def shrink(n: int) -> int:
             return max(1, math.ceil(n * factor)) if n > 0 else 0
@@ -282,7 +283,8 @@ def trace_problem(policy: str) -> str | None:
 
 
 def trace_selector(policy: str, trials: int) -> Callable[[int], bool]:
-    """Which trials of a run of `trials` trials are traced (ARCHITECTURE, "Per-step streams")."""
+    """Which trials of a run of `trials` trials are traced (docs/architecture.md, "Per-step
+    streams")."""
     if policy == "none":
         return lambda trial: False
     if policy == "all":

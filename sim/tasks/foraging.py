@@ -1,4 +1,4 @@
-"""Multi-foraging (thesis chapter 6, Table A.1; SPEC.md section 3).
+"""Multi-foraging (thesis chapter 6, Table A.1; docs/model.md section 3).
 
 Robots find red and blue attractors, grasp them and deliver each to the bin of its colour.
 Performance is the number of attractors delivered in a trial (thesis 6.1.2).
@@ -7,9 +7,9 @@ Choices where the thesis and the spec are silent (each a parameter):
 - Attractors are not physical bodies: robots pass over attractors lying on the floor. A carried
   attractor sits at the gripper, one robot radius plus one attractor radius ahead of the robot
   along its turret, and is dropped there when the gripper opens.
-- The robot's body (SPEC.md 3, TeamBots SimpleN150): the wheels turn at most max_steer and the
-  robot drives along them; the turret, on which vision and the gripper sit, turns at most
-  max_turret towards its target (thesis 6.6.1; `turret`).
+- The robot's body (docs/model.md section 3, TeamBots SimpleN150): the wheels turn at most
+  max_steer and the robot drives along them; the turret, on which vision and the gripper sit,
+  turns at most max_turret towards its target (thesis 6.6.1; `turret`).
 - The gripper opens at the moment wander or stay_near_home becomes active, before the robot moves
   that cycle; captures are checked after the move. Two robots reaching one attractor in the same
   cycle: the lower-numbered robot gets it.
@@ -122,7 +122,7 @@ TERRITORIAL_SCOPES = ("percept", "gripper")
 
 @dataclass(frozen=True)
 class ForagingParams:
-    """Task parameters (SPEC.md section 3, Table A.1). Units: m, s, rad."""
+    """Task parameters (docs/model.md section 3, Table A.1). Units: m, s, rad."""
 
     arena_width: float = 10.0
     arena_height: float = 10.0
@@ -193,7 +193,7 @@ class ForagingParams:
     drive_force: float = 2.0
     vector_sum: str = "clip"
     """How the active assemblage's summed vector becomes a command (`sim.schemas.VECTOR_SUMS`):
-    "clip" as SPEC.md section 2 and Clay's code, "normalise" as chapter 2's words."""
+    "clip" as docs/model.md section 2 and Clay's code, "normalise" as chapter 2's words."""
 
     @classmethod
     def from_overrides(cls, overrides: dict) -> ForagingParams:
@@ -654,9 +654,9 @@ class ForagingWorlds:
     def step(self, behaviour: np.ndarray) -> StepEvents:
         """One control cycle with the selected behaviours (B, N); returns the cycle's events.
 
-        Order (SPEC.md 3): the gripper opens for robots whose active behaviour is wander or
-        stay_near_home (drop or delivery where the attractor then lies, a delivery when its
-        centre is in the square delivery area of its colour); the assemblages drive the robots;
+        Order (docs/model.md section 3): the gripper opens for robots whose active behaviour is
+        wander or stay_near_home (drop or delivery where the attractor then lies, a delivery when
+        its centre is in the square delivery area of its colour); the assemblages drive the robots;
         carried attractors follow their grippers; robots acquiring a colour capture the nearest
         such attractor within robot radius + grip reach (outside_only / inside_only robots: the
         nearest one outside / inside the home zone). Two robots reaching one attractor in the

@@ -1,4 +1,4 @@
-"""Cooperative movement (thesis chapter 8, Table A.3; SPEC.md section 5).
+"""Cooperative movement (thesis chapter 8, Table A.3; docs/model.md section 5).
 
 A team crosses a 60 x 20 m field, through 30 obstacles of 1 m^2 in the zone 20 m to 50 m from the
 start, to the finish line. Performance is -(time for the whole team to cross) in milliseconds
@@ -25,11 +25,11 @@ Choices where the thesis and the spec are silent (each a parameter):
 - Obstacles are discs of 1 m^2 (radius 0.564 m), as the JavaBots obstacles and foraging's are,
   centres uniform in the zone (each disc wholly inside it and the field's width), not
   overlapping one another.
-- The field's edges (`field_edges`): "clamped" (default; SPEC.md 5: "The field's sides and
-  back are not walls: the thesis names none, and TeamBots' robot is only clamped to the display
-  bounds"): the physics stops a robot at the edges (frictionless, inelastic), no schema repels
-  it; or "walls": the side, back and end walls are static obstacles avoid_static_obstacles
-  repels.
+- The field's edges (`field_edges`): "clamped" (default; docs/model.md section 5: "The
+  field's sides and back are not walls: the thesis names none, and TeamBots' robot is only
+  clamped to the display bounds"): the physics stops a robot at the edges (frictionless,
+  inelastic), no schema repels it; or "walls": the side, back and end walls are static
+  obstacles avoid_static_obstacles repels.
 - Which free attachment site a robot steers to (`site_rank`): "ahead" (default) takes, among
   the sites that tie with the nearest, the one farthest toward the finish line, so sites
   the thesis's picture (8.6, Figure 8.12: the "carrot on a stick" pair driven forward) has
@@ -40,7 +40,7 @@ Choices where the thesis and the spec are silent (each a parameter):
   (default), infinite repulsion where the object's surface is within robot_radius + M of the
   robot's centre, as Clay's domains build it (TeamBots Domains/Forage/forage.java:
   `new v_Avoid_va(1.5, abstract_robot.RADIUS + 0.1, PS_OBS)`); or "centre", within M of the
-  centre (SPEC.md 2 read literally, a margin a robot of radius 0.25 m never reaches).
+  centre (docs/model.md section 2 read literally, a margin a robot of radius 0.25 m never reaches).
 - The direction of travel that orients the attachment sites (`site_frame`): "goal" (default),
   the observing robot's direction to its goal, the same for every site it computes; or
   "heading", each offering robot's heading (the direction of its last command). The goal frame
@@ -76,7 +76,7 @@ from sim.physics import PhysicsBatch, PhysicsParams, boundary_away_one
 NAME = "movement"
 
 PERFORMANCE_LAST_TRIALS = 50
-"""A run's performance is the mean of its last 50 trials (8.5.2, SPEC.md section 5)."""
+"""A run's performance is the mean of its last 50 trials (8.5.2, docs/model.md section 5)."""
 CLASSIFICATION = TASKS[NAME]
 
 BEHAVIOURS = ("diamond", "line", "column", "no_formation")
@@ -120,7 +120,7 @@ sites (a duplicate changes no nearest site)."""
 
 @dataclass(frozen=True)
 class MovementParams:
-    """Task parameters (SPEC.md section 5, Table A.3). Units: m, s, rad."""
+    """Task parameters (docs/model.md section 5, Table A.3). Units: m, s, rad."""
 
     field_length: float = 60.0
     field_width: float = 20.0

@@ -1,4 +1,4 @@
-"""Robot soccer (thesis chapter 7, Table A.2; SPEC.md section 4).
+"""Robot soccer (thesis chapter 7, Table A.2; docs/model.md section 4).
 
 Two teams on a SoccerBots field try to bump or kick the ball into the other's goal. Performance
 is goals for minus goals against (eq. 7.1). Two domains (7.1): *simplified* (4 a side, the goal
@@ -58,9 +58,9 @@ Physics (pymunk, one Space per world, bodies moved through pymunk.batch):
 Finished worlds (simplified: total goals >= goals_to_end or step_cap; RoboCup: max_steps) are not
 stepped: no physics, no events.
 
-Choices where the thesis and SPEC are silent are written beside each parameter. Every random draw
-(the bump and kick deflections) comes from the world's Generator, consumed in the same order
-whatever the batch, so a world's results do not depend on B.
+Choices where the thesis and docs/model.md are silent are written beside each parameter. Every
+random draw (the bump and kick deflections) comes from the world's Generator, consumed in the same
+order whatever the batch, so a world's results do not depend on B.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ BEHAVIOURS = (
 """
 MTB, GBB, MTBF, GUARD, SUPPORT, AHEAD, BLOCK, WAIT = range(len(BEHAVIOURS))
 KICKS = np.array([True, False, True, True, False, False, False, False])
-"""Per behaviour: does a robot in it kick? mtb and mtbf do, gbb never (SPEC 4: it dodges)."""
+"""Per behaviour: does a robot in it kick? mtb and mtbf do, gbb never (docs/model.md section 4: it
+dodges)."""
 
 SCHEMAS = (
     "move_to_kickspot",
@@ -145,8 +146,8 @@ SCHEMAS = (
 FEATURES = ("behind_ball", "closest_to_ball", "ball_near_centre", "shot_clock_late")
 """Perceptual features, first = most significant bit.
 
-- behind_ball (7.2, SPEC 4): the robot is farther than the ball from the goal it attacks, along
-  the field's long axis (the only feature of the control and learning teams);
+- behind_ball (7.2, docs/model.md section 4): the robot is farther than the ball from the goal
+  it attacks, along the field's long axis (the only feature of the control and learning teams);
 - closest_to_ball: no teammate is nearer the ball (ties: lowest index), for BriSpec's
   mid-fielders;
 - ball_near_centre: the ball is within centre_radius of the centre spot, for the centre waiters;
@@ -167,7 +168,8 @@ BALL_CONTACTS = ("centre", "surface")
 MOVE_RULES = ("blocked", "forces")
 
 KICK_OFF = np.array([[1.2, 0.0], [0.5, 0.0], [0.15, 0.5], [0.15, 0.0], [0.15, -0.5]])
-"""East team's kick-off positions of players 0-4 when kicking off (SPEC 4, SocSmallSim)."""
+"""East team's kick-off positions of players 0-4 when kicking off (docs/model.md section 4,
+SocSmallSim)."""
 RECEIVE = np.array([[1.2, 0.0], [0.5, 0.25], [0.15, 0.5], [0.5, -0.25], [0.15, -0.5]])
 """East team's positions of players 0-4 when receiving; the west team mirrors x."""
 
@@ -182,7 +184,7 @@ dt / substeps per physics step (17 mm), so it cannot tunnel through a 10 cm thic
 
 @dataclass(frozen=True)
 class SoccerParams:
-    """Task parameters (SPEC.md section 4, Table A.2). Units: m, s, rad."""
+    """Task parameters (docs/model.md section 4, Table A.2). Units: m, s, rad."""
 
     domain: str = "robocup"
     opponent: str = "control"
@@ -217,8 +219,9 @@ class SoccerParams:
     velocity to the robot's own speed away from the robot (SocSmallSim 264-277, turned by the
     noise), any other contact reflects the ball at its own speed, unturned (GolfBallSim
     145-160: the ball's step into a robot's disc bounces, before the robots step); "robot_speed"
-    always the robot's speed away (a standing robot stops the ball; SPEC 4's reading);
-    "faster" the larger of the two speeds, reflected when the ball is the faster (earlier)."""
+    always the robot's speed away (a standing robot stops the ball; docs/model.md section 4's
+    reading); "faster" the larger of the two speeds, reflected when the ball is the faster
+    (earlier)."""
     ball_contact: str = "centre"
     """Where robots meet the ball: "centre" at the ball's centre, robot_radius from the robot's
     (GolfBallSim's getClosestPoint is its centre, AttractorSim 117-128: SocSmallSim pushes when
@@ -516,7 +519,7 @@ def classification(p: SoccerParams):
 
 @dataclass
 class Layout:
-    """One world's fixed layout: the kick-off geometry of SPEC 4 (SoccerBots).
+    """One world's fixed layout: the kick-off geometry of docs/model.md section 4 (SoccerBots).
 
     team: (N,) 0 west (the experimental team) / 1 east; player: (N,) SoccerBots player number;
     kick_off, receive: (N, 2) each robot's position when its team kicks off / receives;
@@ -539,8 +542,9 @@ def make_layout(
     n_team: int,
     n_opponent: int | None = None,
 ) -> Layout:
-    """Kick-off positions of SPEC 4 for both teams (at most 5 a side, SoccerBots' players); the
-    opponent has as many players as the experimental team unless `n_opponent` says otherwise."""
+    """Kick-off positions of docs/model.md section 4 for both teams (at most 5 a side, SoccerBots'
+    players); the opponent has as many players as the experimental team unless `n_opponent` says
+    otherwise."""
     n_opponent = n_team if n_opponent is None else n_opponent
     if not (1 <= n_team <= 5 and 1 <= n_opponent <= 5):
         raise ValueError(f"soccer teams have 1 to 5 players, got {n_team} and {n_opponent}")
@@ -667,8 +671,8 @@ bump counts of the current cycle."""
 
 @cfunc(chipmunk.PRE_SOLVE_FUNC, cache=True)
 def _bump_pre_solve(arbiter, space, row):
-    """Robot-ball contact (every physics step it lasts): the bump rule of SPEC 4 (module
-    docstring), compiled, on the world's callback row (`_ROW_BALL` ...)."""
+    """Robot-ball contact (every physics step it lasts): the bump rule of docs/model.md section 4
+    (module docstring), compiled, on the world's callback row (`_ROW_BALL` ...)."""
     n = row[_ROW_N]
     first, second = arbiter[chipmunk.ARBITER_BODIES], arbiter[chipmunk.ARBITER_BODIES + 1]
     robot = second if first == row[_ROW_BALL] else first
