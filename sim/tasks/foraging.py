@@ -299,9 +299,8 @@ def expected_steps(p: ForagingParams) -> int:
 
 def cycle_cost(p: ForagingParams, learning: bool) -> tuple[float, float, float]:
     """Core-seconds per 1000 planned cycles of a batch's trial, (per batch, per world, per
-    robot), for planning: measured on this project's 2-core machine, about 1.2 ms per 1000
-    robot-steps hand-coded or learning, learners adding a cycle's fixed cost (their queries
-    and updates)."""
+    robot), for planning, measured on this project's 2-core machine: every trial runs its
+    full length; learners add a cycle's fixed cost (their queries and updates)."""
     return (0.02 if learning else 0.0, 0.0, 1.1e-3 if learning else 1.2e-3)
 
 

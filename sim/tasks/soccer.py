@@ -377,9 +377,8 @@ def expected_steps(p: SoccerParams) -> int:
 def cycle_cost(p: SoccerParams, learning: bool) -> tuple[float, float, float]:
     """Core-seconds per 1000 planned cycles of a batch's trial, (per batch, per world, per
     robot, both teams counted), for planning, measured on this project's 2-core machine:
-    about 2-3 ms per 1000 robot-steps, and a cycle's fixed cost that learners raise (their
-    queries and updates); simplified learners' games last SIMPLIFIED_LEARNER_GAMES times the
-    planned length."""
+    learners add to a cycle's fixed cost (their queries and updates), and simplified
+    learners' games last SIMPLIFIED_LEARNER_GAMES times the planned length."""
     if not learning:
         return (0.02, 0.0, 3.0e-3)
     games = SIMPLIFIED_LEARNER_GAMES if p.simplified else 1.0
