@@ -191,6 +191,15 @@ class HandCodedTeam:
 
 HAND_CODED = ("homogeneous", "territorial", "colour")
 
+REWARD_PARAMS = ()
+"""No task parameter is read by the rewards alone."""
+
+OPPONENT_PARAMS = ()
+"""No opponent."""
+
+policy_name = None
+"""A learned foraging policy (512 states) has no name."""
+
 N_LEARNING_STATES = 512
 """A foraging learner perceives the whole 9-bit state of Table 6.2."""
 

@@ -22,6 +22,12 @@ from analysis.taxonomy import REWARDS
 
 HAND_CODED = ("diamond", "line", "column", "no_formation")
 
+REWARD_PARAMS = ()
+"""No task parameter is read by the rewards alone."""
+
+OPPONENT_PARAMS = ()
+"""No opponent."""
+
 LEARNING_ACTIONS = ("diamond", "line", "column", "no_formation")
 """A learner picks among the four assemblages of Table A.3 (8.5)."""
 

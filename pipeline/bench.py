@@ -116,21 +116,24 @@ def _bench_batch(task: str, condition: str, learning: bool, robots: int, batch: 
 
 
 @contextmanager
-def _fine_masks(worlds_class: type) -> Iterator[list[np.ndarray | None]]:
+def _fine_masks(task: tasks.Task) -> Iterator[list[np.ndarray | None]]:
     """Records, after every `step` of the task's worlds inside the block, which worlds it stepped
     in `substeps` physics steps that cycle (the worlds' `stepped_finely`, (B,) bool), so the
     bare physics replays the task's own stepping; for trials played by a compiled trial
     (`pipeline.simulate.compiled_trial`, which calls no `step`), each world set's
-    `fine_history` rows at the block's end. A task without either (soccer) records nothing: it
-    steps every world finely."""
+    `fine_history` rows at the block's end. A task whose worlds step their own spaces
+    (`Task.physics` "spaces": soccer) records nothing: it steps every world finely."""
     log: list[np.ndarray | None] = []
+    if task.physics == "spaces":
+        yield log
+        return
     built: list[Any] = []
+    worlds_class = task.sim.Worlds
     step_method, init_method = worlds_class.step, worlds_class.__init__
 
     def step(self, *args, **kwargs):
         out = step_method(self, *args, **kwargs)
-        fine = getattr(self, "stepped_finely", None)
-        log.append(None if fine is None else np.array(fine, dtype=bool))
+        log.append(np.array(self.stepped_finely, dtype=bool))
         return out
 
     def init(self, *args, **kwargs):
@@ -142,9 +145,9 @@ def _fine_masks(worlds_class: type) -> Iterator[list[np.ndarray | None]]:
         yield log
     finally:
         worlds_class.step, worlds_class.__init__ = step_method, init_method
-    if not log:
+    if not log and task.compiled_trial is not None:
         for worlds in built:
-            log.extend(getattr(worlds, "fine_history", ()))
+            log.extend(worlds.fine_history)
 
 
 def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,
@@ -152,7 +155,7 @@ def _time_full(batch: engine.Batch, sink: Any, trace: bool = False,
     """(wall, CPU) seconds of trials [0, trials) of `batch` through the engine, world-cycles
     played (from `sink` when it counts them, else from the runs' trial lengths), the physics'
     fine masks."""
-    with _fine_masks(tasks.get(batch.runs[0].task).sim.Worlds) as masks:
+    with _fine_masks(tasks.get(batch.runs[0].task)) as masks:
         start = _clock()
         engine.run_batch(batch, sink, 0, trials, trace=lambda trial: trace)
         took = _since(start)
@@ -204,18 +207,21 @@ Drive = Callable[[np.ndarray, "np.ndarray | None"], None]
 None (every world in `substeps` steps), then the positions read back as the task reads them."""
 
 
-def physics_drive(worlds: Any) -> Drive:
-    """The physics of a task's `Worlds`: its `physics` (a `sim.physics.PhysicsBatch`: foraging,
-    movement) driven as its `step` drives it, else its own spaces (`_spaces_drive`: soccer)."""
-    physics = getattr(worlds, "physics", None)
-    if isinstance(physics, sim.physics.PhysicsBatch):
-        dt = worlds.p.dt
+def physics_drive(worlds: Any, kind: str) -> Drive:
+    """The physics of a task's `Worlds` as `Task.physics` declares it: "batch", its `physics`
+    (a `sim.physics.PhysicsBatch`: foraging, movement) driven as its `step` drives it;
+    "spaces", its own spaces (`_spaces_drive`: soccer)."""
+    if kind == "spaces":
+        return _spaces_drive(worlds)
+    physics = worlds.physics
+    if not isinstance(physics, sim.physics.PhysicsBatch):
+        raise TypeError(f"{type(worlds).__name__}.physics is not a PhysicsBatch")
+    dt = worlds.p.dt
 
-        def drive(velocity: np.ndarray, fine: np.ndarray | None) -> None:
-            physics.drive_read(velocity, dt, fine)
+    def drive(velocity: np.ndarray, fine: np.ndarray | None) -> None:
+        physics.drive_read(velocity, dt, fine)
 
-        return drive
-    return _spaces_drive(worlds)
+    return drive
 
 
 def _spaces_drive(worlds: Any) -> Drive:
@@ -223,11 +229,10 @@ def _spaces_drive(worlds: Any) -> Drive:
     through a `sim.physics.SpaceIO` (`io`): every body keeps the velocity the solver left it
     (the ball included), the control bodies (rows N + 1 .. 2N, after the N robots and the ball)
     get the command, each space takes `physics_substeps` steps of dt / substeps and is read
-    back. TypeError where a task's worlds have neither an `io` nor a `physics`."""
-    io = getattr(worlds, "io", None)
+    back. TypeError where the worlds' `io` is not a SpaceIO."""
+    io = worlds.io
     if not isinstance(io, sim.physics.SpaceIO):
-        raise TypeError(f"bench cannot reach the physics of {type(worlds).__name__}: it has "
-                        "neither a PhysicsBatch `physics` nor a SpaceIO `io`")
+        raise TypeError(f"{type(worlds).__name__}.io is not a SpaceIO")
     p, n = worlds.p, worlds.n_robots
 
     def drive(velocity: np.ndarray, fine: np.ndarray | None) -> None:
@@ -253,7 +258,7 @@ def time_physics(batch: engine.Batch, steps: int, masks: list) -> tuple[float, f
     steps finely the worlds of `masks[t]` (the task's own choice in the full run; every world
     where the full run recorded no masks)."""
     worlds = build_worlds(batch)
-    drive = physics_drive(worlds)
+    drive = physics_drive(worlds, tasks.get(batch.runs[0].task).physics)
     velocity = _headings(worlds, len(batch.runs), batch.study_seed)
     fine = masks if len(masks) == steps else [None] * steps
     start = _clock()

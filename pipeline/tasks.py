@@ -1,74 +1,26 @@
-"""The task registry: every task the engine can run, behind one uniform surface.
+"""The task registry: every task the engine can run, behind one typed surface.
 
-docs/architecture.md, "The simulation core": a task is one module under `sim/tasks/` (its world) and
-one under `learners/` (its teams and rewards), which do not import each other; this registry
+docs/architecture.md, "The task interface": a task is one module under `sim/tasks/` (its world)
+and one under `learners/` (its teams and rewards), which do not import each other; this registry
 joins them, and is the only place in `pipeline` that names a task. The engine, planner, study
-validation, sinks, MCAP writer and reductions go through `get(name)`.
+validation, sinks, MCAP writer and reductions go through `get(name)`. What a simulation module,
+its `Worlds` and a team module must give is written down once, as `SimModule`, `WorldsBatch` and
+`TeamModule`; what a task may do beyond that is declared on its `Task`, never probed for
+(tests/test_task_conformance.py holds every task to both).
 
-A simulation module provides:
-
-    NAME, BEHAVIOURS, FEATURES, N_STATES        names of behaviours and perceptual features
-    Params                                      frozen dataclass of every parameter, defaults set
-    parameter_problems(values) -> [(name, problem, fix)]
-    classification(p) -> analysis.taxonomy.TaskClass
-    max_steps(p) -> int                         control cycles a trial may last
-    expected_steps(p) -> int                    ... and typically lasts (for cost estimates)
-    cycle_cost(p, learning) -> (per batch, per world, per robot)   core-seconds per 1000 of
-                                                those cycles of one trial (for cost estimates)
-    PERFORMANCE_LAST_TRIALS                     optional: performance is the mean of each run's
-                                                last K trials (movement), else of all trials
-    steps_params(steps) -> ((name, value), ...)  overrides giving trials of `steps` cycles (bench)
-    robots_per_world(team_size) -> int          every robot of a world, opponents included
-    BATCH_WORLDS                                optional: the most worlds worth a batch
-    MIXED_TEAM_SIZES                            optional, True: learning runs of different
-                                                team sizes may share a batch (Worlds take
-                                                layouts of different robot counts; robot
-                                                arrays are (B, N) for the largest team N, a
-                                                world's own robots its first columns, the rest
-                                                never stepped, seen or rewarded)
-    make_layout(p, world_rng, start_rng, team_size) -> Layout   a world, fixed for its run
-    scene(p, layout) -> dict                    the fields of `pipeline.contract.Scene`
-    Worlds(p, layouts, rngs, **options)         B worlds in lockstep for one trial, with
-        n_robots, done (B,), observe() -> (B, R) states, step(behaviour (B, R)) -> events,
-        step_events(events) -> [(kind, world, robot, a, b)] (kind: an EVENT_KINDS name, or
-        (names, (K,) each event's index into names) for a block of several kinds),
-        performance() -> (B,),
-        trial_metrics() -> [{name: float}], robot_metrics() -> [{name: (R,) values}],
-        trace_raw() -> arrays (B, ...) a traced step records, as they are (copied by the
-        engine), trace_decode(raw: those of one world, (T, ...)) -> robot_xy (T, R, 2),
-        robot_heading (T, R), object_xy (T, M, 2), object_active (T, M), robot_target
-        (T, R, 2) the point each robot steers to, or None (replays), object_kinds() (B, M),
-        restart(b, layout, rng): world b starts a new trial as a fresh world would (the
-        engine's slots then start a run's next trial as soon as its world's ends), and
-        stepped_finely (B,) bool: the worlds the last step drove in substeps (bench)
-
-and a team module provides:
-
-    HAND_CODED                                  names of the fixed teams
-    make_team(name, team_size, p, behaviours, features) -> a team with roles (N,),
-        initial(B) -> (B, N) and act(current (B, N), state (B, N)) -> (B, N)
-    world_options(p, team_size, team | None) -> dict   keyword arguments of Worlds
-    opponent(p, team_size, behaviours, features) -> team | None   robots [N, R) of each world
-    LEARNING_ACTIONS                            behaviour names a learner chooses among
-    learning_state(state (B, N)) -> (B, N), N_LEARNING_STATES    what a learner perceives
-    REWARD_FUNCTIONS {name: f(events, team_size, p) -> (B, N)}, REWARD_CLASSIFICATION
-    REWARD_PARAMS, OPPONENT_PARAMS              optional: task parameters only its rewards /
-                                                its opponent read (never the world), so worlds
-                                                of one batch may differ in them; a reward reads
-                                                each as a number or a (B, 1) column (the
-                                                engine's one call for all worlds of a reward)
-    policy_name(actions (S,)) -> str            optional: a learned policy's name (Table 7.2)
-
-and, where the task has tables of its own (soccer's Table 7.3), a results module under
-`analysis/` with TABLE (its name), TITLE, COLUMNS {name: Arrow type name}, SORT and
+A task with tables of its own (soccer's Table 7.3) has a results module under `analysis/` with
+TABLE (its name), TITLE, COLUMNS {name: Arrow type name}, SORT and
 table_rows(runs, trials, entropy) -> rows, computed per experiment like the generic tables.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from types import ModuleType
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
 
 import analysis.movement
 import analysis.soccer
@@ -82,6 +34,129 @@ import sim.tasks.soccer
 from learners import qlearning
 
 
+@runtime_checkable
+class WorldsBatch(Protocol):
+    """B worlds in lockstep for one trial (`SimModule.Worlds(p, layouts, rngs, **options)`).
+
+    Robot arrays are (B, R), R = `robots_per_world` of the largest team, the experimental team
+    first (a world's own robots its first columns where team sizes mix, the rest never stepped,
+    seen or rewarded), then the opponent. Worlds whose physics steps some worlds in substeps
+    (foraging, movement) also give stepped_finely (B,) bool for the last step (bench)."""
+
+    n_robots: int
+    done: np.ndarray
+    """(B,) bool: worlds whose trial has ended."""
+
+    def observe(self) -> np.ndarray:
+        """(B, R) perceptual states, integers in [0, N_STATES)."""
+
+    def step(self, behaviour: np.ndarray) -> Any:
+        """One control cycle of behaviours (B, R); the cycle's events, as the rewards read them."""
+
+    def step_events(self, events: Any) -> Sequence[tuple]:
+        """(kind, world, robot, a, b) per event block; kind an EVENT_KINDS name, or (names,
+        (K,) each event's index into names) for a block of several kinds."""
+
+    def performance(self) -> np.ndarray:
+        """(B,) each world's performance in the trial so far."""
+
+    def trial_metrics(self) -> list[dict[str, float]]: ...
+
+    def robot_metrics(self) -> list[dict[str, np.ndarray]]: ...
+
+    def trace_raw(self) -> tuple[np.ndarray, ...]:
+        """Arrays (B, ...) a traced step records, as they are (the engine copies them)."""
+
+    def trace_decode(self, raw: tuple[np.ndarray, ...]) -> dict[str, Any]:
+        """One world's raw trace (T, ...) as robot_xy (T, R, 2), robot_heading (T, R),
+        object_xy (T, M, 2), object_active (T, M), robot_target (T, R, 2) or None and, where
+        the robots have one, robot_turret (T, R)."""
+
+    def object_kinds(self) -> np.ndarray:
+        """(B, M) each object's kind index."""
+
+
+@runtime_checkable
+class SimModule(Protocol):
+    """A task's world (`sim/tasks/<task>.py`)."""
+
+    NAME: str
+    BEHAVIOURS: tuple[str, ...]
+    FEATURES: tuple[str, ...]
+    """Perceptual features, the most significant bit first."""
+    N_STATES: int
+    Params: type
+    """Frozen dataclass of every parameter, defaults set."""
+    PERFORMANCE_LAST_TRIALS: int | None
+    """Performance is the mean of each run's last K trials (movement); None: of all trials."""
+    BATCH_WORLDS: int | None
+    """The most worlds worth one batch; None: no limit."""
+    MIXED_TEAM_SIZES: bool
+    """Learning runs of different team sizes may share a batch (see `WorldsBatch`)."""
+    Worlds: Callable[..., WorldsBatch]
+
+    def parameter_problems(self, values: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+        """(name, problem, fix) for each impossible value."""
+
+    def classification(self, p: Any) -> Any:
+        """The task's `analysis.taxonomy.TaskClass`."""
+
+    def max_steps(self, p: Any) -> int:
+        """Control cycles a trial may last."""
+
+    def expected_steps(self, p: Any) -> int:
+        """Control cycles a trial typically lasts (for cost estimates)."""
+
+    def cycle_cost(self, p: Any, learning: bool) -> tuple[float, float, float]:
+        """Core-seconds per 1000 of those cycles of one trial: per batch, world and robot."""
+
+    def steps_params(self, steps: int) -> tuple[tuple[str, Any], ...]:
+        """Overrides giving trials of `steps` cycles (bench)."""
+
+    def robots_per_world(self, team_size: int) -> int:
+        """Every robot of a world, opponents included."""
+
+    def make_layout(self, p: Any, world_rng: Any, start_rng: Any, team_size: int) -> Any:
+        """A world, fixed for its run."""
+
+    def scene(self, p: Any, layout: Any) -> dict:
+        """The fields of `pipeline.contract.Scene`."""
+
+
+@runtime_checkable
+class TeamModule(Protocol):
+    """A task's teams, learner's view and rewards (`learners/<task>.py`). A team has roles (N,),
+    initial(B) -> (B, N) and act(current (B, N), state (B, N)) -> (B, N)."""
+
+    HAND_CODED: tuple[str, ...]
+    LEARNING_ACTIONS: tuple[str, ...]
+    """Behaviour names a learner chooses among."""
+    N_LEARNING_STATES: int
+    REWARD_FUNCTIONS: Mapping[str, Callable[..., np.ndarray]]
+    """name -> f(events, team_size, p) -> (B, N)."""
+    REWARD_CLASSIFICATION: Mapping[str, Any]
+    REWARD_PARAMS: tuple[str, ...]
+    """Task parameters only the rewards read (never the world), so worlds of one batch may
+    differ in them; a reward reads each as a number or a (B, 1) column."""
+    OPPONENT_PARAMS: tuple[str, ...]
+    """Task parameters only the opposing team reads."""
+    policy_name: Callable[[np.ndarray], str] | None
+    """A learned policy's name from its actions (S,) (Table 7.2), None where policies have none."""
+
+    def make_team(self, name: str, team_size: int, p: Any, behaviours: tuple[str, ...],
+                  features: tuple[str, ...]) -> Any: ...
+
+    def world_options(self, p: Any, team_size: int, team: Any) -> dict[str, Any]:
+        """Keyword arguments of Worlds for a world of `team` (None: learners)."""
+
+    def opponent(self, p: Any, team_size: int, behaviours: tuple[str, ...],
+                 features: tuple[str, ...]) -> Any:
+        """The team of robots [N, R) of each world, or None."""
+
+    def learning_state(self, state: np.ndarray) -> np.ndarray:
+        """(B, N) perceptual states -> (B, N) what a learner perceives."""
+
+
 @dataclass(frozen=True)
 class Task:
     """A registered task: its simulation module and its team module."""
@@ -90,14 +165,22 @@ class Task:
     team: ModuleType
     results: ModuleType | None = None
     compiled_trial: str | None = None
+    """The name of the function of `pipeline.simulate.compiled_trial` that plays whole trials
+    of the task's worlds (learning or hand-coded) in one compiled call, the engine's cycle with
+    the same numbers (named, not imported: the engine's stage holds it); None: the engine's."""
     more_results: tuple[ModuleType, ...] = ()
     """Further results modules of the task, each one table more (soccer's calibration)."""
     learner_defaults: tuple[tuple[str, Any], ...] = ()
     """The task's own defaults of Q-learner parameters (`learners.qlearning.QParams` names),
     where its reading differs from the learner's shared default (docs/model.md section 6)."""
-    """Optional: the name of the function of `pipeline.simulate.compiled_trial` that plays
-    whole trials of the task's worlds (learning or hand-coded) in one compiled call, the
-    engine's cycle with the same numbers (named, not imported: the engine's stage holds it)."""
+    restarts: bool = False
+    """Its Worlds have restart(b, layout, rng): world b starts a new trial as a fresh world
+    would, so the engine's slots start a run's next trial as soon as its world's ends."""
+    physics: str = "batch"
+    """How its Worlds hold their physics (bench's bare-physics replay): "batch", a
+    `sim.physics.PhysicsBatch` at `worlds.physics` with `stepped_finely` (and, with a compiled
+    trial, `fine_history`); "spaces", their own pymunk spaces through a `sim.physics.SpaceIO`
+    at `worlds.io`, every world stepped in substeps."""
 
     @property
     def name(self) -> str:
@@ -134,25 +217,25 @@ class Task:
     @property
     def reward_params(self) -> tuple[str, ...]:
         """Task parameters only the rewards read (the team module's REWARD_PARAMS)."""
-        return tuple(getattr(self.team, "REWARD_PARAMS", ()))
+        return tuple(self.team.REWARD_PARAMS)
 
     @property
     def opponent_params(self) -> tuple[str, ...]:
         """Task parameters only the opposing team reads (the team module's OPPONENT_PARAMS)."""
-        return tuple(getattr(self.team, "OPPONENT_PARAMS", ()))
+        return tuple(self.team.OPPONENT_PARAMS)
 
     @property
     def batch_worlds(self) -> int | None:
         """The most worlds the planner puts in one of the task's batches (the simulation
         module's BATCH_WORLDS), None for no limit."""
-        return getattr(self.sim, "BATCH_WORLDS", None)
+        return self.sim.BATCH_WORLDS
 
     @property
     def mixes_team_sizes(self) -> bool:
         """Whether learning runs of different team sizes may share a batch (the simulation
         module's MIXED_TEAM_SIZES): one wide batch then pays a control cycle's fixed cost once
         for every size."""
-        return bool(getattr(self.sim, "MIXED_TEAM_SIZES", False))
+        return bool(self.sim.MIXED_TEAM_SIZES)
 
     @property
     def per_world_params(self) -> tuple[str, ...]:
@@ -166,8 +249,8 @@ TASKS: dict[str, Task] = {
                      compiled_trial="foraging_trial", learner_defaults=(("query", "step"),)),
     "soccer": Task(sim.tasks.soccer, learners.soccer, analysis.soccer,
                    more_results=(analysis.soccer_calibration,),
-                   learner_defaults=(("query", "step"),)),
-    "movement": Task(sim.tasks.movement, learners.movement, analysis.movement),
+                   learner_defaults=(("query", "step"),), restarts=True, physics="spaces"),
+    "movement": Task(sim.tasks.movement, learners.movement, analysis.movement, restarts=True),
 }
 """Every task, by name."""
 

@@ -1,6 +1,8 @@
 """Wide batches (issue: performance): the worlds of one batch may hold different conditions and
 learner variants, and each world's records are bit for bit those of the world run alone."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -261,7 +263,8 @@ def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(
     lockstep (each trial's worlds built together, the batch waiting for its last world)."""
     from pipeline import tasks as registry
 
-    worlds_class = registry.get(task).sim.Worlds
+    declared = registry.get(task)
+    assert declared.restarts
     specs = tuple(spec(task, c, learning, size, w, 7, **params)
                   for c in conditions for w in (0, 1))
     traced = lambda k: k in (0, 6)  # noqa: E731
@@ -273,7 +276,7 @@ def test_worlds_that_restart_alone_give_the_numbers_of_lockstep_trials(
         return out
 
     ragged = play()
-    monkeypatch.delattr(worlds_class, "restart")
+    monkeypatch.setitem(registry.TASKS, task, replace(declared, restarts=False))
     lockstep = play()
     same(ragged, lockstep)
     assert [r.robot_metrics for r in ragged.trials] == [r.robot_metrics for r in lockstep.trials]

@@ -486,7 +486,7 @@ def _window(run: dict[str, Any]) -> tuple[int, str]:
     if evaluation > 0:
         return trials - evaluation, f"evaluation: last {_trials(evaluation)}"
     task = tasks.TASKS.get(run["task"])
-    last = getattr(task.sim, "PERFORMANCE_LAST_TRIALS", None) if task else None
+    last = task.sim.PERFORMANCE_LAST_TRIALS if task else None
     if last is not None and last < trials:
         return trials - last, f"last {_trials(last)}"
     return 0, f"all {_trials(trials)}"
@@ -589,7 +589,7 @@ def _policy_names(run: dict[str, Any], policy: tuple[np.ndarray, np.ndarray] | N
     """Each robot's learned policy by name (soccer: Table 7.2's forward, goalie, mid-back...), as
     a JSON list; None where the task names no policies or the team did not learn."""
     team = tasks.TASKS[run["task"]].team if run["task"] in tasks.TASKS else None
-    namer = getattr(team, "policy_name", None)
+    namer = team.policy_name if team is not None else None
     if namer is None or policy is None or not run["learning"]:
         return None
     return json.dumps([namer(actions) for actions in policy[0]])

@@ -289,7 +289,7 @@ def run_batch(
                        reward_fns, reward_p, window_start, eval_start,
                        getattr(compiled_trial, task.compiled_trial)
                        if compiled and task.compiled_trial is not None else None)
-    queued = hasattr(world.Worlds, "restart")  # a world can start its next trial alone
+    queued = task.restarts  # a world can start its next trial alone
     for group in trial_groups(start, stop, trace, lanes, queued=queued):
         _play_group(context, group, lanes, trace(group[0]), state, sink)
 

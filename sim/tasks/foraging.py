@@ -314,6 +314,9 @@ def robots_per_world(team_size: int) -> int:
     return team_size
 
 
+PERFORMANCE_LAST_TRIALS = None
+"""A run's performance is the mean of all its trials (6.3)."""
+
 MIXED_TEAM_SIZES = True
 """Learning teams of different sizes share a batch (`pipeline.tasks`): the worlds' robot arrays
 are (B, N) for the largest team, each world's kernels loop over its own robots (`robots`)."""

@@ -348,6 +348,16 @@ def robots_per_world(team_size: int) -> int:
     return 2 * team_size
 
 
+PERFORMANCE_LAST_TRIALS = None
+"""A run's performance is the mean of all its games (7.4, 7.5)."""
+
+MIXED_TEAM_SIZES = False
+"""A batch's worlds hold teams of one size."""
+
+BATCH_WORLDS = None
+"""No limit on a batch's worlds: its cycle's fixed cost is shared by every game."""
+
+
 def max_steps(p: SoccerParams) -> int:
     """Control cycles of a trial: RoboCup trial_seconds / dt; simplified the step cap."""
     if p.simplified:
