@@ -94,9 +94,9 @@ name = "simplified-learn"
 task = "soccer"
 rewards = ["local"]
 team_sizes = [4]
-worlds = 2
+worlds = 4
 trials = 8
-segment_trials = 4
+segment_trials = 2
 
 [experiment.params]
 domain = "simplified"
@@ -127,15 +127,16 @@ name = "movement-learn"
 task = "movement"
 rewards = ["local"]
 team_sizes = [2, 6]
-worlds = 2
-trials = 96
+worlds = 4
+trials = 48
 segment_trials = 16
 """
 """Every task and kind, whose trials differ in cost by two orders of magnitude (a foraging
 trial of 2 robots against a simplified game of learners), on two workers: 10 batches of 2 to
-20 segments, about a minute on an idle machine with numba's cache warm. Movement's learners
-commit every 16 trials: their trials' times swing with timeouts, and a study's own batches
-(40 worlds, 25 trials a segment) average far more of them than 4 worlds of 8 trials."""
+20 segments, about 50 s on an idle machine with numba's cache warm. The learners whose trials'
+times swing most (movement's timeouts, simplified games to 10 goals) play 4 worlds a run and
+commit 16 or 2 trials at a time: a study's own batches (20-40 worlds, 25 trials a segment)
+average far more of them, and one game's length is no rate the estimate could know."""
 
 
 def test_the_time_left_holds_within_a_factor_of_1_5_after_a_fifth_of_the_run(tmp_path):

@@ -102,6 +102,17 @@ def test_a_segment_in_flight_counts_its_seconds_and_bounds_the_ratio() -> None:
     assert est.seconds_left({"b": 8.0})[1] == pytest.approx({"e1": 2.3, "e2": 2.0})
 
 
+def test_each_segment_left_adds_the_drivers_measured_gap() -> None:
+    est = _two_batches(1)
+    assert est.gap() == 0.0
+    est.measured("a", 0, 2.0, wall=2.5)  # 0.5 s beyond its worker's 2 s
+    # a1 and b at 1 s a unit, each 0.5 s more: 2.5 + 3.5
+    assert est.gap() == 0.5
+    assert est.seconds_left() == (6.0, {"e1": 2.5, "e2": 6.0})
+    est.measured("a", 1, 2.0, wall=1.9)  # never below its worker's time
+    assert est.gap() == 0.25
+
+
 def test_nothing_left_is_zero() -> None:
     est = _two_batches(2)
     for bid, k, s in (("a", 0, 2.0), ("a", 1, 2.0), ("b", 0, 3.0)):

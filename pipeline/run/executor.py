@@ -399,14 +399,15 @@ class Driver:
         before = self.health[b.batch_id][k].record
         record = self.store.commit_segment(
             b.batch_id, k, result["files"], result["state"], summary)
+        sent = self.submitted.pop(b.batch_id, None)
+        wall = None if sent is None else time.monotonic() - sent
         self.health[b.batch_id][k] = SegmentHealth(done=True, state_ok=True, record=record)
         self.queue[b.batch_id].remove(k)
         if before is not None and _hashes(before) != _hashes(record):
             progress.log(f"warning: segment {k} of {b.batch_id} came back with other bits "
                          "than its earlier commit (determinism broken?)")
-        self.submitted.pop(b.batch_id, None)
         progress.advance(b.batch_id, k, summary["trials"], summary.get("seconds"),
-                         summary.get("warm", True))
+                         summary.get("warm", True), wall)
 
     def run(self, progress: Progress, stop: Callable[[], bool]) -> bool:
         """Run everything that is not done yet; raises the first task failure. Returns False

@@ -77,10 +77,11 @@ class Progress:
         return self.estimate.seconds_left(self.running)
 
     def advance(self, batch_id: str, segment: int, trials: int, seconds: float | None,
-                warm: bool = True) -> None:
+                warm: bool = True, wall: float | None = None) -> None:
         """Segment `segment` of `batch_id` committed: `trials` trials in `seconds` (`warm`:
-        not its worker's first of its kind, `TimeLeft.measured`)."""
-        self.estimate.measured(batch_id, segment, seconds, warm)
+        not its worker's first of its kind; `wall`: seconds from its sending to its commit,
+        `TimeLeft.measured`)."""
+        self.estimate.measured(batch_id, segment, seconds, warm, wall)
         self.done[self.estimate.batches[batch_id].experiment] += trials
         self.running.pop(batch_id, None)
         self.tick(now=True)

@@ -108,18 +108,28 @@ class TimeLeft:
     warmed: Counter = field(default_factory=Counter)
     """Per (task, learning), the workers that have run a segment of it in this session (each
     worker's first, which also compiles, is reported cold)."""
+    gaps: list[float] = field(default_factory=list)
+    """Per committed segment of this session, the seconds from its sending to its commit
+    beyond its worker's own: Ray's hand-off, the driver noticing it and committing it, time
+    its worker idles before the next segment."""
 
     def measured(self, batch_id: str, segment: int, seconds: float | None,
-                 warm: bool = True) -> None:
-        """Segment `segment` of `batch_id` is committed; `seconds` it took (None: unknown);
-        not `warm`: its worker's first of its task and kind (which also compiled: learned from
-        all the same, a long segment's compiling is a small part of it)."""
+                 warm: bool = True, wall: float | None = None) -> None:
+        """Segment `segment` of `batch_id` is committed; `seconds` it took its worker (None:
+        unknown); not `warm`: its worker's first of its task and kind (`learn`); `wall`:
+        seconds from its sending to its commit (None: unknown)."""
         b = self.batches[batch_id]
         if segment in b.left:
             b.left.remove(segment)
         b.started = True
         self.warmed[(b.shape[0], b.shape[3])] += not warm
         self.learn(batch_id, segment, seconds, warm)
+        if wall is not None and seconds is not None:
+            self.gaps.append(max(0.0, wall - seconds))
+
+    def gap(self) -> float:
+        """The mean driver-side seconds a segment adds to its worker's (`gaps`), 0 before any."""
+        return sum(self.gaps) / len(self.gaps) if self.gaps else 0.0
 
     def learn(self, batch_id: str, segment: int, seconds: float | None,
               warm: bool = True) -> None:
@@ -165,12 +175,14 @@ class TimeLeft:
 
     def remaining(self, batch_id: str, elapsed: float | None = None,
                   scale: float | None = None) -> list[float]:
-        """Predicted seconds of each segment of `batch_id` left, the first less the `elapsed`
-        seconds it has been running (at least IN_FLIGHT_KEEPS of `elapsed` stays); `scale`:
-        seconds per cost unit (default `self.scale` of the batch's shape)."""
+        """Predicted seconds of each segment of `batch_id` left, each with the driver's `gap`,
+        the first less the `elapsed` seconds it has been running (at least IN_FLIGHT_KEEPS of
+        `elapsed` stays); `scale`: seconds per cost unit (default `self.scale` of the batch's
+        shape)."""
         b = self.batches[batch_id]
         scale = self.scale(b.shape) if scale is None else scale
-        out = [b.costs[k] * scale for k in b.left]
+        gap = self.gap()
+        out = [b.costs[k] * scale + gap for k in b.left]
         if out and elapsed:
             out[0] = max(out[0] - elapsed, IN_FLIGHT_KEEPS * elapsed)
         return out
