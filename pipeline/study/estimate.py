@@ -108,10 +108,11 @@ class TimeLeft:
     warmed: Counter = field(default_factory=Counter)
     """Per (task, learning), the workers that have run a segment of it in this session (each
     worker's first, which also compiles, is reported cold)."""
-    gaps: list[float] = field(default_factory=list)
-    """Per committed segment of this session, the seconds from its sending to its commit
-    beyond its worker's own: Ray's hand-off, the driver noticing it and committing it, time
-    its worker idles before the next segment."""
+    gap_seconds: float = 0.0
+    """Summed over this session's committed segments: the seconds from each one's sending to
+    its commit beyond its worker's own (Ray's hand-off, the driver noticing and committing it,
+    time its worker idles before the next)."""
+    gap_count: int = 0
 
     def measured(self, batch_id: str, segment: int, seconds: float | None,
                  warm: bool = True, wall: float | None = None) -> None:
@@ -125,11 +126,13 @@ class TimeLeft:
         self.warmed[(b.shape[0], b.shape[3])] += not warm
         self.learn(batch_id, segment, seconds, warm)
         if wall is not None and seconds is not None:
-            self.gaps.append(max(0.0, wall - seconds))
+            self.gap_seconds += max(0.0, wall - seconds)
+            self.gap_count += 1
 
     def gap(self) -> float:
-        """The mean driver-side seconds a segment adds to its worker's (`gaps`), 0 before any."""
-        return sum(self.gaps) / len(self.gaps) if self.gaps else 0.0
+        """The mean driver-side seconds a segment adds to its worker's (`gap_seconds`), 0
+        before any."""
+        return self.gap_seconds / self.gap_count if self.gap_count else 0.0
 
     def learn(self, batch_id: str, segment: int, seconds: float | None,
               warm: bool = True) -> None:
